@@ -1,0 +1,189 @@
+//! Subcommands.
+
+use anyhow::{bail, Context, Result};
+use clap::{Parser, Subcommand};
+use serde_json::json;
+use shapecorr::laplacian::{LaplaceBeltrami, MassKind};
+use shapecorr::spectral::{smallest_eigenpairs, EigenOptions};
+use std::path::PathBuf;
+use std::time::Instant;
+
+#[derive(Parser, Debug)]
+#[command(name = "shapecorr", version, about = "Non-rigid shape correspondence (Dubrovina & Kimmel framework)")]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+pub enum Command {
+    /// Write a mesh generated in code: sphere (icosphere, radius 1; resolution = subdivision
+    /// level), torus (radii 1 and 0.4, resolution x resolution/2 segments),
+    /// grid (unit square), cube (unit), cylinder (radius 1, height 2), strip (4 x 1) or
+    /// bent-strip (the strip bent isometrically onto a cylinder of radius 1).
+    Generate {
+        /// sphere | torus | grid | cube | cylinder | strip | bent-strip
+        shape: String,
+        /// Subdivision level (sphere) or segments along the main direction (others).
+        #[arg(short, long, default_value_t = 32)]
+        resolution: usize,
+        /// Output mesh (.off or .ply).
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Print vertices, faces, area, components, boundary and non-manifold edges, degenerate faces
+    /// and duplicate vertices of a mesh.
+    Info {
+        mesh: PathBuf,
+        /// Print one JSON object instead of text.
+        #[arg(long)]
+        json: bool,
+    },
+    /// The k smallest eigenpairs of L phi = lambda M phi (cotangent stiffness, lumped mass).
+    Spectrum {
+        mesh: PathBuf,
+        /// Number of eigenpairs (the constant null vector included).
+        #[arg(short, long, default_value_t = 100)]
+        k: usize,
+        /// JSON output: eigenvalues (ascending, 1/length^2), max_residual, seconds.
+        #[arg(long)]
+        out: PathBuf,
+        /// Also write the eigenvectors as an n x k float64 .npy (M-orthonormal columns).
+        #[arg(long)]
+        vectors: Option<PathBuf>,
+        /// Scale the mesh to unit total area first (eigenvalues then multiply by the area).
+        #[arg(long)]
+        normalize_area: bool,
+        /// Lumped mass: voronoi (mixed Voronoi, as libigl) or barycentric.
+        #[arg(long, default_value = "voronoi")]
+        mass: String,
+        /// Krylov block size.
+        #[arg(long, default_value_t = EigenOptions::default().block_size)]
+        block: usize,
+    },
+}
+
+pub fn run(cli: Cli) -> Result<()> {
+    match cli.command {
+        Command::Generate { shape, resolution, out } => generate(&shape, resolution, out),
+        Command::Info { mesh, json } => info(mesh, json),
+        Command::Spectrum { mesh, k, out, vectors, normalize_area, mass, block } => {
+            spectrum(mesh, k, out, vectors, normalize_area, &mass, block)
+        }
+    }
+}
+
+fn info(path: PathBuf, as_json: bool) -> Result<()> {
+    let mesh = shapecorr::io::read_mesh(&path)?;
+    let s = mesh.stats();
+    if as_json {
+        let v = json!({
+            "vertices": s.vertices,
+            "faces": s.faces,
+            "area": s.area,
+            "components": s.components,
+            "boundary_edges": s.boundary_edges,
+            "non_manifold_edges": s.non_manifold_edges,
+            "degenerate_faces": s.degenerate_faces,
+            "duplicate_vertices": s.duplicate_vertices,
+        });
+        println!("{}", serde_json::to_string_pretty(&v)?);
+    } else {
+        println!("file:               {}", path.display());
+        println!("vertices:           {}", s.vertices);
+        println!("faces:              {}", s.faces);
+        println!("area:               {}", s.area);
+        println!("components:         {}", s.components);
+        println!("boundary edges:     {}", s.boundary_edges);
+        println!("non-manifold edges: {}", s.non_manifold_edges);
+        println!("degenerate faces:   {}", s.degenerate_faces);
+        println!("duplicate vertices: {}", s.duplicate_vertices);
+    }
+    Ok(())
+}
+
+fn parse_mass(s: &str) -> Result<MassKind> {
+    Ok(match s {
+        "voronoi" => MassKind::Voronoi,
+        "barycentric" => MassKind::Barycentric,
+        _ => bail!("--mass must be 'voronoi' or 'barycentric', not '{s}'"),
+    })
+}
+
+fn spectrum(
+    path: PathBuf,
+    k: usize,
+    out: PathBuf,
+    vectors: Option<PathBuf>,
+    normalize_area: bool,
+    mass: &str,
+    block: usize,
+) -> Result<()> {
+    let t0 = Instant::now();
+    let mut mesh = shapecorr::io::read_mesh(&path)?;
+    if normalize_area {
+        let s = 1.0 / mesh.area().sqrt();
+        mesh.positions.iter_mut().for_each(|p| *p = [p[0] * s, p[1] * s, p[2] * s]);
+    }
+    let lb = LaplaceBeltrami::new(&mesh, parse_mass(mass)?).with_context(|| format!("{}", path.display()))?;
+    let basis_size = std::env::var("SHAPECORR_BASIS").ok().and_then(|s| s.parse().ok());
+    let opts = EigenOptions { block_size: block, basis_size, ..Default::default() };
+    let (pairs, info) = smallest_eigenpairs(&lb, k, &opts).with_context(|| format!("{}", path.display()))?;
+    let seconds = t0.elapsed().as_secs_f64();
+    let v = json!({
+        "mesh": path.display().to_string(),
+        "vertices": mesh.num_vertices(),
+        "k": k,
+        "eigenvalues": pairs.values,
+        "max_residual": info.max_residual,
+        "seconds": seconds,
+        "normalize_area": normalize_area,
+        "solver": {
+            "method": format!("{:?}", info.method),
+            "restarts": info.restarts,
+            "operator_applications": info.operator_applications,
+            "null_vectors": info.null_vectors,
+            "shift": info.shift,
+            "factor_seconds": info.factor_seconds,
+            "eigensolver_seconds": info.total_seconds,
+        },
+    });
+    let text = serde_json::to_string_pretty(&v)?;
+    shapecorr::io::write_atomic(&out, |w| w.write_all(text.as_bytes()))?;
+    if let Some(vp) = vectors {
+        let (n, kk) = (pairs.vectors.nrows(), pairs.vectors.ncols());
+        let mut data = vec![0.0; n * kk];
+        for j in 0..kk {
+            for (i, x) in pairs.vectors.col_as_slice(j).iter().enumerate() {
+                data[i * kk + j] = *x;
+            }
+        }
+        shapecorr::io::write_npy_f64(&vp, n, kk, &data)?;
+    }
+    Ok(())
+}
+
+fn generate(shape: &str, r: usize, out: PathBuf) -> Result<()> {
+    use shapecorr::shapes;
+    if r == 0 {
+        bail!("--resolution must be at least 1");
+    }
+    let mesh = match shape {
+        "sphere" => {
+            if r > 9 {
+                bail!("sphere resolution is a subdivision level; at most 9 (2.6M vertices)");
+            }
+            shapes::icosphere(r, 1.0)
+        }
+        "torus" => shapes::torus(r.max(3), (r / 2).max(3), 1.0, 0.4),
+        "grid" => shapes::grid(r, r, 1.0, 1.0),
+        "cube" => shapes::cube(r, 1.0),
+        "cylinder" => shapes::cylinder(r.max(3), r, 1.0, 2.0),
+        "strip" => shapes::grid(4 * r, r, 4.0, 1.0),
+        "bent-strip" => shapes::bent_strip(4 * r, r, 4.0, 1.0, 1.0),
+        _ => bail!("unknown shape '{shape}': sphere, torus, grid, cube, cylinder, strip or bent-strip"),
+    };
+    shapecorr::io::write_mesh(&out, &mesh)?;
+    eprintln!("{}: {} vertices, {} faces", out.display(), mesh.num_vertices(), mesh.num_faces());
+    Ok(())
+}

@@ -1,0 +1,240 @@
+//! Meshes generated in code, for tests, demos and benchmarks. All faces are counter-clockwise
+//! seen from outside (from +z for flat ones).
+
+use crate::mesh::Mesh;
+use std::collections::HashMap;
+use std::f64::consts::{PI, TAU};
+
+/// Merges vertices with bit-identical positions (keeping the first), dropping faces that
+/// become degenerate.
+pub fn weld(mesh: &Mesh) -> Mesh {
+    let mut index: HashMap<[u64; 3], usize> = HashMap::new();
+    let mut remap = Vec::with_capacity(mesh.positions.len());
+    let mut positions = Vec::new();
+    for p in &mesh.positions {
+        let key = [(p[0] + 0.0).to_bits(), (p[1] + 0.0).to_bits(), (p[2] + 0.0).to_bits()];
+        let id = *index.entry(key).or_insert_with(|| {
+            positions.push(*p);
+            positions.len() - 1
+        });
+        remap.push(id);
+    }
+    let faces = mesh
+        .faces
+        .iter()
+        .map(|t| [remap[t[0]], remap[t[1]], remap[t[2]]])
+        .filter(|t| t[0] != t[1] && t[1] != t[2] && t[0] != t[2])
+        .collect();
+    Mesh { positions, faces }
+}
+
+/// Icosahedron subdivided `level` times (each triangle into four), projected onto the sphere of
+/// radius `radius` centred at the origin. `10 * 4^level + 2` vertices.
+pub fn icosphere(level: usize, radius: f64) -> Mesh {
+    let t = (1.0 + 5f64.sqrt()) / 2.0;
+    let mut positions: Vec<[f64; 3]> = vec![
+        [-1.0, t, 0.0],
+        [1.0, t, 0.0],
+        [-1.0, -t, 0.0],
+        [1.0, -t, 0.0],
+        [0.0, -1.0, t],
+        [0.0, 1.0, t],
+        [0.0, -1.0, -t],
+        [0.0, 1.0, -t],
+        [t, 0.0, -1.0],
+        [t, 0.0, 1.0],
+        [-t, 0.0, -1.0],
+        [-t, 0.0, 1.0],
+    ];
+    let mut faces: Vec<[usize; 3]> = vec![
+        [0, 11, 5],
+        [0, 5, 1],
+        [0, 1, 7],
+        [0, 7, 10],
+        [0, 10, 11],
+        [1, 5, 9],
+        [5, 11, 4],
+        [11, 10, 2],
+        [10, 7, 6],
+        [7, 1, 8],
+        [3, 9, 4],
+        [3, 4, 2],
+        [3, 2, 6],
+        [3, 6, 8],
+        [3, 8, 9],
+        [4, 9, 5],
+        [2, 4, 11],
+        [6, 2, 10],
+        [8, 6, 7],
+        [9, 8, 1],
+    ];
+    let unit = |p: [f64; 3]| {
+        let r = (p[0] * p[0] + p[1] * p[1] + p[2] * p[2]).sqrt();
+        [p[0] / r, p[1] / r, p[2] / r]
+    };
+    positions.iter_mut().for_each(|p| *p = unit(*p));
+    for _ in 0..level {
+        let mut mid: HashMap<(usize, usize), usize> = HashMap::new();
+        let mut next = Vec::with_capacity(faces.len() * 4);
+        for f in &faces {
+            let mut m = [0usize; 3];
+            for k in 0..3 {
+                let (a, b) = (f[k], f[(k + 1) % 3]);
+                let key = (a.min(b), a.max(b));
+                m[k] = *mid.entry(key).or_insert_with(|| {
+                    let (pa, pb) = (positions[a], positions[b]);
+                    positions.push(unit([pa[0] + pb[0], pa[1] + pb[1], pa[2] + pb[2]]));
+                    positions.len() - 1
+                });
+            }
+            next.push([f[0], m[0], m[2]]);
+            next.push([f[1], m[1], m[0]]);
+            next.push([f[2], m[2], m[1]]);
+            next.push([m[0], m[1], m[2]]);
+        }
+        faces = next;
+    }
+    positions.iter_mut().for_each(|p| *p = [p[0] * radius, p[1] * radius, p[2] * radius]);
+    Mesh { positions, faces }
+}
+
+/// Flat rectangle `[0, width] x [0, height]` in the plane z = 0, `nx x ny` quads each split
+/// along the diagonal from (i, j) to (i+1, j+1). Vertex `(i, j)` has index `j * (nx + 1) + i`.
+pub fn grid(nx: usize, ny: usize, width: f64, height: f64) -> Mesh {
+    let mut positions = Vec::with_capacity((nx + 1) * (ny + 1));
+    for j in 0..=ny {
+        for i in 0..=nx {
+            positions.push([width * i as f64 / nx as f64, height * j as f64 / ny as f64, 0.0]);
+        }
+    }
+    let id = |i: usize, j: usize| j * (nx + 1) + i;
+    let mut faces = Vec::with_capacity(2 * nx * ny);
+    for j in 0..ny {
+        for i in 0..nx {
+            faces.push([id(i, j), id(i + 1, j), id(i + 1, j + 1)]);
+            faces.push([id(i, j), id(i + 1, j + 1), id(i, j + 1)]);
+        }
+    }
+    Mesh { positions, faces }
+}
+
+/// Torus around the z axis: tube centre radius `major`, tube radius `minor`, `nu` segments
+/// around the axis and `nv` around the tube.
+pub fn torus(nu: usize, nv: usize, major: f64, minor: f64) -> Mesh {
+    let mut positions = Vec::with_capacity(nu * nv);
+    for i in 0..nu {
+        let u = TAU * i as f64 / nu as f64;
+        for j in 0..nv {
+            let v = TAU * j as f64 / nv as f64;
+            let r = major + minor * v.cos();
+            positions.push([r * u.cos(), r * u.sin(), minor * v.sin()]);
+        }
+    }
+    let id = |i: usize, j: usize| (i % nu) * nv + (j % nv);
+    let mut faces = Vec::with_capacity(2 * nu * nv);
+    for i in 0..nu {
+        for j in 0..nv {
+            faces.push([id(i, j), id(i + 1, j), id(i + 1, j + 1)]);
+            faces.push([id(i, j), id(i + 1, j + 1), id(i, j + 1)]);
+        }
+    }
+    Mesh { positions, faces }
+}
+
+/// Surface of the cube `[0, size]^3`, each side an `s x s` grid of split quads, welded.
+pub fn cube(s: usize, size: f64) -> Mesh {
+    let mut positions = Vec::new();
+    let mut faces = Vec::new();
+    // Each side: an origin corner and two edge directions (u x v points outward).
+    let sides: [([f64; 3], [f64; 3], [f64; 3]); 6] = [
+        ([0.0, 0.0, 0.0], [0.0, 1.0, 0.0], [1.0, 0.0, 0.0]), // z = 0, normal -z
+        ([0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]), // z = 1, normal +z
+        ([0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]), // y = 0, normal -y
+        ([0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [1.0, 0.0, 0.0]), // y = 1, normal +y
+        ([0.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, 1.0, 0.0]), // x = 0, normal -x
+        ([1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]), // x = 1, normal +x
+    ];
+    for (o, u, v) in sides {
+        let base = positions.len();
+        for j in 0..=s {
+            for i in 0..=s {
+                let (a, b) = (i as f64 / s as f64, j as f64 / s as f64);
+                positions.push([
+                    size * (o[0] + a * u[0] + b * v[0]),
+                    size * (o[1] + a * u[1] + b * v[1]),
+                    size * (o[2] + a * u[2] + b * v[2]),
+                ]);
+            }
+        }
+        let id = |i: usize, j: usize| base + j * (s + 1) + i;
+        for j in 0..s {
+            for i in 0..s {
+                faces.push([id(i, j), id(i + 1, j), id(i + 1, j + 1)]);
+                faces.push([id(i, j), id(i + 1, j + 1), id(i, j + 1)]);
+            }
+        }
+    }
+    weld(&Mesh { positions, faces })
+}
+
+/// Open cylinder (no caps) around the z axis: radius `radius`, height `height`, `nu` segments
+/// around and `nz` along.
+pub fn cylinder(nu: usize, nz: usize, radius: f64, height: f64) -> Mesh {
+    let mut positions = Vec::with_capacity(nu * (nz + 1));
+    for j in 0..=nz {
+        for i in 0..nu {
+            let u = TAU * i as f64 / nu as f64;
+            positions.push([radius * u.cos(), radius * u.sin(), height * j as f64 / nz as f64]);
+        }
+    }
+    let id = |i: usize, j: usize| j * nu + (i % nu);
+    let mut faces = Vec::with_capacity(2 * nu * nz);
+    for j in 0..nz {
+        for i in 0..nu {
+            faces.push([id(i, j), id(i + 1, j), id(i + 1, j + 1)]);
+            faces.push([id(i, j), id(i + 1, j + 1), id(i, j + 1)]);
+        }
+    }
+    Mesh { positions, faces }
+}
+
+/// The flat strip [`grid`]`(nx, ny, length, width)` bent around the y axis into a cylinder
+/// section of radius `radius` (the x direction becomes arc length): an exact isometry of the
+/// flat strip with the same vertex order and faces. `length < 2 pi radius` keeps it embedded.
+pub fn bent_strip(nx: usize, ny: usize, length: f64, width: f64, radius: f64) -> Mesh {
+    let mut m = grid(nx, ny, length, width);
+    for p in &mut m.positions {
+        let a = p[0] / radius - 0.5 * length / radius + 0.5 * PI;
+        let (x, z) = (radius * a.cos(), radius * a.sin());
+        *p = [-x, p[1], z];
+    }
+    m
+}
+
+/// Unit-radius UV sphere with `nu` meridian segments and `nv` latitude bands (poles are single
+/// vertices).
+pub fn uv_sphere(nu: usize, nv: usize) -> Mesh {
+    let mut positions = vec![[0.0, 0.0, 1.0]];
+    for j in 1..nv {
+        let th = PI * j as f64 / nv as f64;
+        for i in 0..nu {
+            let ph = TAU * i as f64 / nu as f64;
+            positions.push([th.sin() * ph.cos(), th.sin() * ph.sin(), th.cos()]);
+        }
+    }
+    positions.push([0.0, 0.0, -1.0]);
+    let south = positions.len() - 1;
+    let id = |i: usize, j: usize| 1 + (j - 1) * nu + (i % nu);
+    let mut faces = Vec::new();
+    for i in 0..nu {
+        faces.push([0, id(i, 1), id(i + 1, 1)]);
+        faces.push([south, id(i + 1, nv - 1), id(i, nv - 1)]);
+    }
+    for j in 1..nv - 1 {
+        for i in 0..nu {
+            faces.push([id(i, j), id(i, j + 1), id(i + 1, j + 1)]);
+            faces.push([id(i, j), id(i + 1, j + 1), id(i + 1, j)]);
+        }
+    }
+    Mesh { positions, faces }
+}

@@ -1,0 +1,5 @@
+//! Spectral geometry: eigenpairs of the Laplace-Beltrami operator.
+
+pub mod eigensolver;
+
+pub use eigensolver::{max_relative_residual, smallest_eigenpairs, EigenInfo, EigenMethod, EigenOptions, Eigenpairs};
