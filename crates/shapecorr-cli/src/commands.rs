@@ -17,6 +17,14 @@ pub struct Cli {
 
 #[derive(Subcommand, Debug)]
 pub enum Command {
+    /// Built-in demonstration on shapes made in code (no files needed): a flat strip and the
+    /// same strip bent onto a cylinder (isometric surfaces) have the same Laplace-Beltrami
+    /// spectrum; prints both, the continuum values and their agreement.
+    Demo {
+        /// Number of eigenvalues to compare.
+        #[arg(short, long, default_value_t = 20)]
+        k: usize,
+    },
     /// Write a mesh generated in code: sphere (icosphere, radius 1; resolution = subdivision
     /// level), torus (radii 1 and 0.4, resolution x resolution/2 segments),
     /// grid (unit square), cube (unit), cylinder (radius 1, height 2), strip (4 x 1) or
@@ -65,6 +73,7 @@ pub enum Command {
 
 pub fn run(cli: Cli) -> Result<()> {
     match cli.command {
+        Command::Demo { k } => demo(k),
         Command::Generate { shape, resolution, out } => generate(&shape, resolution, out),
         Command::Info { mesh, json } => info(mesh, json),
         Command::Spectrum { mesh, k, out, vectors, normalize_area, mass, block } => {
@@ -185,5 +194,38 @@ fn generate(shape: &str, r: usize, out: PathBuf) -> Result<()> {
     };
     shapecorr::io::write_mesh(&out, &mesh)?;
     eprintln!("{}: {} vertices, {} faces", out.display(), mesh.num_vertices(), mesh.num_faces());
+    Ok(())
+}
+
+fn demo(k: usize) -> Result<()> {
+    use shapecorr::shapes;
+    let flat = shapes::grid(120, 30, 4.0, 1.0);
+    let bent = shapes::bent_strip(120, 30, 4.0, 1.0, 1.0);
+    println!("shapecorr demo: a 4 x 1 strip ({} vertices) and the same strip bent onto a cylinder of radius 1", flat.num_vertices());
+    let opts = EigenOptions::default();
+    let t = Instant::now();
+    let (a, _) = smallest_eigenpairs(&LaplaceBeltrami::new(&flat, MassKind::Voronoi)?, k, &opts)?;
+    let (b, info) = smallest_eigenpairs(&LaplaceBeltrami::new(&bent, MassKind::Voronoi)?, k, &opts)?;
+    println!("{:>4} {:>14} {:>14} {:>14} {:>10}", "i", "flat", "bent", "continuum", "rel.diff");
+    let mut exact: Vec<f64> = (0..40)
+        .flat_map(|m| (0..10).map(move |n| std::f64::consts::PI.powi(2) * ((m * m) as f64 / 16.0 + (n * n) as f64)))
+        .collect();
+    exact.sort_by(f64::total_cmp);
+    let mut worst = 0.0f64;
+    for i in 0..k {
+        let rel = if a.values[i] > 1e-9 { (a.values[i] - b.values[i]).abs() / a.values[i] } else { 0.0 };
+        worst = worst.max(rel);
+        println!("{i:>4} {:>14.8} {:>14.8} {:>14.8} {:>10.1e}", a.values[i], b.values[i], exact[i], rel);
+    }
+    println!(
+        "isometric shapes, same spectrum: largest relative difference {worst:.1e} ({:.2} s, max residual {:.1e})",
+        t.elapsed().as_secs_f64(),
+        info.max_residual
+    );
+    // The vertices lie on the cylinder, so the bent edges are chords: shorter than the flat
+    // ones by a relative h^2 / (24 R^2) (5e-5 here); the spectra agree to about that order.
+    if worst > 1e-3 {
+        bail!("the spectra of isometric shapes differ by {worst:.1e}");
+    }
     Ok(())
 }

@@ -1,10 +1,11 @@
 use shapecorr::laplacian::{LaplaceBeltrami, MassKind};
 use shapecorr::spectral::*;
 fn main() {
-    let m = shapecorr::shapes::icosphere(3, 1.0);
+    let a: Vec<String> = std::env::args().collect();
+    let lvl: usize = a[1].parse().unwrap();
+    let k: usize = a[2].parse().unwrap();
+    let m = shapecorr::shapes::icosphere(lvl, 1.0);
     let lb = LaplaceBeltrami::new(&m, MassKind::Voronoi).unwrap();
-    let (d, _) = smallest_eigenpairs(&lb, 20, &EigenOptions { dense_threshold: 100000, ..Default::default() }).unwrap();
-    println!("dense {:?}", &d.values[..20]);
-    let r = smallest_eigenpairs(&lb, 20, &EigenOptions { dense_threshold: 0, block_size: 4, max_restarts: 20, ..Default::default() });
-    match r { Ok((p, i)) => println!("krylov {:?} {:?}", p.values, i), Err(e) => println!("{e}") }
+    let r = smallest_eigenpairs(&lb, k, &EigenOptions { dense_threshold: 0, max_restarts: 12, ..Default::default() });
+    match r { Ok((p, i)) => println!("krylov {:?} {:?}", &p.values[..5], i), Err(e) => println!("{e}") }
 }

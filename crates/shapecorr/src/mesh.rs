@@ -109,14 +109,16 @@ impl Mesh {
     }
 
     /// Undirected edges `(i, j)` with `i < j`, each with the number of faces using it, sorted.
+    /// Faces with a repeated vertex index are left out.
     pub fn edge_face_counts(&self) -> Vec<((usize, usize), usize)> {
         let mut e: Vec<(usize, usize)> = Vec::with_capacity(self.faces.len() * 3);
         for t in &self.faces {
+            if t[0] == t[1] || t[1] == t[2] || t[0] == t[2] {
+                continue; // a face with a repeated index has no proper edges
+            }
             for k in 0..3 {
                 let (a, b) = (t[k], t[(k + 1) % 3]);
-                if a != b {
-                    e.push((a.min(b), a.max(b)));
-                }
+                e.push((a.min(b), a.max(b)));
             }
         }
         e.sort_unstable();
@@ -238,6 +240,35 @@ impl Mesh {
             ));
         }
         Ok(())
+    }
+
+    /// Angle defect at every vertex (length `V`, radians): `2 pi - sum of incident corner angles`
+    /// for interior vertices and `pi - sum` for boundary vertices. By the discrete Gauss-Bonnet
+    /// theorem it sums to `2 pi * Euler characteristic`.
+    pub fn angle_defects(&self) -> Vec<f64> {
+        let n = self.positions.len();
+        let mut on_boundary = vec![false; n];
+        for ((a, b), c) in self.edge_face_counts() {
+            if c == 1 {
+                on_boundary[a] = true;
+                on_boundary[b] = true;
+            }
+        }
+        let mut d: Vec<f64> = on_boundary.iter().map(|&b| if b { std::f64::consts::PI } else { std::f64::consts::TAU }).collect();
+        let p = &self.positions;
+        for t in &self.faces {
+            for k in 0..3 {
+                let u = sub(p[t[(k + 1) % 3]], p[t[k]]);
+                let v = sub(p[t[(k + 2) % 3]], p[t[k]]);
+                d[t[k]] -= norm(cross(u, v)).atan2(dot(u, v));
+            }
+        }
+        d
+    }
+
+    /// Euler characteristic `V - E + F`.
+    pub fn euler_characteristic(&self) -> i64 {
+        self.positions.len() as i64 - self.edge_face_counts().len() as i64 + self.faces.len() as i64
     }
 
     /// The same mesh with vertex `i` moved to index `perm[i]` (a permutation of `0..V`).

@@ -199,8 +199,10 @@ pub fn cylinder(nu: usize, nz: usize, radius: f64, height: f64) -> Mesh {
 }
 
 /// The flat strip [`grid`]`(nx, ny, length, width)` bent around the y axis into a cylinder
-/// section of radius `radius` (the x direction becomes arc length): an exact isometry of the
-/// flat strip with the same vertex order and faces. `length < 2 pi radius` keeps it embedded.
+/// section of radius `radius` (the x direction becomes arc length), with the same vertex order
+/// and faces. The smooth surfaces are exactly isometric; the meshes nearly so (bent edges are
+/// chords, shorter by a relative `h^2 / (24 radius^2)` for a flat edge length `h` along x).
+/// `length < 2 pi radius` keeps it embedded.
 pub fn bent_strip(nx: usize, ny: usize, length: f64, width: f64, radius: f64) -> Mesh {
     let mut m = grid(nx, ny, length, width);
     for p in &mut m.positions {

@@ -1,0 +1,85 @@
+//! The `shapecorr` binary end to end: outputs, JSON keys, exit codes.
+
+use std::path::PathBuf;
+use std::process::Command;
+
+fn bin() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_shapecorr"))
+}
+
+fn tmpdir(tag: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("shapecorr-cli-{tag}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+#[test]
+fn info_json_has_exactly_the_documented_keys() {
+    let d = tmpdir("info");
+    let mesh = d.join("g.off");
+    let st = bin().args(["generate", "grid", "-r", "4", "--out"]).arg(&mesh).status().unwrap();
+    assert!(st.success());
+    let out = bin().arg("info").arg(&mesh).arg("--json").output().unwrap();
+    assert!(out.status.success());
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let mut keys: Vec<&str> = v.as_object().unwrap().keys().map(|s| s.as_str()).collect();
+    keys.sort();
+    assert_eq!(
+        keys,
+        ["area", "boundary_edges", "components", "degenerate_faces", "duplicate_vertices", "faces", "non_manifold_edges", "vertices"]
+    );
+    assert_eq!(v["vertices"], 25);
+    assert_eq!(v["faces"], 32);
+    assert_eq!(v["boundary_edges"], 16);
+    assert!((v["area"].as_f64().unwrap() - 1.0).abs() < 1e-12);
+}
+
+#[test]
+fn spectrum_writes_json_and_npy() {
+    let d = tmpdir("spec");
+    let mesh = d.join("s.off");
+    assert!(bin().args(["generate", "sphere", "-r", "3", "--out"]).arg(&mesh).status().unwrap().success());
+    let json = d.join("s.json");
+    let npy = d.join("s.npy");
+    let st = bin().arg("spectrum").arg(&mesh).args(["-k", "16", "--out"]).arg(&json).arg("--vectors").arg(&npy).status().unwrap();
+    assert!(st.success());
+    let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let ev: Vec<f64> = v["eigenvalues"].as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect();
+    assert_eq!(ev.len(), 16);
+    assert!(ev.windows(2).all(|w| w[0] <= w[1]));
+    assert!((ev[1] - 2.0).abs() < 0.05 && (ev[4] - 6.0).abs() < 0.15, "{ev:?}");
+    assert!(v["max_residual"].as_f64().unwrap() < 1e-6);
+    assert!(v["seconds"].as_f64().unwrap() >= 0.0);
+    let (r, c, data) = shapecorr::io::read_npy_f64(&npy).unwrap();
+    assert_eq!((r, c), (642, 16));
+    assert_eq!(data.len(), 642 * 16);
+    // --normalize-area multiplies the eigenvalues by the area (4 pi here).
+    let json2 = d.join("s2.json");
+    assert!(bin().arg("spectrum").arg(&mesh).args(["-k", "4", "--normalize-area", "--out"]).arg(&json2).status().unwrap().success());
+    let v2: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json2).unwrap()).unwrap();
+    let area = shapecorr::io::read_mesh(&mesh).unwrap().area();
+    let e2 = v2["eigenvalues"][1].as_f64().unwrap();
+    assert!((e2 - ev[1] * area).abs() < 1e-6 * e2, "{e2} vs {}", ev[1] * area);
+}
+
+#[test]
+fn errors_exit_2_with_a_message_naming_the_file() {
+    let d = tmpdir("err");
+    let bad = d.join("bad.off");
+    std::fs::write(&bad, "OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 9\n").unwrap();
+    let out = bin().arg("info").arg(&bad).output().unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    let msg = String::from_utf8_lossy(&out.stderr);
+    assert!(msg.contains("bad.off") && msg.contains("out of range"), "{msg}");
+    let out = bin().arg("info").arg(d.join("missing.off")).output().unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("missing.off"));
+    // k larger than the mesh.
+    let mesh = d.join("g.off");
+    assert!(bin().args(["generate", "grid", "-r", "2", "--out"]).arg(&mesh).status().unwrap().success());
+    let out = bin().arg("spectrum").arg(&mesh).args(["-k", "50", "--out"]).arg(d.join("x.json")).output().unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("only 9 vertices"));
+    assert!(!d.join("x.json").exists());
+}
