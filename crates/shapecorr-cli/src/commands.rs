@@ -68,6 +68,9 @@ pub enum Command {
         /// Krylov block size.
         #[arg(long, default_value_t = EigenOptions::default().block_size)]
         block: usize,
+        /// Krylov basis size (default: max(5k/2, k + 8 * block)).
+        #[arg(long)]
+        basis: Option<usize>,
     },
 }
 
@@ -76,8 +79,8 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Demo { k } => demo(k),
         Command::Generate { shape, resolution, out } => generate(&shape, resolution, out),
         Command::Info { mesh, json } => info(mesh, json),
-        Command::Spectrum { mesh, k, out, vectors, normalize_area, mass, block } => {
-            spectrum(mesh, k, out, vectors, normalize_area, &mass, block)
+        Command::Spectrum { mesh, k, out, vectors, normalize_area, mass, block, basis } => {
+            spectrum(mesh, k, out, vectors, normalize_area, &mass, block, basis)
         }
     }
 }
@@ -127,6 +130,7 @@ fn spectrum(
     normalize_area: bool,
     mass: &str,
     block: usize,
+    basis: Option<usize>,
 ) -> Result<()> {
     let t0 = Instant::now();
     let mut mesh = shapecorr::io::read_mesh(&path)?;
@@ -135,8 +139,7 @@ fn spectrum(
         mesh.positions.iter_mut().for_each(|p| *p = [p[0] * s, p[1] * s, p[2] * s]);
     }
     let lb = LaplaceBeltrami::new(&mesh, parse_mass(mass)?).with_context(|| format!("{}", path.display()))?;
-    let basis_size = std::env::var("SHAPECORR_BASIS").ok().and_then(|s| s.parse().ok());
-    let opts = EigenOptions { block_size: block, basis_size, ..Default::default() };
+    let opts = EigenOptions { block_size: block, basis_size: basis, ..Default::default() };
     let (pairs, info) = smallest_eigenpairs(&lb, k, &opts).with_context(|| format!("{}", path.display()))?;
     let seconds = t0.elapsed().as_secs_f64();
     let v = json!({
