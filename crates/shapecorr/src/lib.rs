@@ -11,6 +11,7 @@
 //! - Dense `n x k` arrays are column-major `faer::Mat<f64>`; rows are vertices.
 
 pub mod error;
+pub mod geodesic;
 pub mod io;
 pub mod laplacian;
 pub mod mesh;

@@ -1,0 +1,348 @@
+//! Geodesic distances on triangle meshes: fast marching (Kimmel & Sethian 1998) and Dijkstra
+//! on the edge graph.
+//!
+//! Conventions: distances are in the mesh's length unit; sources are 0-based vertex indices or
+//! points inside faces given by barycentric coordinates; vertices that cannot be reached (other
+//! components) or lie beyond the stop radius get `f64::INFINITY`.
+//!
+//! Fast marching uses the first-order update inside each triangle (a planar wave through the
+//! two known corners) when its characteristic comes from inside the triangle, edge updates
+//! otherwise. An obtuse corner is split, as in Kimmel & Sethian, by unfolding the triangles
+//! beyond its opposite edge into the plane until a vertex is found that divides the obtuse
+//! angle into two non-obtuse ones; that virtual edge then serves the update.
+
+use crate::error::{Error, Result};
+use crate::mesh::{dot, norm, sub, Mesh};
+use std::cmp::Ordering;
+use std::collections::{BinaryHeap, HashMap};
+
+/// A source point: a vertex, or a point inside face `face` with barycentric weights `bary`
+/// (on the face's vertices, in face order; non-negative, summing to 1).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Source {
+    Vertex(usize),
+    Face { face: usize, bary: [f64; 3] },
+}
+
+#[derive(Clone, Copy, PartialEq)]
+struct Item(f64, usize);
+impl Eq for Item {}
+impl PartialOrd for Item {
+    fn partial_cmp(&self, o: &Self) -> Option<Ordering> {
+        Some(self.cmp(o))
+    }
+}
+impl Ord for Item {
+    fn cmp(&self, o: &Self) -> Ordering {
+        // Min-heap on distance, ties by vertex index (deterministic).
+        o.0.total_cmp(&self.0).then(o.1.cmp(&self.1))
+    }
+}
+
+/// The virtual split of an obtuse corner: vertex `c` at planar distance `len` from the corner,
+/// with the cosines of the two angles it makes with the corner's edges to `a` and `b`.
+#[derive(Clone, Copy, Debug)]
+struct Split {
+    c: usize,
+    len: f64,
+    cos_ac: f64,
+    cos_cb: f64,
+}
+
+/// Precomputed geometry for repeated fast marching on one mesh.
+#[derive(Clone, Debug)]
+pub struct FastMarching {
+    positions: Vec<[f64; 3]>,
+    faces: Vec<[usize; 3]>,
+    /// Faces around each vertex, with the corner index of the vertex in each.
+    vertex_faces: Vec<Vec<(usize, u8)>>,
+    /// For (face, corner) with an obtuse angle: its split, if unfolding found one.
+    splits: HashMap<(usize, u8), Split>,
+    /// Vertices whose update uses vertex `c` as a split vertex.
+    split_dependents: Vec<Vec<usize>>,
+    neighbors: Vec<Vec<usize>>,
+}
+
+fn corner_cos(p: &[[f64; 3]], v: usize, a: usize, b: usize) -> f64 {
+    let (u, w) = (sub(p[a], p[v]), sub(p[b], p[v]));
+    dot(u, w) / (norm(u) * norm(w))
+}
+
+fn dist(p: &[[f64; 3]], a: usize, b: usize) -> f64 {
+    norm(sub(p[a], p[b]))
+}
+
+/// Arrival time at a corner with edges of lengths `a`, `b` (to corners with known times `ta`,
+/// `tb`) and angle cosine `cos`: the planar-wave update when its characteristic lies inside the
+/// angle, otherwise the better edge update.
+fn local_update(a: f64, b: f64, cos: f64, ta: f64, tb: f64) -> f64 {
+    let mut best = (ta + a).min(tb + b);
+    if ta.is_finite() && tb.is_finite() && cos > -1e-12 {
+        // Gram matrix G of the edge vectors, Q = G^-1; solve (d - t e)^T Q (d - t e) = 1.
+        let g12 = a * b * cos;
+        let det = a * a * b * b - g12 * g12;
+        if det > 0.0 {
+            let (q11, q12, q22) = (b * b / det, -g12 / det, a * a / det);
+            let qe = (q11 + q12, q12 + q22); // Q e
+            let ee = qe.0 + qe.1; // e^T Q e
+            let ed = qe.0 * ta + qe.1 * tb; // e^T Q d
+            let dd = q11 * ta * ta + 2.0 * q12 * ta * tb + q22 * tb * tb;
+            let disc = ed * ed - ee * (dd - 1.0);
+            if disc >= 0.0 {
+                let t = (ed + disc.sqrt()) / ee;
+                // Causality: -Q (d - t e) >= 0 (the characteristic comes through the triangle).
+                let (r1, r2) = (ta - t, tb - t);
+                let l1 = -(q11 * r1 + q12 * r2);
+                let l2 = -(q12 * r1 + q22 * r2);
+                if t >= ta.max(tb) && l1 >= 0.0 && l2 >= 0.0 {
+                    best = best.min(t);
+                }
+            }
+        }
+    }
+    best
+}
+
+impl FastMarching {
+    /// Precomputes adjacency and the splits of obtuse corners. Faces with a repeated index are
+    /// ignored; the mesh needs no manifoldness (unfolding stops at boundaries and
+    /// non-manifold edges).
+    pub fn new(mesh: &Mesh) -> Self {
+        let n = mesh.num_vertices();
+        let p = &mesh.positions;
+        let faces: Vec<[usize; 3]> =
+            mesh.faces.iter().copied().filter(|t| t[0] != t[1] && t[1] != t[2] && t[0] != t[2]).collect();
+        let mut vertex_faces = vec![Vec::new(); n];
+        let mut edge_faces: HashMap<(usize, usize), Vec<usize>> = HashMap::new();
+        let mut neighbors = vec![Vec::new(); n];
+        for (f, t) in faces.iter().enumerate() {
+            for k in 0..3 {
+                vertex_faces[t[k]].push((f, k as u8));
+                let (a, b) = (t[k], t[(k + 1) % 3]);
+                edge_faces.entry((a.min(b), a.max(b))).or_default().push(f);
+                neighbors[a].push(b);
+                neighbors[b].push(a);
+            }
+        }
+        for nb in &mut neighbors {
+            nb.sort_unstable();
+            nb.dedup();
+        }
+        let mut splits = HashMap::new();
+        let mut split_dependents = vec![Vec::new(); n];
+        for (f, t) in faces.iter().enumerate() {
+            for k in 0..3 {
+                let (v, a, b) = (t[k], t[(k + 1) % 3], t[(k + 2) % 3]);
+                if corner_cos(p, v, a, b) >= 0.0 {
+                    continue;
+                }
+                if let Some(s) = unfold_split(p, &faces, &edge_faces, f, v, a, b) {
+                    splits.insert((f, k as u8), s);
+                    split_dependents[s.c].push(v);
+                }
+            }
+        }
+        for d in &mut split_dependents {
+            d.sort_unstable();
+            d.dedup();
+        }
+        FastMarching { positions: p.clone(), faces, vertex_faces, splits, split_dependents, neighbors }
+    }
+
+    /// Best arrival time at `v` from the accepted values in `t`.
+    fn update(&self, v: usize, t: &[f64], accepted: &[bool]) -> f64 {
+        let p = &self.positions;
+        let known = |u: usize| if accepted[u] { t[u] } else { f64::INFINITY };
+        let mut best = f64::INFINITY;
+        for &(f, k) in &self.vertex_faces[v] {
+            let tri = self.faces[f];
+            let (a, b) = (tri[(k as usize + 1) % 3], tri[(k as usize + 2) % 3]);
+            let (ta, tb) = (known(a), known(b));
+            let (la, lb) = (dist(p, v, a), dist(p, v, b));
+            if let Some(s) = self.splits.get(&(f, k)) {
+                let tc = known(s.c);
+                best = best.min(local_update(la, s.len, s.cos_ac, ta, tc));
+                best = best.min(local_update(s.len, lb, s.cos_cb, tc, tb));
+                best = best.min((ta + la).min(tb + lb));
+            } else {
+                best = best.min(local_update(la, lb, corner_cos(p, v, a, b), ta, tb));
+            }
+        }
+        best
+    }
+
+    /// Distances from `sources` (to the nearest one), marching no farther than `radius`
+    /// (`f64::INFINITY` for no limit). Length `V`.
+    pub fn distances(&self, sources: &[Source], radius: f64) -> Result<Vec<f64>> {
+        let n = self.positions.len();
+        let mut t = vec![f64::INFINITY; n];
+        let mut accepted = vec![false; n];
+        let mut heap = BinaryHeap::new();
+        for s in sources {
+            match *s {
+                Source::Vertex(v) => {
+                    if v >= n {
+                        return Err(Error::InvalidArgument(format!("source vertex {v} out of range (mesh has {n} vertices)")));
+                    }
+                    t[v] = 0.0;
+                    heap.push(Item(0.0, v));
+                }
+                Source::Face { face, bary } => {
+                    if face >= self.faces.len() {
+                        return Err(Error::InvalidArgument(format!("source face {face} out of range")));
+                    }
+                    if bary.iter().any(|w| !(*w >= -1e-12)) || (bary.iter().sum::<f64>() - 1.0).abs() > 1e-9 {
+                        return Err(Error::InvalidArgument(format!("barycentric weights {bary:?} must be >= 0 and sum to 1")));
+                    }
+                    let tri = self.faces[face];
+                    let p = &self.positions;
+                    let x = [0, 1, 2].map(|c| bary[0] * p[tri[0]][c] + bary[1] * p[tri[1]][c] + bary[2] * p[tri[2]][c]);
+                    for &v in &tri {
+                        let d = norm(sub(p[v], x));
+                        if d < t[v] {
+                            t[v] = d;
+                            heap.push(Item(d, v));
+                        }
+                    }
+                }
+            }
+        }
+        while let Some(Item(d, u)) = heap.pop() {
+            if accepted[u] || d > t[u] {
+                continue;
+            }
+            if d > radius {
+                break;
+            }
+            accepted[u] = true;
+            for &v in self.neighbors[u].iter().chain(&self.split_dependents[u]) {
+                if accepted[v] {
+                    continue;
+                }
+                let nt = self.update(v, &t, &accepted);
+                if nt < t[v] {
+                    t[v] = nt;
+                    heap.push(Item(nt, v));
+                }
+            }
+        }
+        for v in 0..n {
+            if !accepted[v] {
+                t[v] = f64::INFINITY;
+            }
+        }
+        Ok(t)
+    }
+}
+
+/// Unfolds the faces beyond edge `(a, b)` of face `f` into the plane of the obtuse corner `v`
+/// until a vertex splits the corner into two non-obtuse angles.
+fn unfold_split(
+    p: &[[f64; 3]],
+    faces: &[[usize; 3]],
+    edge_faces: &HashMap<(usize, usize), Vec<usize>>,
+    f: usize,
+    v: usize,
+    a: usize,
+    b: usize,
+) -> Option<Split> {
+    // Planar frame: v at the origin, a on the x axis, b in the upper half plane.
+    let la = dist(p, v, a);
+    let lb = dist(p, v, b);
+    let cos = corner_cos(p, v, a, b);
+    let pa = [la, 0.0];
+    let pb = [lb * cos, lb * (1.0 - cos * cos).max(0.0).sqrt()];
+    let (ua, ub) = ([pa[0] / la, pa[1] / la], [pb[0] / lb, pb[1] / lb]);
+    let (mut e0, mut e1) = ((a, pa), (b, pb));
+    let mut face = f;
+    for _ in 0..16 {
+        let key = (e0.0.min(e1.0), e0.0.max(e1.0));
+        let adj = edge_faces.get(&key)?;
+        if adj.len() != 2 {
+            return None;
+        }
+        let g = if adj[0] == face { adj[1] } else { adj[0] };
+        let c = faces[g].iter().copied().find(|&x| x != e0.0 && x != e1.0)?;
+        // Unfold c across the edge e0-e1, on the side away from v.
+        let (d0, d1) = (dist(p, c, e0.0), dist(p, c, e1.0));
+        let (x0, x1) = (e0.1, e1.1);
+        let ex = [x1[0] - x0[0], x1[1] - x0[1]];
+        let l = (ex[0] * ex[0] + ex[1] * ex[1]).sqrt();
+        let s = (d0 * d0 - d1 * d1 + l * l) / (2.0 * l);
+        let h = (d0 * d0 - s * s).max(0.0).sqrt();
+        let (tx, ty) = (ex[0] / l, ex[1] / l);
+        // Normal pointing away from v (the origin).
+        let mut nx = [-ty, tx];
+        if nx[0] * (-x0[0]) + nx[1] * (-x0[1]) > 0.0 {
+            nx = [ty, -tx];
+        }
+        let pc = [x0[0] + s * tx + h * nx[0], x0[1] + s * ty + h * nx[1]];
+        let lc = (pc[0] * pc[0] + pc[1] * pc[1]).sqrt();
+        if lc == 0.0 {
+            return None;
+        }
+        let uc = [pc[0] / lc, pc[1] / lc];
+        let cos_ac = ua[0] * uc[0] + ua[1] * uc[1];
+        let cos_cb = uc[0] * ub[0] + uc[1] * ub[1];
+        // c must lie inside the obtuse angle, splitting it into two non-obtuse parts.
+        let inside = (ua[0] * uc[1] - ua[1] * uc[0]) >= 0.0 && (uc[0] * ub[1] - uc[1] * ub[0]) >= 0.0;
+        if !inside {
+            return None;
+        }
+        if cos_ac >= 0.0 && cos_cb >= 0.0 {
+            return Some(Split { c, len: lc, cos_ac, cos_cb });
+        }
+        // Continue across the edge that the acute cone still crosses.
+        if cos_cb < 0.0 {
+            e0 = (c, pc); // the cone lies between c and b
+        } else {
+            e1 = (c, pc); // between a and c
+        }
+        face = g;
+    }
+    None
+}
+
+/// Fast-marching distances from `sources` (one-shot; see [`FastMarching`] to reuse the setup).
+pub fn fast_marching(mesh: &Mesh, sources: &[Source]) -> Result<Vec<f64>> {
+    FastMarching::new(mesh).distances(sources, f64::INFINITY)
+}
+
+/// Dijkstra distances along mesh edges from the vertex `sources` (an upper bound of the
+/// geodesic distance), no farther than `radius`. Length `V`; unreachable vertices are infinite.
+pub fn dijkstra(mesh: &Mesh, sources: &[usize], radius: f64) -> Result<Vec<f64>> {
+    let fm = FastMarching::new(mesh);
+    let n = mesh.num_vertices();
+    let mut t = vec![f64::INFINITY; n];
+    let mut heap = BinaryHeap::new();
+    for &s in sources {
+        if s >= n {
+            return Err(Error::InvalidArgument(format!("source vertex {s} out of range (mesh has {n} vertices)")));
+        }
+        t[s] = 0.0;
+        heap.push(Item(0.0, s));
+    }
+    let mut done = vec![false; n];
+    while let Some(Item(d, u)) = heap.pop() {
+        if done[u] || d > t[u] {
+            continue;
+        }
+        if d > radius {
+            break;
+        }
+        done[u] = true;
+        for &v in &fm.neighbors[u] {
+            let nd = d + dist(&mesh.positions, u, v);
+            if nd < t[v] {
+                t[v] = nd;
+                heap.push(Item(nd, v));
+            }
+        }
+    }
+    for v in 0..n {
+        if !done[v] {
+            t[v] = f64::INFINITY;
+        }
+    }
+    Ok(t)
+}
