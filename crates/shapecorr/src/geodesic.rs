@@ -114,20 +114,14 @@ impl FastMarching {
             mesh.faces.iter().copied().filter(|t| t[0] != t[1] && t[1] != t[2] && t[0] != t[2]).collect();
         let mut vertex_faces = vec![Vec::new(); n];
         let mut edge_faces: HashMap<(usize, usize), Vec<usize>> = HashMap::new();
-        let mut neighbors = vec![Vec::new(); n];
         for (f, t) in faces.iter().enumerate() {
             for k in 0..3 {
                 vertex_faces[t[k]].push((f, k as u8));
                 let (a, b) = (t[k], t[(k + 1) % 3]);
                 edge_faces.entry((a.min(b), a.max(b))).or_default().push(f);
-                neighbors[a].push(b);
-                neighbors[b].push(a);
             }
         }
-        for nb in &mut neighbors {
-            nb.sort_unstable();
-            nb.dedup();
-        }
+        let neighbors = vertex_neighbors(n, &faces);
         let mut splits = HashMap::new();
         let mut split_dependents = vec![Vec::new(); n];
         for (f, t) in faces.iter().enumerate() {
@@ -175,18 +169,10 @@ impl FastMarching {
     /// (`f64::INFINITY` for no limit). Length `V`.
     pub fn distances(&self, sources: &[Source], radius: f64) -> Result<Vec<f64>> {
         let n = self.positions.len();
-        let mut t = vec![f64::INFINITY; n];
-        let mut accepted = vec![false; n];
-        let mut heap = BinaryHeap::new();
+        let mut seeds = Vec::new();
         for s in sources {
             match *s {
-                Source::Vertex(v) => {
-                    if v >= n {
-                        return Err(Error::InvalidArgument(format!("source vertex {v} out of range (mesh has {n} vertices)")));
-                    }
-                    t[v] = 0.0;
-                    heap.push(Item(0.0, v));
-                }
+                Source::Vertex(v) => seeds.push((check_vertex(v, n)?, 0.0)),
                 Source::Face { face, bary } => {
                     if face >= self.faces.len() {
                         return Err(Error::InvalidArgument(format!("source face {face} out of range")));
@@ -197,42 +183,90 @@ impl FastMarching {
                     let tri = self.faces[face];
                     let p = &self.positions;
                     let x = [0, 1, 2].map(|c| bary[0] * p[tri[0]][c] + bary[1] * p[tri[1]][c] + bary[2] * p[tri[2]][c]);
-                    for &v in &tri {
-                        let d = norm(sub(p[v], x));
-                        if d < t[v] {
-                            t[v] = d;
-                            heap.push(Item(d, v));
-                        }
-                    }
+                    seeds.extend(tri.iter().map(|&v| (v, norm(sub(p[v], x)))));
                 }
             }
         }
-        while let Some(Item(d, u)) = heap.pop() {
-            if accepted[u] || d > t[u] {
-                continue;
+        Ok(march(
+            n,
+            &seeds,
+            radius,
+            |u, visit| self.neighbors[u].iter().chain(&self.split_dependents[u]).for_each(|&v| visit(v)),
+            |_, v, t, accepted| self.update(v, t, accepted),
+        ))
+    }
+}
+
+fn check_vertex(v: usize, n: usize) -> Result<usize> {
+    if v >= n {
+        return Err(Error::InvalidArgument(format!("source vertex {v} out of range (mesh has {n} vertices)")));
+    }
+    Ok(v)
+}
+
+/// Sorted, deduplicated edge neighbours of every vertex (length `n`).
+fn vertex_neighbors(n: usize, faces: &[[usize; 3]]) -> Vec<Vec<usize>> {
+    let mut neighbors = vec![Vec::new(); n];
+    for t in faces {
+        for k in 0..3 {
+            let (a, b) = (t[k], t[(k + 1) % 3]);
+            if a != b {
+                neighbors[a].push(b);
+                neighbors[b].push(a);
             }
-            if d > radius {
-                break;
-            }
-            accepted[u] = true;
-            for &v in self.neighbors[u].iter().chain(&self.split_dependents[u]) {
-                if accepted[v] {
-                    continue;
-                }
-                let nt = self.update(v, &t, &accepted);
+        }
+    }
+    for nb in &mut neighbors {
+        nb.sort_unstable();
+        nb.dedup();
+    }
+    neighbors
+}
+
+/// The front propagation shared by fast marching and Dijkstra. `seeds` are initial
+/// (vertex, distance) values; when vertex `u` is accepted, every vertex `v` that
+/// `targets(u, ..)` visits gets the candidate `relax(u, v, t, accepted)`. Vertices never
+/// accepted, or beyond `radius`, end at infinity.
+fn march(
+    n: usize,
+    seeds: &[(usize, f64)],
+    radius: f64,
+    targets: impl Fn(usize, &mut dyn FnMut(usize)),
+    relax: impl Fn(usize, usize, &[f64], &[bool]) -> f64,
+) -> Vec<f64> {
+    let mut t = vec![f64::INFINITY; n];
+    let mut accepted = vec![false; n];
+    let mut heap = BinaryHeap::new();
+    for &(v, d) in seeds {
+        if d < t[v] {
+            t[v] = d;
+            heap.push(Item(d, v));
+        }
+    }
+    while let Some(Item(d, u)) = heap.pop() {
+        if accepted[u] || d > t[u] {
+            continue;
+        }
+        if d > radius {
+            break;
+        }
+        accepted[u] = true;
+        targets(u, &mut |v| {
+            if !accepted[v] {
+                let nt = relax(u, v, &t, &accepted);
                 if nt < t[v] {
                     t[v] = nt;
                     heap.push(Item(nt, v));
                 }
             }
-        }
-        for v in 0..n {
-            if !accepted[v] {
-                t[v] = f64::INFINITY;
-            }
-        }
-        Ok(t)
+        });
     }
+    for v in 0..n {
+        if !accepted[v] {
+            t[v] = f64::INFINITY;
+        }
+    }
+    t
 }
 
 /// Unfolds the faces beyond edge `(a, b)` of face `f` into the plane of the obtuse corner `v`
@@ -311,38 +345,15 @@ pub fn fast_marching(mesh: &Mesh, sources: &[Source]) -> Result<Vec<f64>> {
 /// Dijkstra distances along mesh edges from the vertex `sources` (an upper bound of the
 /// geodesic distance), no farther than `radius`. Length `V`; unreachable vertices are infinite.
 pub fn dijkstra(mesh: &Mesh, sources: &[usize], radius: f64) -> Result<Vec<f64>> {
-    let fm = FastMarching::new(mesh);
     let n = mesh.num_vertices();
-    let mut t = vec![f64::INFINITY; n];
-    let mut heap = BinaryHeap::new();
-    for &s in sources {
-        if s >= n {
-            return Err(Error::InvalidArgument(format!("source vertex {s} out of range (mesh has {n} vertices)")));
-        }
-        t[s] = 0.0;
-        heap.push(Item(0.0, s));
-    }
-    let mut done = vec![false; n];
-    while let Some(Item(d, u)) = heap.pop() {
-        if done[u] || d > t[u] {
-            continue;
-        }
-        if d > radius {
-            break;
-        }
-        done[u] = true;
-        for &v in &fm.neighbors[u] {
-            let nd = d + dist(&mesh.positions, u, v);
-            if nd < t[v] {
-                t[v] = nd;
-                heap.push(Item(nd, v));
-            }
-        }
-    }
-    for v in 0..n {
-        if !done[v] {
-            t[v] = f64::INFINITY;
-        }
-    }
-    Ok(t)
+    let neighbors = vertex_neighbors(n, &mesh.faces);
+    let seeds = sources.iter().map(|&s| Ok((check_vertex(s, n)?, 0.0))).collect::<Result<Vec<_>>>()?;
+    let p = &mesh.positions;
+    Ok(march(
+        n,
+        &seeds,
+        radius,
+        |u, visit| neighbors[u].iter().for_each(|&v| visit(v)),
+        |u, v, t, _| t[u] + dist(p, u, v),
+    ))
 }

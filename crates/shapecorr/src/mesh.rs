@@ -34,6 +34,12 @@ pub struct MeshStats {
     pub duplicate_vertices: usize,
 }
 
+/// Hash key of a position: its bits, with -0.0 normalised to +0.0 so the two zeros compare equal.
+#[inline]
+pub(crate) fn position_key(p: &[f64; 3]) -> [u64; 3] {
+    [(p[0] + 0.0).to_bits(), (p[1] + 0.0).to_bits(), (p[2] + 0.0).to_bits()]
+}
+
 #[inline]
 pub(crate) fn sub(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
     [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
@@ -183,9 +189,7 @@ impl Mesh {
         let mut seen: HashMap<[u64; 3], usize> = HashMap::with_capacity(self.positions.len());
         let mut duplicate_vertices = 0;
         for (i, p) in self.positions.iter().enumerate() {
-            // +0.0 normalises -0.0 so that the two zeros compare equal.
-            let key = [(p[0] + 0.0).to_bits(), (p[1] + 0.0).to_bits(), (p[2] + 0.0).to_bits()];
-            if seen.insert(key, i).is_some() {
+            if seen.insert(position_key(p), i).is_some() {
                 duplicate_vertices += 1;
             }
         }

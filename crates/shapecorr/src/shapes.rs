@@ -12,8 +12,7 @@ pub fn weld(mesh: &Mesh) -> Mesh {
     let mut remap = Vec::with_capacity(mesh.positions.len());
     let mut positions = Vec::new();
     for p in &mesh.positions {
-        let key = [(p[0] + 0.0).to_bits(), (p[1] + 0.0).to_bits(), (p[2] + 0.0).to_bits()];
-        let id = *index.entry(key).or_insert_with(|| {
+        let id = *index.entry(crate::mesh::position_key(p)).or_insert_with(|| {
             positions.push(*p);
             positions.len() - 1
         });

@@ -457,10 +457,35 @@ fn factor_shifted(lb: &LaplaceBeltrami, sigma: f64) -> Result<Llt<usize, f64>> {
         .map_err(|e| Error::numerical("the eigensolver", format!("Cholesky factorization of L + sigma M failed: {e:?}")))
 }
 
-/// `x <- K^-1 x`. (Splitting the columns over two threads was measured slower: the
-/// triangular solves are bound by memory bandwidth.)
-fn solve_block(llt: &Llt<usize, f64>, x: MatMut<'_, f64>) {
-    llt.solve_in_place(x);
+/// `out_j = scale_j * D K^-1 D q_j` for the `bw` columns of `q` starting at column `c0`,
+/// written to the columns of `q` starting at `dst` (which may equal `c0`), through `tmp`.
+/// (Splitting the solve's columns over two threads was measured slower: the triangular solves
+/// are bound by memory bandwidth.)
+fn apply_shift_invert(
+    llt: &Llt<usize, f64>,
+    d: &[f64],
+    q: &mut [f64],
+    n: usize,
+    c0: usize,
+    dst: usize,
+    bw: usize,
+    scale: impl Fn(usize) -> f64,
+    tmp: &mut Mat<f64>,
+) {
+    for j in 0..bw {
+        let p = &q[(c0 + j) * n..(c0 + j + 1) * n];
+        for (t, (pp, dd)) in tmp.col_as_slice_mut(j).iter_mut().zip(p.iter().zip(d)) {
+            *t = dd * pp;
+        }
+    }
+    llt.solve_in_place(tmp.as_mut().subcols_mut(0, bw));
+    for j in 0..bw {
+        let sc = scale(j);
+        let out = &mut q[(dst + j) * n..(dst + j + 1) * n];
+        for (o, (t, dd)) in out.iter_mut().zip(tmp.col_as_slice(j).iter().zip(d)) {
+            *o = dd * t * sc;
+        }
+    }
 }
 
 /// Block Krylov-Schur on `S = D (L + sigma M)^-1 D`.
@@ -547,19 +572,7 @@ fn krylov(lb: &LaplaceBeltrami, k: usize, b: usize, m: usize, opts: &EigenOption
         while nq + (nq - ne) <= m {
             let bw = nq - ne;
             let ts = Instant::now();
-            for j in 0..bw {
-                let p = &q[(ne + j) * n..(ne + j + 1) * n];
-                for (t, (pp, dd)) in tmp.col_as_slice_mut(j).iter_mut().zip(p.iter().zip(&d)) {
-                    *t = dd * pp;
-                }
-            }
-            solve_block(&llt, tmp.as_mut().subcols_mut(0, bw));
-            for j in 0..bw {
-                let out = &mut q[(nq + j) * n..(nq + j + 1) * n];
-                for (o, (t, dd)) in out.iter_mut().zip(tmp.col_as_slice(j).iter().zip(&d)) {
-                    *o = dd * t;
-                }
-            }
+            apply_shift_invert(&llt, &d, &mut q, n, ne, nq, bw, |_| 1.0, &mut tmp);
             t_solve += ts.elapsed().as_secs_f64();
             info.operator_applications += bw;
             let ts = Instant::now();
@@ -664,20 +677,8 @@ fn krylov(lb: &LaplaceBeltrami, k: usize, b: usize, m: usize, opts: &EigenOption
     let nlock = thetas.len();
     for c0 in (0..nlock).step_by(b) {
         let bw = b.min(nlock - c0);
-        for j in 0..bw {
-            let p = &q[(nnull + c0 + j) * n..(nnull + c0 + j + 1) * n];
-            for (t, (pp, dd)) in tmp.col_as_slice_mut(j).iter_mut().zip(p.iter().zip(&d)) {
-                *t = dd * pp;
-            }
-        }
-        solve_block(&llt, tmp.as_mut().subcols_mut(0, bw));
-        for j in 0..bw {
-            let th = thetas[c0 + j];
-            let out = &mut q[(nnull + c0 + j) * n..(nnull + c0 + j + 1) * n];
-            for (o, (t, dd)) in out.iter_mut().zip(tmp.col_as_slice(j).iter().zip(&d)) {
-                *o = dd * t / th;
-            }
-        }
+        let col = nnull + c0;
+        apply_shift_invert(&llt, &d, &mut q, n, col, col, bw, |j| 1.0 / thetas[c0 + j], &mut tmp);
     }
     Ok((assemble(&q, &thetas), info))
 }
