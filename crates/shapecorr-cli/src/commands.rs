@@ -47,6 +47,46 @@ pub enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Geodesic distances from source vertices (0-based), in mesh units; unreachable vertices
+    /// are written as `inf`.
+    Geodesic {
+        mesh: PathBuf,
+        /// Source vertices, comma separated (0-based).
+        #[arg(long, value_delimiter = ',', required = true)]
+        source: Vec<usize>,
+        /// fmm (fast marching), heat (heat method) or dijkstra (edge graph).
+        #[arg(long, default_value = "fmm")]
+        method: String,
+        /// Without --each: one distance per line per vertex (to the nearest source).
+        /// With --each: an S x V float64 .npy, row s = distances from source s.
+        #[arg(long)]
+        out: PathBuf,
+        /// Distances from each source separately, computed in parallel.
+        #[arg(long)]
+        each: bool,
+        /// Heat method time step factor (t = factor * mean edge length^2).
+        #[arg(long, default_value_t = 1.0)]
+        heat_time: f64,
+    },
+    /// Farthest point sampling with fast-marching distances: one 0-based vertex per line, in
+    /// sampling order (the first is the vertex farthest from vertex 0).
+    Sample {
+        mesh: PathBuf,
+        /// Number of samples.
+        #[arg(short, long)]
+        n: usize,
+        /// Refine with the two-optimal exchange.
+        #[arg(long)]
+        two_optimal: bool,
+        #[arg(long)]
+        out: PathBuf,
+        /// Also write the S x S geodesic distance matrix of the samples as .npy.
+        #[arg(long)]
+        matrix: Option<PathBuf>,
+        /// Print the seconds of the sampling and of the matrix on stderr.
+        #[arg(long)]
+        timings: bool,
+    },
     /// The k smallest eigenpairs of L phi = lambda M phi (cotangent stiffness, lumped mass).
     Spectrum {
         mesh: PathBuf,
@@ -79,6 +119,12 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Demo { k } => demo(k),
         Command::Generate { shape, resolution, out } => generate(&shape, resolution, out),
         Command::Info { mesh, json } => info(mesh, json),
+        Command::Geodesic { mesh, source, method, out, each, heat_time } => {
+            geodesic(mesh, &source, &method, out, each, heat_time)
+        }
+        Command::Sample { mesh, n, two_optimal, out, matrix, timings } => {
+            sample(mesh, n, two_optimal, out, matrix, timings)
+        }
         Command::Spectrum { mesh, k, out, vectors, normalize_area, mass, block, basis } => {
             spectrum(mesh, k, out, vectors, normalize_area, &mass, block, basis)
         }
@@ -230,5 +276,76 @@ fn demo(k: usize) -> Result<()> {
     if worst > 1e-3 {
         bail!("the spectra of isometric shapes differ by {worst:.1e}");
     }
+    Ok(())
+}
+
+fn geodesic(path: PathBuf, sources: &[usize], method: &str, out: PathBuf, each: bool, heat_time: f64) -> Result<()> {
+    use shapecorr::geodesic::{dijkstra, FastMarching, Source};
+    use shapecorr::heat::{HeatDistanceSolver, HeatOptions};
+    let mesh = shapecorr::io::read_mesh(&path)?;
+    let n = mesh.num_vertices();
+    if let Some(&s) = sources.iter().find(|&&s| s >= n) {
+        bail!("{}: source vertex {s} out of range (mesh has {n} vertices)", path.display());
+    }
+    let fields: Vec<Vec<f64>> = match (method, each) {
+        ("fmm", true) => FastMarching::new(&mesh).distances_each(sources)?,
+        ("fmm", false) => {
+            let src: Vec<Source> = sources.iter().map(|&s| Source::Vertex(s)).collect();
+            vec![FastMarching::new(&mesh).distances(&src, f64::INFINITY)?]
+        }
+        ("heat", _) => {
+            let solver = HeatDistanceSolver::new(&mesh, &HeatOptions { time_factor: heat_time, ..Default::default() })
+                .with_context(|| path.display().to_string())?;
+            if each {
+                sources.iter().map(|&s| solver.distance(&[s])).collect::<shapecorr::Result<_>>()?
+            } else {
+                vec![solver.distance(sources)?]
+            }
+        }
+        ("dijkstra", true) => sources.iter().map(|&s| dijkstra(&mesh, &[s], f64::INFINITY)).collect::<shapecorr::Result<_>>()?,
+        ("dijkstra", false) => vec![dijkstra(&mesh, sources, f64::INFINITY)?],
+        _ => bail!("--method must be fmm, heat or dijkstra, not '{method}'"),
+    };
+    if each {
+        let data: Vec<f64> = fields.concat();
+        shapecorr::io::write_npy_f64(&out, fields.len(), n, &data)?;
+    } else {
+        shapecorr::io::write_atomic(&out, |w| {
+            for d in &fields[0] {
+                writeln!(w, "{d}")?;
+            }
+            Ok(())
+        })?;
+    }
+    Ok(())
+}
+
+fn sample(path: PathBuf, n: usize, two_optimal: bool, out: PathBuf, matrix: Option<PathBuf>, timings: bool) -> Result<()> {
+    use shapecorr::geodesic::FastMarching;
+    use shapecorr::sampling::{farthest_point_sampling, FpsOptions};
+    let mesh = shapecorr::io::read_mesh(&path)?;
+    let t0 = Instant::now();
+    let fm = FastMarching::new(&mesh);
+    let s = farthest_point_sampling(&fm, n, &FpsOptions { two_optimal, ..Default::default() })
+        .with_context(|| path.display().to_string())?;
+    shapecorr::io::write_atomic(&out, |w| {
+        for v in &s.samples {
+            writeln!(w, "{v}")?;
+        }
+        Ok(())
+    })?;
+    let fps_seconds = t0.elapsed().as_secs_f64();
+    if let Some(mp) = matrix {
+        let t1 = Instant::now();
+        let d = fm.distance_matrix(&s.samples)?;
+        if timings {
+            eprintln!("matrix_seconds {:.3}", t1.elapsed().as_secs_f64());
+        }
+        shapecorr::io::write_npy_f64(&mp, n, n, &d)?;
+    }
+    if timings {
+        eprintln!("fps_seconds {fps_seconds:.3}");
+    }
+    eprintln!("{} samples, covering radius {}", s.samples.len(), s.covering_radius);
     Ok(())
 }

@@ -83,3 +83,39 @@ fn errors_exit_2_with_a_message_naming_the_file() {
     assert!(String::from_utf8_lossy(&out.stderr).contains("only 9 vertices"));
     assert!(!d.join("x.json").exists());
 }
+
+#[test]
+fn geodesic_and_sample_commands() {
+    let d = tmpdir("geo");
+    let mesh = d.join("g.off");
+    assert!(bin().args(["generate", "grid", "-r", "10", "--out"]).arg(&mesh).status().unwrap().success());
+    // Text output: one distance per vertex; vertex 0 is the source; the far corner at sqrt(2).
+    let out = d.join("d.txt");
+    assert!(bin().arg("geodesic").arg(&mesh).args(["--source", "0", "--out"]).arg(&out).status().unwrap().success());
+    let vals: Vec<f64> = std::fs::read_to_string(&out).unwrap().lines().map(|l| l.parse().unwrap()).collect();
+    assert_eq!(vals.len(), 121);
+    assert_eq!(vals[0], 0.0);
+    assert!((vals[120] - 2f64.sqrt()).abs() < 1e-9, "{}", vals[120]);
+    for method in ["fmm", "heat", "dijkstra"] {
+        let npy = d.join(format!("{method}.npy"));
+        let st = bin().arg("geodesic").arg(&mesh).args(["--source", "0,60,120", "--each", "--method", method, "--out"]).arg(&npy).status().unwrap();
+        assert!(st.success(), "{method}");
+        let (r, c, data) = shapecorr::io::read_npy_f64(&npy).unwrap();
+        assert_eq!((r, c), (3, 121));
+        assert!(data[0].abs() < 1e-9, "{method}: distance of source 0 to itself");
+        assert!((data[121 + 60]).abs() < 1e-6, "{method}: distance of source 60 to itself");
+    }
+    let out = bin().arg("geodesic").arg(&mesh).args(["--source", "500", "--out"]).arg(d.join("x.txt")).output().unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("out of range"));
+    // Sampling: n distinct vertices, the matrix n x n.
+    let samples = d.join("s.txt");
+    let matrix = d.join("m.npy");
+    let st = bin().arg("sample").arg(&mesh).args(["-n", "6", "--out"]).arg(&samples).arg("--matrix").arg(&matrix).status().unwrap();
+    assert!(st.success());
+    let s: Vec<usize> = std::fs::read_to_string(&samples).unwrap().lines().map(|l| l.parse().unwrap()).collect();
+    assert_eq!(s.len(), 6);
+    assert_eq!(s[0], 120, "the first sample is the vertex farthest from vertex 0");
+    let (r, c, _) = shapecorr::io::read_npy_f64(&matrix).unwrap();
+    assert_eq!((r, c), (6, 6));
+}

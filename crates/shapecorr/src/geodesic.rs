@@ -54,13 +54,25 @@ struct Split {
 pub struct FastMarching {
     positions: Vec<[f64; 3]>,
     faces: Vec<[usize; 3]>,
-    /// Faces around each vertex, with the corner index of the vertex in each.
-    vertex_faces: Vec<Vec<(usize, u8)>>,
-    /// For (face, corner) with an obtuse angle: its split, if unfolding found one.
-    splits: HashMap<(usize, u8), Split>,
+    /// The corners of all faces grouped by vertex: those of vertex `v` are
+    /// `corners[corner_start[v]..corner_start[v + 1]]`.
+    corners: Vec<Corner>,
+    corner_start: Vec<usize>,
     /// Vertices whose update uses vertex `c` as a split vertex.
     split_dependents: Vec<Vec<usize>>,
     neighbors: Vec<Vec<usize>>,
+}
+
+/// A face corner seen from its vertex `v`: the other two vertices, the edge lengths to them,
+/// the cosine of the angle, and for an obtuse corner its split (if unfolding found one).
+#[derive(Clone, Copy, Debug)]
+struct Corner {
+    a: usize,
+    b: usize,
+    la: f64,
+    lb: f64,
+    cos: f64,
+    split: Option<Split>,
 }
 
 fn corner_cos(p: &[[f64; 3]], v: usize, a: usize, b: usize) -> f64 {
@@ -112,54 +124,58 @@ impl FastMarching {
         let p = &mesh.positions;
         let faces: Vec<[usize; 3]> =
             mesh.faces.iter().copied().filter(|t| t[0] != t[1] && t[1] != t[2] && t[0] != t[2]).collect();
-        let mut vertex_faces = vec![Vec::new(); n];
         let mut edge_faces: HashMap<(usize, usize), Vec<usize>> = HashMap::new();
         for (f, t) in faces.iter().enumerate() {
             for k in 0..3 {
-                vertex_faces[t[k]].push((f, k as u8));
                 let (a, b) = (t[k], t[(k + 1) % 3]);
                 edge_faces.entry((a.min(b), a.max(b))).or_default().push(f);
             }
         }
         let neighbors = vertex_neighbors(n, &faces);
-        let mut splits = HashMap::new();
+        let mut per_vertex: Vec<Vec<Corner>> = vec![Vec::new(); n];
         let mut split_dependents = vec![Vec::new(); n];
         for (f, t) in faces.iter().enumerate() {
             for k in 0..3 {
                 let (v, a, b) = (t[k], t[(k + 1) % 3], t[(k + 2) % 3]);
-                if corner_cos(p, v, a, b) >= 0.0 {
-                    continue;
-                }
-                if let Some(s) = unfold_split(p, &faces, &edge_faces, f, v, a, b) {
-                    splits.insert((f, k as u8), s);
+                let cos = corner_cos(p, v, a, b);
+                let split = if cos < 0.0 { unfold_split(p, &faces, &edge_faces, f, v, a, b) } else { None };
+                if let Some(s) = split {
                     split_dependents[s.c].push(v);
                 }
+                per_vertex[v].push(Corner { a, b, la: dist(p, v, a), lb: dist(p, v, b), cos, split });
             }
         }
         for d in &mut split_dependents {
             d.sort_unstable();
             d.dedup();
         }
-        FastMarching { positions: p.clone(), faces, vertex_faces, splits, split_dependents, neighbors }
+        let mut corner_start = Vec::with_capacity(n + 1);
+        corner_start.push(0);
+        for c in &per_vertex {
+            corner_start.push(corner_start.last().unwrap() + c.len());
+        }
+        let corners = per_vertex.concat();
+        FastMarching { positions: p.clone(), faces, corners, corner_start, split_dependents, neighbors }
     }
 
-    /// Best arrival time at `v` from the accepted values in `t`.
-    fn update(&self, v: usize, t: &[f64], accepted: &[bool]) -> f64 {
-        let p = &self.positions;
-        let known = |u: usize| if accepted[u] { t[u] } else { f64::INFINITY };
+    /// Best arrival time at `v` through the corners of `v` that involve the newly accepted
+    /// vertex `u` (the others cannot have changed), from the accepted values in `t`.
+    fn update(&self, u: usize, v: usize, t: &[f64], accepted: &[bool]) -> f64 {
+        let known = |w: usize| if accepted[w] { t[w] } else { f64::INFINITY };
         let mut best = f64::INFINITY;
-        for &(f, k) in &self.vertex_faces[v] {
-            let tri = self.faces[f];
-            let (a, b) = (tri[(k as usize + 1) % 3], tri[(k as usize + 2) % 3]);
-            let (ta, tb) = (known(a), known(b));
-            let (la, lb) = (dist(p, v, a), dist(p, v, b));
-            if let Some(s) = self.splits.get(&(f, k)) {
+        for c in &self.corners[self.corner_start[v]..self.corner_start[v + 1]] {
+            let involved = c.a == u || c.b == u || c.split.is_some_and(|s| s.c == u);
+            if !involved {
+                continue;
+            }
+            let (ta, tb) = (known(c.a), known(c.b));
+            if let Some(s) = c.split {
                 let tc = known(s.c);
-                best = best.min(local_update(la, s.len, s.cos_ac, ta, tc));
-                best = best.min(local_update(s.len, lb, s.cos_cb, tc, tb));
-                best = best.min((ta + la).min(tb + lb));
+                best = best.min(local_update(c.la, s.len, s.cos_ac, ta, tc));
+                best = best.min(local_update(s.len, c.lb, s.cos_cb, tc, tb));
+                best = best.min((ta + c.la).min(tb + c.lb));
             } else {
-                best = best.min(local_update(la, lb, corner_cos(p, v, a, b), ta, tb));
+                best = best.min(local_update(c.la, c.lb, c.cos, ta, tb));
             }
         }
         best
@@ -168,6 +184,26 @@ impl FastMarching {
     /// Distances from `sources` (to the nearest one), marching no farther than `radius`
     /// (`f64::INFINITY` for no limit). Length `V`.
     pub fn distances(&self, sources: &[Source], radius: f64) -> Result<Vec<f64>> {
+        self.march_from(sources, radius, None)
+    }
+
+    /// Distances from `sources`, where the front stops spreading wherever it reaches a vertex
+    /// no closer than `bound[v]` (length `V`): the values below the bound are those of
+    /// [`Self::distances`] (up to the scheme's error); the others are larger than the bound or
+    /// infinite. This is the update step of farthest point sampling.
+    pub fn distances_below(&self, sources: &[Source], bound: &[f64]) -> Result<Vec<f64>> {
+        if bound.len() != self.positions.len() {
+            return Err(Error::InvalidArgument(format!("bound has {} entries for {} vertices", bound.len(), self.positions.len())));
+        }
+        self.march_from(sources, f64::INFINITY, Some(bound))
+    }
+
+    /// Number of vertices.
+    pub fn num_vertices(&self) -> usize {
+        self.positions.len()
+    }
+
+    fn march_from(&self, sources: &[Source], radius: f64, bound: Option<&[f64]>) -> Result<Vec<f64>> {
         let n = self.positions.len();
         let mut seeds = Vec::new();
         for s in sources {
@@ -191,8 +227,9 @@ impl FastMarching {
             n,
             &seeds,
             radius,
+            bound,
             |u, visit| self.neighbors[u].iter().chain(&self.split_dependents[u]).for_each(|&v| visit(v)),
-            |_, v, t, accepted| self.update(v, t, accepted),
+            |u, v, t, accepted| self.update(u, v, t, accepted),
         ))
     }
 }
@@ -226,11 +263,13 @@ fn vertex_neighbors(n: usize, faces: &[[usize; 3]]) -> Vec<Vec<usize>> {
 /// The front propagation shared by fast marching and Dijkstra. `seeds` are initial
 /// (vertex, distance) values; when vertex `u` is accepted, every vertex `v` that
 /// `targets(u, ..)` visits gets the candidate `relax(u, v, t, accepted)`. Vertices never
-/// accepted, or beyond `radius`, end at infinity.
+/// accepted, or beyond `radius`, end at infinity. With `bound`, the front does not spread from
+/// a vertex whose distance is not below its bound (its value is still final).
 fn march(
     n: usize,
     seeds: &[(usize, f64)],
     radius: f64,
+    bound: Option<&[f64]>,
     targets: impl Fn(usize, &mut dyn FnMut(usize)),
     relax: impl Fn(usize, usize, &[f64], &[bool]) -> f64,
 ) -> Vec<f64> {
@@ -251,6 +290,9 @@ fn march(
             break;
         }
         accepted[u] = true;
+        if bound.is_some_and(|b| d >= b[u]) {
+            continue;
+        }
         targets(u, &mut |v| {
             if !accepted[v] {
                 let nt = relax(u, v, &t, &accepted);
@@ -353,7 +395,47 @@ pub fn dijkstra(mesh: &Mesh, sources: &[usize], radius: f64) -> Result<Vec<f64>>
         n,
         &seeds,
         radius,
+        None,
         |u, visit| neighbors[u].iter().for_each(|&v| visit(v)),
         |u, v, t, _| t[u] + dist(p, u, v),
     ))
+}
+
+impl FastMarching {
+    /// Distances from each vertex of `sources` separately (`S` vectors of length `V`), computed
+    /// in parallel over the sources.
+    pub fn distances_each(&self, sources: &[usize]) -> Result<Vec<Vec<f64>>> {
+        use rayon::prelude::*;
+        let n = self.num_vertices();
+        for &s in sources {
+            check_vertex(s, n)?;
+        }
+        sources.par_iter().map(|&s| self.distances(&[Source::Vertex(s)], f64::INFINITY)).collect()
+    }
+
+    /// Geodesic distances between the vertex `samples` (`S x S`, row-major, symmetrised as
+    /// `(d_i(s_j) + d_j(s_i)) / 2`, zero diagonal), computed in parallel over the sources with
+    /// memory `O(S^2 + threads * V)`.
+    pub fn distance_matrix(&self, samples: &[usize]) -> Result<Vec<f64>> {
+        use rayon::prelude::*;
+        let n = self.num_vertices();
+        for &s in samples {
+            check_vertex(s, n)?;
+        }
+        let s = samples.len();
+        let rows: Vec<Vec<f64>> = samples
+            .par_iter()
+            .map(|&src| {
+                let d = self.distances(&[Source::Vertex(src)], f64::INFINITY)?;
+                Ok(samples.iter().map(|&t| d[t]).collect())
+            })
+            .collect::<Result<_>>()?;
+        let mut out = vec![0.0; s * s];
+        for i in 0..s {
+            for j in 0..s {
+                out[i * s + j] = if i == j { 0.0 } else { 0.5 * (rows[i][j] + rows[j][i]) };
+            }
+        }
+        Ok(out)
+    }
 }

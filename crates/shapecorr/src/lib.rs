@@ -12,9 +12,12 @@
 
 pub mod error;
 pub mod geodesic;
+pub mod heat;
+pub mod intrinsic;
 pub mod io;
 pub mod laplacian;
 pub mod mesh;
+pub mod sampling;
 pub mod shapes;
 pub mod spectral;
 pub mod util;

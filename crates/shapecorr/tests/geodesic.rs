@@ -5,7 +5,7 @@ use shapecorr::{shapes, Mesh};
 
 /// Flat grid sheared by `shear` cells per row: with a positive shear, half of its triangles
 /// are obtuse. Distances in it are Euclidean.
-fn sheared_grid(n: usize, shear: f64) -> Mesh {
+pub(crate) fn sheared_grid(n: usize, shear: f64) -> Mesh {
     let mut m = shapes::grid(n, n, 1.0, 1.0);
     for p in &mut m.positions {
         p[0] += shear * p[1];
@@ -142,4 +142,124 @@ fn face_sources_and_multiple_sources() {
     }
     assert!(fast_marching(&m, &[Source::Vertex(10_000)]).is_err());
     assert!(fast_marching(&m, &[Source::Face { face: 0, bary: [0.5, 0.6, -0.1] }]).is_err());
+}
+
+mod heat_and_sampling {
+    use super::sheared_grid;
+    use shapecorr::geodesic::{FastMarching, Source};
+    use shapecorr::heat::{HeatDistanceSolver, HeatOptions};
+    use shapecorr::intrinsic::IntrinsicTriangulation;
+    use shapecorr::sampling::{farthest_point_sampling, FpsOptions};
+    use shapecorr::shapes;
+
+    fn heat_error(mesh: &shapecorr::Mesh, src: usize, opts: &HeatOptions) -> f64 {
+        let d = HeatDistanceSolver::new(mesh, opts).unwrap().distance(&[src]).unwrap();
+        let s = mesh.positions[src];
+        let (mut e, mut c) = (0.0, 0);
+        for (v, p) in mesh.positions.iter().enumerate() {
+            let ex = ((p[0] - s[0]).powi(2) + (p[1] - s[1]).powi(2)).sqrt();
+            if ex > 0.2 {
+                e += (d[v] - ex).abs() / ex;
+                c += 1;
+            }
+        }
+        e / c as f64
+    }
+
+    #[test]
+    fn heat_method_error_shrinks_with_the_time_step() {
+        let m = shapes::grid(60, 60, 1.0, 1.0);
+        let src = 30 * 61 + 30;
+        // The smoothing error shrinks with t until the spatial error (t ~ h^2) dominates.
+        let errs: Vec<f64> = [64.0, 16.0, 4.0, 1.0]
+            .iter()
+            .map(|&tf| heat_error(&m, src, &HeatOptions { time_factor: tf, ..Default::default() }))
+            .collect();
+        assert!(errs[0] > errs[1] && errs[1] > errs[2], "{errs:?}");
+        assert!(errs[3] < 0.02, "{errs:?}");
+    }
+
+    #[test]
+    fn intrinsic_delaunay_flips_obtuse_grids_and_helps_the_heat_method() {
+        let m = sheared_grid(40, 1.5);
+        let mut tri = IntrinsicTriangulation::from_mesh(&m);
+        assert!(!tri.is_delaunay(1e-12));
+        tri.make_delaunay();
+        assert!(tri.flips > 0 && tri.is_delaunay(1e-9));
+        let src = 20 * 41 + 20;
+        let plain = heat_error(&m, src, &HeatOptions { intrinsic_delaunay: false, ..Default::default() });
+        let idt = heat_error(&m, src, &HeatOptions::default());
+        assert!(idt < plain, "intrinsic {idt} vs plain {plain}");
+        assert!(idt < 0.05, "{idt}");
+        // The heat distance on a sphere is close to R * angle too.
+        let s = shapes::icosphere(4, 1.0);
+        let d = HeatDistanceSolver::new(&s, &HeatOptions::default()).unwrap().distance(&[0]).unwrap();
+        let far = (0..s.num_vertices()).max_by(|&a, &b| d[a].total_cmp(&d[b])).unwrap();
+        assert!((d[far] - std::f64::consts::PI).abs() < 0.1, "antipode at {}", d[far]);
+    }
+
+    #[test]
+    fn farthest_point_sampling_is_deterministic_and_covers() {
+        let m = shapes::torus(48, 24, 1.0, 0.4);
+        let fm = FastMarching::new(&m);
+        let mut prev = f64::INFINITY;
+        for n in [4, 8, 16, 32] {
+            let s = farthest_point_sampling(&fm, n, &FpsOptions::default()).unwrap();
+            assert_eq!(s.samples.len(), n);
+            let mut u = s.samples.clone();
+            u.sort();
+            u.dedup();
+            assert_eq!(u.len(), n, "repeated samples");
+            assert!(s.covering_radius < prev, "covering radius must decrease: {prev} -> {}", s.covering_radius);
+            prev = s.covering_radius;
+            // The covering radius is what a full computation gives.
+            let mut dmin = vec![f64::INFINITY; m.num_vertices()];
+            for f in fm.distances_each(&s.samples).unwrap() {
+                for (a, b) in dmin.iter_mut().zip(f) {
+                    *a = a.min(b);
+                }
+            }
+            let full = dmin.iter().cloned().fold(0.0, f64::max);
+            assert!((full - s.covering_radius).abs() < 1e-9 * full, "{full} vs {}", s.covering_radius);
+            assert_eq!(s, farthest_point_sampling(&fm, n, &FpsOptions::default()).unwrap());
+        }
+        // The first sample is the vertex farthest from vertex 0.
+        let d0 = fm.distances(&[Source::Vertex(0)], f64::INFINITY).unwrap();
+        let first = farthest_point_sampling(&fm, 1, &FpsOptions::default()).unwrap().samples[0];
+        assert!(d0.iter().all(|&x| x <= d0[first]));
+        assert!(farthest_point_sampling(&fm, 0, &FpsOptions::default()).is_err());
+        assert!(farthest_point_sampling(&fm, 100_000, &FpsOptions::default()).is_err());
+    }
+
+    #[test]
+    fn two_optimal_does_not_shrink_the_separation() {
+        let m = shapes::torus(40, 20, 1.0, 0.4);
+        let fm = FastMarching::new(&m);
+        let sep = |s: &[usize]| {
+            let d = fm.distance_matrix(s).unwrap();
+            let k = s.len();
+            (0..k).flat_map(|i| (0..k).filter(move |&j| j != i).map(move |j| (i, j))).map(|(i, j)| d[i * k + j]).fold(f64::INFINITY, f64::min)
+        };
+        let greedy = farthest_point_sampling(&fm, 12, &FpsOptions::default()).unwrap();
+        let opt = farthest_point_sampling(&fm, 12, &FpsOptions { two_optimal: true, ..Default::default() }).unwrap();
+        assert!(opt.rounds >= 1);
+        assert!(sep(&opt.samples) >= sep(&greedy.samples) - 1e-9, "{} vs {}", sep(&opt.samples), sep(&greedy.samples));
+    }
+
+    #[test]
+    fn distance_matrix_is_symmetric_with_zero_diagonal() {
+        let m = shapes::icosphere(3, 1.0);
+        let fm = FastMarching::new(&m);
+        let s = [0, 10, 100, 300, 641];
+        let d = fm.distance_matrix(&s).unwrap();
+        for i in 0..5 {
+            assert_eq!(d[i * 5 + i], 0.0);
+            for j in 0..5 {
+                assert_eq!(d[i * 5 + j], d[j * 5 + i]);
+                if i != j {
+                    assert!(d[i * 5 + j] > 0.0 && d[i * 5 + j] < 3.3);
+                }
+            }
+        }
+    }
 }
