@@ -87,6 +87,63 @@ pub enum Command {
         #[arg(long)]
         timings: bool,
     },
+    /// Pointwise descriptors as an n x d float64 .npy: rows are vertices, or the FPS samples in
+    /// sampling order with --samples.
+    ///
+    /// hks and wks use log-spaced times / energies from the spectrum (as pyFM's auto_HKS /
+    /// auto_WKS, scaled); hkm needs --sources; hist-geodesic and hist-diffusion are
+    /// area-weighted, L1-normalised distance histograms over all vertices.
+    Descriptors {
+        mesh: PathBuf,
+        /// hks | wks | hkm | hist-geodesic | hist-diffusion
+        #[arg(long)]
+        kind: String,
+        /// Eigenpairs used by the spectral kinds.
+        #[arg(short, long, default_value_t = 100)]
+        k: usize,
+        /// Explicit HKS/HKM times (length^2), comma separated.
+        #[arg(long, value_delimiter = ',')]
+        times: Vec<f64>,
+        /// Number of automatic times (HKS, HKM) or energies (WKS).
+        #[arg(long, default_value_t = 16)]
+        count: usize,
+        /// Do not divide HKS/HKM/WKS columns by their heat trace / energy normaliser.
+        #[arg(long)]
+        no_scale: bool,
+        /// HKM source vertices, comma separated (0-based).
+        #[arg(long, value_delimiter = ',')]
+        sources: Vec<usize>,
+        /// Rows for N farthest point samples instead of every vertex.
+        #[arg(long)]
+        samples: Option<usize>,
+        /// Histogram bins.
+        #[arg(long, default_value_t = 32)]
+        bins: usize,
+        /// Histogram range (distance units). Default: sqrt(area) for geodesic histograms, the
+        /// largest computed distance for diffusion ones.
+        #[arg(long)]
+        dmax: Option<f64>,
+        /// Diffusion time (length^2) for hist-diffusion; default 0.01 * area.
+        #[arg(long)]
+        diffusion_time: Option<f64>,
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Sign sequences relating the eigenfunctions of A and B, ranked (direct map first for a
+    /// bilaterally symmetric shape); JSON on stdout.
+    Signs {
+        a: PathBuf,
+        b: PathBuf,
+        /// Eigenpairs computed per shape.
+        #[arg(short, long, default_value_t = 30)]
+        k: usize,
+        /// Non-constant eigenfunctions examined.
+        #[arg(long, default_value_t = 12)]
+        count: usize,
+        /// Print JSON (the only output format; accepted for scripts).
+        #[arg(long)]
+        json: bool,
+    },
     /// The k smallest eigenpairs of L phi = lambda M phi (cotangent stiffness, lumped mass).
     Spectrum {
         mesh: PathBuf,
@@ -119,6 +176,10 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Demo { k } => demo(k),
         Command::Generate { shape, resolution, out } => generate(&shape, resolution, out),
         Command::Info { mesh, json } => info(mesh, json),
+        Command::Descriptors { mesh, kind, k, times, count, no_scale, sources, samples, bins, dmax, diffusion_time, out } => {
+            descriptors(DescriptorArgs { mesh, kind, k, times, count, scaled: !no_scale, sources, samples, bins, dmax, diffusion_time, out })
+        }
+        Command::Signs { a, b, k, count, json: _ } => signs(a, b, k, count),
         Command::Geodesic { mesh, source, method, out, each, heat_time } => {
             geodesic(mesh, &source, &method, out, each, heat_time)
         }
@@ -347,5 +408,119 @@ fn sample(path: PathBuf, n: usize, two_optimal: bool, out: PathBuf, matrix: Opti
         eprintln!("fps_seconds {fps_seconds:.3}");
     }
     eprintln!("{} samples, covering radius {}", s.samples.len(), s.covering_radius);
+    Ok(())
+}
+
+/// A mesh with its operator and eigenpairs.
+struct Spectral {
+    mesh: shapecorr::Mesh,
+    lb: LaplaceBeltrami,
+    pairs: shapecorr::spectral::Eigenpairs,
+}
+
+fn load_spectral(path: &PathBuf, k: usize) -> Result<Spectral> {
+    let mesh = shapecorr::io::read_mesh(path)?;
+    let lb = LaplaceBeltrami::new(&mesh, MassKind::Voronoi).with_context(|| path.display().to_string())?;
+    let (pairs, _) = smallest_eigenpairs(&lb, k, &EigenOptions::default()).with_context(|| path.display().to_string())?;
+    Ok(Spectral { mesh, lb, pairs })
+}
+
+struct DescriptorArgs {
+    mesh: PathBuf,
+    kind: String,
+    k: usize,
+    times: Vec<f64>,
+    count: usize,
+    scaled: bool,
+    sources: Vec<usize>,
+    samples: Option<usize>,
+    bins: usize,
+    dmax: Option<f64>,
+    diffusion_time: Option<f64>,
+    out: PathBuf,
+}
+
+fn descriptors(a: DescriptorArgs) -> Result<()> {
+    use shapecorr::descriptors as d;
+    use shapecorr::geodesic::FastMarching;
+    let s = load_spectral(&a.mesh, a.k)?;
+    let n = s.mesh.num_vertices();
+    let fm = FastMarching::new(&s.mesh);
+    let rows: Vec<usize> = match a.samples {
+        Some(count) => {
+            shapecorr::sampling::farthest_point_sampling(&fm, count, &Default::default())
+                .with_context(|| a.mesh.display().to_string())?
+                .samples
+        }
+        None => (0..n).collect(),
+    };
+    let times = if a.times.is_empty() { d::default_hks_times(&s.pairs.values, a.count)? } else { a.times.clone() };
+    let area: f64 = s.lb.mass.iter().sum();
+    let full = match a.kind.as_str() {
+        "hks" => Some(d::hks(&s.pairs, &times, a.scaled)),
+        "wks" => {
+            let (e, sigma) = d::default_wks_energies(&s.pairs.values, a.count)?;
+            Some(d::wks(&s.pairs, &e, sigma, a.scaled)?)
+        }
+        "hkm" => {
+            if a.sources.is_empty() {
+                bail!("--kind hkm needs --sources");
+            }
+            Some(d::hkm(&s.pairs, &a.sources, &times, a.scaled)?)
+        }
+        "hist-geodesic" | "hist-diffusion" => None,
+        other => bail!("unknown --kind '{other}': hks, wks, hkm, hist-geodesic or hist-diffusion"),
+    };
+    let desc = match full {
+        Some(m) => faer::Mat::from_fn(rows.len(), m.ncols(), |i, j| m[(rows[i], j)]),
+        None => {
+            let (dist, default_dmax) = if a.kind == "hist-geodesic" {
+                (fm.distances_each(&rows)?, area.sqrt())
+            } else {
+                let t = a.diffusion_time.unwrap_or(0.01 * area);
+                let dist: Vec<Vec<f64>> =
+                    rows.iter().map(|&r| d::diffusion_distances_from(&s.pairs, t, r)).collect::<shapecorr::Result<_>>()?;
+                let m = dist.iter().flatten().cloned().fold(0.0, f64::max);
+                (dist, m)
+            };
+            let opts = d::HistogramOptions { bins: a.bins, d_max: a.dmax.unwrap_or(default_dmax) };
+            d::distance_histograms(&dist, &s.lb.mass, &opts)?
+        }
+    };
+    shapecorr::io::write_npy_f64(&a.out, desc.nrows(), desc.ncols(), &d::to_row_major(&desc))?;
+    Ok(())
+}
+
+fn signs(a: PathBuf, b: PathBuf, k: usize, count: usize) -> Result<()> {
+    use shapecorr::descriptors::signs::{sign_sequences, SignInput, SignOptions};
+    let (x, y) = (load_spectral(&a, k)?, load_spectral(&b, k)?);
+    let r = sign_sequences(
+        &SignInput { mesh: &x.mesh, pairs: &x.pairs, mass: &x.lb.mass },
+        &SignInput { mesh: &y.mesh, pairs: &y.pairs, mass: &y.lb.mass },
+        &SignOptions { count, ..Default::default() },
+    )?;
+    let cands: Vec<serde_json::Value> = r
+        .candidates
+        .iter()
+        .enumerate()
+        .map(|(i, c)| {
+            json!({
+                "rank": i + 1,
+                "signs": r.used.iter().map(|&u| c.signs[u]).collect::<Vec<_>>(),
+                "cost": c.cost,
+                "orientation_score": c.orientation_score,
+                "orientation": if c.preserving { "preserving" } else { "reversing" },
+            })
+        })
+        .collect();
+    let v = json!({
+        "a": a.display().to_string(),
+        "b": b.display().to_string(),
+        "eigenfunctions": r.used,
+        "fixed": r.fixed,
+        "ambiguous": r.ambiguous,
+        "candidates": cands,
+    });
+    println!("{}", serde_json::to_string_pretty(&v)?);
     Ok(())
 }

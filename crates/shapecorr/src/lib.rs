@@ -10,6 +10,7 @@
 //!   1/length^2 (see [`laplacian`] for the sign and form of the operator).
 //! - Dense `n x k` arrays are column-major `faer::Mat<f64>`; rows are vertices.
 
+pub mod descriptors;
 pub mod error;
 pub mod geodesic;
 pub mod heat;

@@ -45,7 +45,7 @@ pub fn icosphere(level: usize, radius: f64) -> Mesh {
         [-t, 0.0, -1.0],
         [-t, 0.0, 1.0],
     ];
-    let mut faces: Vec<[usize; 3]> = vec![
+    let faces: Vec<[usize; 3]> = vec![
         [0, 11, 5],
         [0, 5, 1],
         [0, 1, 7],
@@ -72,28 +72,37 @@ pub fn icosphere(level: usize, radius: f64) -> Mesh {
         [p[0] / r, p[1] / r, p[2] / r]
     };
     positions.iter_mut().for_each(|p| *p = unit(*p));
+    let mut mesh = Mesh { positions, faces };
     for _ in 0..level {
-        let mut mid: HashMap<(usize, usize), usize> = HashMap::new();
-        let mut next = Vec::with_capacity(faces.len() * 4);
-        for f in &faces {
-            let mut m = [0usize; 3];
-            for k in 0..3 {
-                let (a, b) = (f[k], f[(k + 1) % 3]);
-                let key = (a.min(b), a.max(b));
-                m[k] = *mid.entry(key).or_insert_with(|| {
-                    let (pa, pb) = (positions[a], positions[b]);
-                    positions.push(unit([pa[0] + pb[0], pa[1] + pb[1], pa[2] + pb[2]]));
-                    positions.len() - 1
-                });
-            }
-            next.push([f[0], m[0], m[2]]);
-            next.push([f[1], m[1], m[0]]);
-            next.push([f[2], m[2], m[1]]);
-            next.push([m[0], m[1], m[2]]);
-        }
-        faces = next;
+        mesh = subdivide(&mesh);
+        mesh.positions.iter_mut().for_each(|p| *p = unit(*p));
     }
+    let Mesh { mut positions, faces } = mesh;
     positions.iter_mut().for_each(|p| *p = [p[0] * radius, p[1] * radius, p[2] * radius]);
+    Mesh { positions, faces }
+}
+
+/// Midpoint subdivision: each triangle becomes four, new vertices at the edge midpoints (the
+/// surface is unchanged). Old vertices keep their indices; new ones follow.
+pub fn subdivide(mesh: &Mesh) -> Mesh {
+    let mut positions = mesh.positions.clone();
+    let mut mid: HashMap<(usize, usize), usize> = HashMap::new();
+    let mut faces = Vec::with_capacity(mesh.faces.len() * 4);
+    for f in &mesh.faces {
+        let mut m = [0usize; 3];
+        for k in 0..3 {
+            let (a, b) = (f[k], f[(k + 1) % 3]);
+            m[k] = *mid.entry((a.min(b), a.max(b))).or_insert_with(|| {
+                let (pa, pb) = (positions[a], positions[b]);
+                positions.push([0.5 * (pa[0] + pb[0]), 0.5 * (pa[1] + pb[1]), 0.5 * (pa[2] + pb[2])]);
+                positions.len() - 1
+            });
+        }
+        faces.push([f[0], m[0], m[2]]);
+        faces.push([f[1], m[1], m[0]]);
+        faces.push([f[2], m[2], m[1]]);
+        faces.push([m[0], m[1], m[2]]);
+    }
     Mesh { positions, faces }
 }
 
