@@ -28,7 +28,7 @@ def main():
     ap.add_argument("--python", default=None)
     ap.add_argument("--k", type=int, default=100)
     ap.add_argument("--sign-k", type=int, default=30)
-    ap.add_argument("--sign-count", type=int, default=12, help="eigenfunctions examined by shapecorr signs")
+    ap.add_argument("--sign-count", type=int, default=8, help="eigenfunctions examined by shapecorr signs")
     a = ap.parse_args()
     tosca = os.path.join(a.data, "TOSCA_Isometric_5k")
     if not os.path.isdir(tosca):

@@ -119,3 +119,47 @@ fn geodesic_and_sample_commands() {
     let (r, c, _) = shapecorr::io::read_npy_f64(&matrix).unwrap();
     assert_eq!((r, c), (6, 6));
 }
+
+#[test]
+fn descriptors_and_signs_commands() {
+    let d = tmpdir("desc");
+    let mesh = d.join("t.off");
+    assert!(bin().args(["generate", "torus", "-r", "24", "--out"]).arg(&mesh).status().unwrap().success());
+    let n = 24 * 12;
+    for (kind, extra, cols) in [
+        ("hks", vec!["--count", "5"], 5),
+        ("wks", vec!["--count", "7"], 7),
+        ("hkm", vec!["--count", "3", "--sources", "0,5"], 6),
+        ("hist-geodesic", vec!["--bins", "10"], 10),
+        ("hist-diffusion", vec!["--bins", "12"], 12),
+    ] {
+        let out = d.join(format!("{kind}.npy"));
+        let st = bin().arg("descriptors").arg(&mesh).args(["--kind", kind, "-k", "20"]).args(&extra).arg("--out").arg(&out).status().unwrap();
+        assert!(st.success(), "{kind}");
+        let (r, c, data) = shapecorr::io::read_npy_f64(&out).unwrap();
+        assert_eq!((r, c), (n, cols), "{kind}");
+        assert!(data.iter().all(|x| x.is_finite()), "{kind}");
+        if kind.starts_with("hist") {
+            let s: f64 = data[..c].iter().sum();
+            assert!((s - 1.0).abs() < 1e-12, "{kind}: histogram sums to {s}");
+        }
+    }
+    // --samples: rows are the FPS samples.
+    let out = d.join("s.npy");
+    assert!(bin().arg("descriptors").arg(&mesh).args(["--kind", "hks", "-k", "20", "--samples", "9", "--out"]).arg(&out).status().unwrap().success());
+    assert_eq!(shapecorr::io::read_npy_f64(&out).unwrap().0, 9);
+    let bad = bin().arg("descriptors").arg(&mesh).args(["--kind", "nope", "--out"]).arg(&out).output().unwrap();
+    assert_eq!(bad.status.code(), Some(2));
+    // signs of a shape against itself: the identity (+1 everywhere) is a preserving candidate.
+    let blob = d.join("e.off");
+    assert!(bin().args(["generate", "sphere", "-r", "3", "--out"]).arg(&blob).status().unwrap().success());
+    let mut m = shapecorr::io::read_mesh(&blob).unwrap();
+    m.positions.iter_mut().for_each(|p| *p = [1.6 * p[0] + 0.3 * p[2] * p[2], p[1], 0.6 * p[2] + 0.25 * p[0] * p[0]]);
+    shapecorr::io::write_mesh(&blob, &m).unwrap();
+    let out = bin().arg("signs").arg(&blob).arg(&blob).arg("--json").output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let c = &v["candidates"][0];
+    assert_eq!(c["orientation"], "preserving");
+    assert!(c["signs"].as_array().unwrap().iter().all(|s| s == 1), "{v}");
+}

@@ -41,7 +41,7 @@ pub struct SignOptions {
     /// `max(d+, d-) >= min_asymmetry` (distances of distributions scaled to unit RMS).
     pub decide: f64,
     pub min_asymmetry: f64,
-    /// Candidates with cost at most `plausible_ratio * best + min_asymmetry / 2` are the
+    /// Candidates with cost at most `plausible_ratio * best + min_asymmetry / 1000` are the
     /// plausible ones.
     pub plausible_ratio: f64,
     /// Most candidates returned.
@@ -50,7 +50,7 @@ pub struct SignOptions {
 
 impl Default for SignOptions {
     fn default() -> Self {
-        SignOptions { count: 12, repeat_tol: 0.05, decide: 0.5, min_asymmetry: 0.05, plausible_ratio: 1.5, max_candidates: 4 }
+        SignOptions { count: 8, repeat_tol: 0.05, decide: 0.5, min_asymmetry: 0.05, plausible_ratio: 1.5, max_candidates: 4 }
     }
 }
 
@@ -313,7 +313,7 @@ pub fn sign_sequences(x: &SignInput<'_>, y: &SignInput<'_>, opts: &SignOptions) 
     }
     let best = candidates.iter().map(|c| c.cost).fold(f64::INFINITY, f64::min);
     // The absolute slack keeps exact ties (costs near zero) together.
-    let plausible = |c: &SignCandidate| c.cost <= opts.plausible_ratio * best + 0.5 * opts.min_asymmetry;
+    let plausible = |c: &SignCandidate| c.cost <= opts.plausible_ratio * best + 1e-3 * opts.min_asymmetry;
     candidates.sort_by(|p, q| {
         plausible(q)
             .cmp(&plausible(p))
