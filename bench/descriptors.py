@@ -38,7 +38,7 @@ def main():
     try:
         import numpy as np
     except ImportError:
-        os.execv(py, [py, os.path.abspath(__file__)] + sys.argv[1:] + ["--python", py])
+        os.execv(py, [py, os.path.abspath(__file__), "--python", py] + sys.argv[1:])
     subprocess.run(["cargo", "build", "--release", "-q"], cwd=ROOT, check=True)
     exe = os.path.join(ROOT, "target", "release", "shapecorr")
     peer = os.path.join(ROOT, "bench", "peer_descriptors.py")

@@ -45,7 +45,7 @@ def main():
     try:
         import numpy as np
     except ImportError:  # run again with the peers' interpreter, which has numpy
-        os.execv(py, [py, os.path.abspath(__file__)] + sys.argv[1:] + ["--python", py])
+        os.execv(py, [py, os.path.abspath(__file__), "--python", py] + sys.argv[1:])
     tmp = tempfile.mkdtemp(prefix="shapecorr-geo-")
 
     print("## Accuracy (mean relative error, vertices beyond 5% of the largest distance)")

@@ -145,6 +145,46 @@ pub enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Sparse correspondence from A to B (Dubrovina & Kimmel): coarse branch and bound,
+    /// hierarchical refinement, ranked candidates. Writes DIR/sparse.txt ("i j" per line:
+    /// vertex i of A matched to vertex j of B, 0-based), DIR/candidates.json and
+    /// DIR/summary.json.
+    Match {
+        a: PathBuf,
+        b: PathBuf,
+        #[arg(long)]
+        out: PathBuf,
+        /// Stop after the sparse stage (the only stage so far; accepted for scripts).
+        #[arg(long)]
+        sparse: bool,
+        /// geodesic | diffusion
+        #[arg(long, default_value = "geodesic")]
+        metric: String,
+        /// hks | wks | hist-geodesic | hist-diffusion | eigsign
+        #[arg(long, default_value = "wks")]
+        descriptor: String,
+        #[arg(long, default_value_t = 1.0)]
+        alpha: f64,
+        #[arg(long, default_value_t = 10)]
+        coarse: usize,
+        #[arg(long, default_value_t = 64)]
+        fine: usize,
+        /// bijective (each point of B used at most once) | surjective (points of B may repeat)
+        #[arg(long, default_value = "bijective")]
+        constraint: String,
+        /// Ranked correspondences to return.
+        #[arg(long, default_value_t = 2)]
+        candidates: usize,
+        /// Eigenpairs per shape.
+        #[arg(short, long, default_value_t = 50)]
+        k: usize,
+        /// Replace the contents of an existing, non-empty output directory.
+        #[arg(long)]
+        force: bool,
+        /// No progress messages.
+        #[arg(long)]
+        quiet: bool,
+    },
     /// The k smallest eigenpairs of L phi = lambda M phi (cotangent stiffness, lumped mass).
     Spectrum {
         mesh: PathBuf,
@@ -177,6 +217,9 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Demo { k } => demo(k),
         Command::Generate { shape, resolution, out } => generate(&shape, resolution, out),
         Command::Info { mesh, json } => info(mesh, json),
+        Command::Match { a, b, out, sparse: _, metric, descriptor, alpha, coarse, fine, constraint, candidates, k, force, quiet } => {
+            match_cmd(MatchArgs { a, b, out, metric, descriptor, alpha, coarse, fine, constraint, candidates, k, force, quiet })
+        }
         Command::Descriptors { mesh, kind, k, times, count, no_scale, sources, samples, bins, dmax, diffusion_time, out } => {
             descriptors(DescriptorArgs { mesh, kind, k, times, count, scaled: !no_scale, sources, samples, bins, dmax, diffusion_time, out })
         }
@@ -523,5 +566,126 @@ fn signs(a: PathBuf, b: PathBuf, k: usize, count: usize) -> Result<()> {
         "candidates": cands,
     });
     println!("{}", serde_json::to_string_pretty(&v)?);
+    Ok(())
+}
+
+struct MatchArgs {
+    a: PathBuf,
+    b: PathBuf,
+    out: PathBuf,
+    metric: String,
+    descriptor: String,
+    alpha: f64,
+    coarse: usize,
+    fine: usize,
+    constraint: String,
+    candidates: usize,
+    k: usize,
+    force: bool,
+    quiet: bool,
+}
+
+/// Creates `dir`, refusing to reuse a non-empty one unless `force`.
+fn prepare_output_dir(dir: &PathBuf, force: bool) -> Result<()> {
+    if dir.exists() {
+        if !dir.is_dir() {
+            bail!("{}: exists and is not a directory", dir.display());
+        }
+        let nonempty = std::fs::read_dir(dir).with_context(|| dir.display().to_string())?.next().is_some();
+        if nonempty && !force {
+            bail!("{}: output directory exists and is not empty (use --force to overwrite its files)", dir.display());
+        }
+    } else {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    }
+    Ok(())
+}
+
+fn match_cmd(m: MatchArgs) -> Result<()> {
+    use shapecorr::geodesic::FastMarching;
+    use shapecorr::matching::pipeline::{DescriptorKind, Metric};
+    use shapecorr::matching::{match_shapes, Constraint, MatchOptions, MatchShape, Orientation};
+    let descriptor = match m.descriptor.as_str() {
+        "hks" => DescriptorKind::Hks,
+        "wks" => DescriptorKind::Wks,
+        "hist-geodesic" => DescriptorKind::HistGeodesic,
+        "hist-diffusion" => DescriptorKind::HistDiffusion,
+        "eigsign" => DescriptorKind::EigSign,
+        o => bail!("unknown --descriptor '{o}': hks, wks, hist-geodesic, hist-diffusion or eigsign"),
+    };
+    let metric = match m.metric.as_str() {
+        "geodesic" => Metric::Geodesic,
+        "diffusion" => Metric::Diffusion,
+        o => bail!("unknown --metric '{o}': geodesic or diffusion"),
+    };
+    let constraint = match m.constraint.as_str() {
+        "bijective" => Constraint::Bijective,
+        "surjective" => Constraint::Surjective,
+        o => bail!("unknown --constraint '{o}': bijective or surjective"),
+    };
+    prepare_output_dir(&m.out, m.force)?;
+    let t0 = Instant::now();
+    let quiet = m.quiet;
+    let mut progress = |s: &str| {
+        if !quiet {
+            eprintln!("[{:6.2}s] {s}", t0.elapsed().as_secs_f64());
+        }
+    };
+    progress("spectra");
+    let (x, y) = (load_spectral(&m.a, m.k)?, load_spectral(&m.b, m.k)?);
+    let t_spectra = t0.elapsed().as_secs_f64();
+    let (fx, fy) = (FastMarching::new(&x.mesh), FastMarching::new(&y.mesh));
+    let opts = MatchOptions { descriptor, metric, alpha: m.alpha, constraint, coarse: m.coarse, fine: m.fine, candidates: m.candidates, ..Default::default() };
+    let r = match_shapes(
+        &MatchShape { mesh: &x.mesh, fm: &fx, lb: &x.lb, pairs: &x.pairs },
+        &MatchShape { mesh: &y.mesh, fm: &fy, lb: &y.lb, pairs: &y.pairs },
+        &opts,
+        &mut progress,
+    )?;
+    let best = r.candidates.first().context("no correspondence found")?;
+    shapecorr::io::write_atomic(&m.out.join("sparse.txt"), |w| {
+        for (i, j) in &best.pairs {
+            writeln!(w, "{i} {j}")?;
+        }
+        Ok(())
+    })?;
+    let cands: Vec<serde_json::Value> = r
+        .candidates
+        .iter()
+        .enumerate()
+        .map(|(i, c)| {
+            json!({
+                "rank": i + 1,
+                "cost": c.cost,
+                "orientation": if c.orientation == Orientation::Preserving { "preserving" } else { "reversing" },
+                "orientation_agreement": c.orientation_agreement,
+                "sign_sequence": c.sign_sequence,
+                "pairs": c.pairs.iter().map(|(i, j)| [*i, *j]).collect::<Vec<_>>(),
+            })
+        })
+        .collect();
+    let text = serde_json::to_string_pretty(&cands)?;
+    shapecorr::io::write_atomic(&m.out.join("candidates.json"), |w| w.write_all(text.as_bytes()))?;
+    let mut timings = serde_json::Map::new();
+    timings.insert("spectra".into(), json!(t_spectra));
+    for (k, v) in &r.timings {
+        timings.insert(k.clone(), json!(v));
+    }
+    timings.insert("total".into(), json!(t0.elapsed().as_secs_f64()));
+    let summary = json!({
+        "a": m.a.display().to_string(),
+        "b": m.b.display().to_string(),
+        "map_direction": "pairs are (vertex of A, vertex of B), 0-based",
+        "parameters": {
+            "descriptor": m.descriptor, "metric": m.metric, "alpha": m.alpha, "coarse": m.coarse,
+            "coarse_y": opts.coarse_y, "fine": m.fine, "constraint": m.constraint, "candidates": m.candidates, "k": m.k,
+            "candidates_per_point": opts.candidates_per_point,
+        },
+        "seconds": timings,
+        "branch_and_bound": { "nodes": r.bnb_nodes, "proven_optimal": r.bnb_proven_optimal, "node_limit": opts.bnb.node_limit },
+    });
+    let text = serde_json::to_string_pretty(&summary)?;
+    shapecorr::io::write_atomic(&m.out.join("summary.json"), |w| w.write_all(text.as_bytes()))?;
+    progress("done");
     Ok(())
 }

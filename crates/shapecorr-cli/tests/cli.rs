@@ -163,3 +163,34 @@ fn descriptors_and_signs_commands() {
     assert_eq!(c["orientation"], "preserving");
     assert!(c["signs"].as_array().unwrap().iter().all(|s| s == 1), "{v}");
 }
+
+#[test]
+fn match_writes_its_files_and_protects_existing_output() {
+    let d = tmpdir("match");
+    let (a, b) = (d.join("a.off"), d.join("b.off"));
+    assert!(bin().args(["generate", "strip", "-r", "8", "--out"]).arg(&a).status().unwrap().success());
+    assert!(bin().args(["generate", "bent-strip", "-r", "8", "--out"]).arg(&b).status().unwrap().success());
+    let out = d.join("out");
+    let st = bin().arg("match").arg(&a).arg(&b).arg("--out").arg(&out).args(["--sparse", "--fine", "20", "--quiet"]).status().unwrap();
+    assert!(st.success());
+    let sparse = std::fs::read_to_string(out.join("sparse.txt")).unwrap();
+    assert_eq!(sparse.lines().count(), 20);
+    let n = shapecorr::io::read_mesh(&b).unwrap().num_vertices();
+    for l in sparse.lines() {
+        let v: Vec<usize> = l.split(' ').map(|x| x.parse().unwrap()).collect();
+        assert!(v.len() == 2 && v[1] < n);
+    }
+    let c: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("candidates.json")).unwrap()).unwrap();
+    assert_eq!(c[0]["rank"], 1);
+    assert!(c[0]["orientation"] == "preserving" || c[0]["orientation"] == "reversing");
+    assert_eq!(c[0]["pairs"].as_array().unwrap().len(), 20);
+    let s: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    assert!(s["branch_and_bound"]["proven_optimal"].is_boolean());
+    assert!(s["seconds"]["total"].as_f64().unwrap() > 0.0);
+    // The directory is now non-empty: refused without --force, accepted with it.
+    let again = bin().arg("match").arg(&a).arg(&b).arg("--out").arg(&out).args(["--fine", "20", "--quiet"]).output().unwrap();
+    assert_eq!(again.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&again.stderr).contains("--force"));
+    let forced = bin().arg("match").arg(&a).arg(&b).arg("--out").arg(&out).args(["--fine", "20", "--quiet", "--force"]).status().unwrap();
+    assert!(forced.success());
+}

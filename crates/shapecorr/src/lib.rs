@@ -17,6 +17,7 @@ pub mod heat;
 pub mod intrinsic;
 pub mod io;
 pub mod laplacian;
+pub mod matching;
 pub mod mesh;
 pub mod sampling;
 pub mod shapes;

@@ -1,0 +1,554 @@
+//! The whole sparse matching: sampling, descriptors, coarse branch and bound, hierarchical
+//! refinement, and ranked candidates with orientation labels.
+//!
+//! Map direction: a candidate's `pairs` are `(vertex of A, vertex of B)`, 0-based: the sparse
+//! correspondence from A to B.
+
+use super::bnb::{branch_and_bound, BnbOptions};
+use super::qap::{Constraint, Qap};
+use super::relaxed::{relaxed_refine, RelaxedOptions};
+use crate::descriptors::signs::{sign_sequences, SignInput, SignOptions};
+use crate::descriptors::{self as desc, DescriptorNorm};
+use crate::error::{Error, Result};
+use crate::geodesic::FastMarching;
+use crate::laplacian::LaplaceBeltrami;
+use crate::mesh::{cross, dot, sub, Mesh};
+use crate::sampling::{farthest_point_sampling, FpsOptions};
+use crate::spectral::Eigenpairs;
+use faer::Mat;
+use std::time::Instant;
+
+/// A shape prepared for matching: mesh, fast-marching setup, operator and eigenpairs.
+pub struct MatchShape<'a> {
+    pub mesh: &'a Mesh,
+    pub fm: &'a FastMarching,
+    pub lb: &'a LaplaceBeltrami,
+    pub pairs: &'a Eigenpairs,
+}
+
+/// Pointwise descriptor of the linear term.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum DescriptorKind {
+    Hks,
+    #[default]
+    Wks,
+    HistGeodesic,
+    HistDiffusion,
+    /// Symmetry-aware eigenfunctions with sign sequences: one coarse problem per sequence.
+    EigSign,
+}
+
+/// Metric of the quadratic term.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum Metric {
+    #[default]
+    Geodesic,
+    /// Diffusion distance at `t = 0.01 * area`.
+    Diffusion,
+}
+
+/// Options of [`match_shapes`].
+#[derive(Clone, Debug)]
+pub struct MatchOptions {
+    pub descriptor: DescriptorKind,
+    pub metric: Metric,
+    /// Weight of the quadratic (metric) term; the linear term is normalised to mean 1 and
+    /// distances are divided by `sqrt(area)`.
+    pub alpha: f64,
+    pub constraint: Constraint,
+    /// Points of A at the coarse level (solved exactly).
+    pub coarse: usize,
+    /// Points of B offered at the coarse level.
+    pub coarse_y: usize,
+    /// Points of A at the end of the hierarchy.
+    pub fine: usize,
+    /// Farthest point samples of B that the finer levels choose from (default `max(4 fine, 200)`).
+    pub y_samples: Option<usize>,
+    /// Candidate points of B per point of A at the finer levels.
+    pub candidates_per_point: usize,
+    /// Vertex-level polishing passes with exact distance rows (one fast march per point each).
+    pub polish_rounds: usize,
+    /// Ranked correspondences to return.
+    pub candidates: usize,
+    /// Distinct coarse solutions refined (the best `candidates` are returned), at least
+    /// `candidates`.
+    pub coarse_starts: usize,
+    /// Coarse solutions count as distinct correspondences when the images of the same point
+    /// are this far apart on average (in units of sqrt(area) of B).
+    pub distinct: f64,
+    pub bnb: BnbOptions,
+    pub relaxed: RelaxedOptions,
+}
+
+impl Default for MatchOptions {
+    fn default() -> Self {
+        MatchOptions {
+            descriptor: DescriptorKind::Wks,
+            metric: Metric::Geodesic,
+            alpha: 1.0,
+            constraint: Constraint::Bijective,
+            coarse: 10,
+            coarse_y: 20,
+            fine: 64,
+            y_samples: None,
+            candidates_per_point: 12,
+            polish_rounds: 4,
+            candidates: 2,
+            coarse_starts: 4,
+            distinct: 0.1,
+            bnb: BnbOptions::default(),
+            relaxed: RelaxedOptions::default(),
+        }
+    }
+}
+
+/// Whether a correspondence keeps the orientation of the (outward-oriented) surfaces.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Orientation {
+    Preserving,
+    Reversing,
+}
+
+/// One ranked correspondence.
+#[derive(Clone, Debug)]
+pub struct MatchCandidate {
+    /// `dis(p)` at the finest level (lower is better).
+    pub cost: f64,
+    pub orientation: Orientation,
+    /// Weighted share of local triples whose orientation the map keeps.
+    pub orientation_agreement: f64,
+    /// The sign sequence used (eigsign descriptor), indexed like the eigenpairs.
+    pub sign_sequence: Option<Vec<i8>>,
+    /// `(vertex of A, vertex of B)`.
+    pub pairs: Vec<(usize, usize)>,
+}
+
+/// Result of [`match_shapes`].
+#[derive(Clone, Debug)]
+pub struct MatchResult {
+    /// Ranked: the lowest cost first, then the best candidate of the other orientation (if
+    /// any), then the rest by cost.
+    pub candidates: Vec<MatchCandidate>,
+    /// `(stage, seconds)`.
+    pub timings: Vec<(String, f64)>,
+    pub bnb_nodes: usize,
+    /// Whether every coarse branch and bound finished under its node limit.
+    pub bnb_proven_optimal: bool,
+}
+
+fn vertex_normals(m: &Mesh) -> Vec<[f64; 3]> {
+    let mut n = vec![[0.0; 3]; m.num_vertices()];
+    for t in &m.faces {
+        let c = cross(sub(m.positions[t[1]], m.positions[t[0]]), sub(m.positions[t[2]], m.positions[t[0]]));
+        for &v in t {
+            for k in 0..3 {
+                n[v][k] += c[k];
+            }
+        }
+    }
+    n
+}
+
+/// Shared per-shape data: samples, their distance rows and matrix (scaled by sqrt(area)).
+struct Side {
+    samples: Vec<usize>,
+    rows: Vec<Vec<f64>>,
+    dist: Vec<f64>,
+    scale: f64,
+}
+
+fn side(shape: &MatchShape<'_>, count: usize, metric: Metric) -> Result<Side> {
+    let s = farthest_point_sampling(shape.fm, count, &FpsOptions::default())?.samples;
+    let area: f64 = shape.lb.mass.iter().sum();
+    let scale = 1.0 / area.sqrt();
+    let rows: Vec<Vec<f64>> =
+        shape.fm.distances_each(&s)?.into_iter().map(|r| r.into_iter().map(|d| d * scale).collect()).collect();
+    let n = s.len();
+    let dist = match metric {
+        Metric::Geodesic => {
+            let mut d = vec![0.0; n * n];
+            for i in 0..n {
+                for j in 0..n {
+                    d[i * n + j] = if i == j { 0.0 } else { 0.5 * (rows[i][s[j]] + rows[j][s[i]]) };
+                }
+            }
+            d
+        }
+        Metric::Diffusion => desc::diffusion_distance_matrix(shape.pairs, 0.01 * area, &s)?
+            .into_iter()
+            .map(|d| d / scale)
+            .collect(),
+    };
+    Ok(Side { samples: s, rows, dist, scale })
+}
+
+/// Area-normalised eigenpairs (values times area, vectors times sqrt(area)).
+fn normalized(shape: &MatchShape<'_>) -> Eigenpairs {
+    let area: f64 = shape.lb.mass.iter().sum();
+    Eigenpairs {
+        values: shape.pairs.values.iter().map(|l| l * area).collect(),
+        vectors: Mat::from_fn(shape.pairs.vectors.nrows(), shape.pairs.vectors.ncols(), |i, j| shape.pairs.vectors[(i, j)] * area.sqrt()),
+    }
+}
+
+fn rows_of(m: &Mat<f64>, rows: &[usize]) -> Mat<f64> {
+    Mat::from_fn(rows.len(), m.ncols(), |i, j| m[(rows[i], j)])
+}
+
+/// Descriptors of A's samples and B's samples (and of every vertex of B when they are
+/// pointwise functions, for the vertex-level polish), one set per sign sequence for eigsign.
+struct DescriptorSet {
+    fa: Mat<f64>,
+    fb: Mat<f64>,
+    fb_all: Option<Mat<f64>>,
+    norm: DescriptorNorm,
+    signs: Option<Vec<i8>>,
+}
+
+/// Descriptor matrices for the samples of A and B (one per sign sequence for eigsign).
+fn descriptor_sets(
+    a: &MatchShape<'_>,
+    b: &MatchShape<'_>,
+    sa: &Side,
+    sb: &Side,
+    kind: DescriptorKind,
+) -> Result<Vec<DescriptorSet>> {
+    let (na, nb) = (normalized(a), normalized(b));
+    let l2 = DescriptorNorm::Lp(2.0);
+    Ok(match kind {
+        DescriptorKind::Hks => {
+            let t = desc::default_hks_times(&na.values, 16)?;
+            let fb = desc::hks(&nb, &t, true);
+            vec![DescriptorSet { fa: rows_of(&desc::hks(&na, &t, true), &sa.samples), fb: rows_of(&fb, &sb.samples), fb_all: Some(fb), norm: l2, signs: None }]
+        }
+        DescriptorKind::Wks => {
+            let (e, sigma) = desc::default_wks_energies(&na.values, 16)?;
+            let fa = desc::wks(&na, &e, sigma, true)?;
+            let fb = desc::wks(&nb, &e, sigma, true)?;
+            vec![DescriptorSet { fa: rows_of(&fa, &sa.samples), fb: rows_of(&fb, &sb.samples), fb_all: Some(fb), norm: l2, signs: None }]
+        }
+        DescriptorKind::HistGeodesic => {
+            let opts = desc::HistogramOptions { bins: 32, d_max: 1.0 };
+            let ha = desc::distance_histograms(&sa.rows, &a.lb.mass, &opts)?;
+            let hb = desc::distance_histograms(&sb.rows, &b.lb.mass, &opts)?;
+            vec![DescriptorSet { fa: ha, fb: hb, fb_all: None, norm: DescriptorNorm::Emd, signs: None }]
+        }
+        DescriptorKind::HistDiffusion => {
+            let ta = 0.01 * a.lb.mass.iter().sum::<f64>();
+            let tb = 0.01 * b.lb.mass.iter().sum::<f64>();
+            let ra: Vec<Vec<f64>> = sa.samples.iter().map(|&s| desc::diffusion_distances_from(a.pairs, ta, s)).collect::<Result<_>>()?;
+            let rb: Vec<Vec<f64>> = sb.samples.iter().map(|&s| desc::diffusion_distances_from(b.pairs, tb, s)).collect::<Result<_>>()?;
+            let ra: Vec<Vec<f64>> = ra.into_iter().map(|r| r.into_iter().map(|d| d / sa.scale).collect()).collect();
+            let rb: Vec<Vec<f64>> = rb.into_iter().map(|r| r.into_iter().map(|d| d / sb.scale).collect()).collect();
+            let dmax = ra.iter().flatten().cloned().fold(0.0, f64::max);
+            let opts = desc::HistogramOptions { bins: 32, d_max: dmax };
+            vec![DescriptorSet {
+                fa: desc::distance_histograms(&ra, &a.lb.mass, &opts)?,
+                fb: desc::distance_histograms(&rb, &b.lb.mass, &opts)?,
+                fb_all: None,
+                norm: DescriptorNorm::Emd,
+                signs: None,
+            }]
+        }
+        DescriptorKind::EigSign => {
+            let r = sign_sequences(
+                &SignInput { mesh: a.mesh, pairs: a.pairs, mass: &a.lb.mass },
+                &SignInput { mesh: b.mesh, pairs: b.pairs, mass: &b.lb.mass },
+                &SignOptions::default(),
+            )?;
+            r.candidates
+                .iter()
+                .map(|c| {
+                    let fa = Mat::from_fn(sa.samples.len(), r.used.len(), |i, j| na.vectors[(sa.samples[i], r.used[j])]);
+                    let fb_all = Mat::from_fn(nb.vectors.nrows(), r.used.len(), |v, j| c.signs[r.used[j]] as f64 * nb.vectors[(v, r.used[j])]);
+                    DescriptorSet { fa, fb: rows_of(&fb_all, &sb.samples), fb_all: Some(fb_all), norm: l2, signs: Some(c.signs.clone()) }
+                })
+                .collect()
+        }
+    })
+}
+
+/// Sparse correspondences from A to B, ranked.
+pub fn match_shapes(
+    a: &MatchShape<'_>,
+    b: &MatchShape<'_>,
+    opts: &MatchOptions,
+    progress: &mut dyn FnMut(&str),
+) -> Result<MatchResult> {
+    let (na, nb) = (a.mesh.num_vertices(), b.mesh.num_vertices());
+    if opts.coarse < 2 || opts.fine < opts.coarse || opts.coarse_y < opts.coarse {
+        return Err(Error::InvalidArgument(format!(
+            "need 2 <= coarse ({}) <= fine ({}) and coarse_y ({}) >= coarse",
+            opts.coarse, opts.fine, opts.coarse_y
+        )));
+    }
+    let ny = opts.y_samples.unwrap_or((4 * opts.fine).max(200)).max(opts.coarse_y).max(opts.fine);
+    if opts.fine > na || ny > nb {
+        return Err(Error::InvalidArgument(format!(
+            "the shapes are too small: {} points requested on A ({na} vertices), {ny} on B ({nb} vertices)",
+            opts.fine
+        )));
+    }
+    let mut timings = Vec::new();
+    let t = Instant::now();
+    progress("sampling and distances");
+    let sa = side(a, opts.fine, opts.metric)?;
+    let sb = side(b, ny, opts.metric)?;
+    timings.push(("sampling_and_distances".to_string(), t.elapsed().as_secs_f64()));
+    let t = Instant::now();
+    progress("descriptors");
+    let sets = descriptor_sets(a, b, &sa, &sb, opts.descriptor)?;
+    timings.push(("descriptors".to_string(), t.elapsed().as_secs_f64()));
+
+    let mut results: Vec<(f64, Vec<usize>, Option<Vec<i8>>)> = Vec::new();
+    let (mut nodes, mut proven) = (0, true);
+    let (mut t_bnb, mut t_refine) = (0.0, 0.0);
+    let nf = opts.fine;
+    let mut found: Vec<Vec<usize>> = Vec::new();
+    for set in &sets {
+        let signs = &set.signs;
+        let bmat = desc::descriptor_distance_matrix(&set.fa, &set.fb, set.norm)?; // nf x ny
+        let mean = (bmat.iter().sum::<f64>() / bmat.len() as f64).max(1e-300);
+        let bcost = |i: usize, y: usize| bmat[i * ny + y] / mean;
+        // Coarse level: exact.
+        let t = Instant::now();
+        progress("coarse branch and bound");
+        let (c, cy) = (opts.coarse, opts.coarse_y);
+        let coarse = Qap {
+            n: c,
+            ny: cy,
+            dx: (0..c * c).map(|k| sa.dist[(k / c) * nf + k % c]).collect(),
+            dy: (0..cy * cy).map(|k| sb.dist[(k / cy) * ny + k % cy]).collect(),
+            cand: vec![(0..cy).collect(); c],
+            b: (0..c).map(|i| (0..cy).map(|y| bcost(i, y)).collect()).collect(),
+            alpha: opts.alpha,
+            constraint: opts.constraint,
+        };
+        // The best coarse correspondence, then (without sign sequences) the best ones that are
+        // distinct from those found: images of the same point `distinct` apart on average.
+        // Solutions found for earlier sign sequences are excluded too, so that each sequence
+        // yields its own correspondence.
+        let wanted = if signs.is_some() { 1 } else { opts.candidates.max(opts.coarse_starts) };
+        let mut starts: Vec<Vec<usize>> = Vec::new();
+        while starts.len() < wanted {
+            let mut exclude = found.clone();
+            exclude.extend(starts.iter().cloned());
+            let o = BnbOptions { keep: 1, distinct: opts.distinct, exclude, ..opts.bnb.clone() };
+            let r = branch_and_bound(&coarse, &o);
+            nodes += r.nodes;
+            proven &= r.proven_optimal;
+            match r.solutions.into_iter().next() {
+                Some((_, s)) => starts.push(s),
+                None => break,
+            }
+        }
+        t_bnb += t.elapsed().as_secs_f64();
+        found.extend(starts.iter().cloned());
+        let t = Instant::now();
+        for (si, start) in starts.into_iter().enumerate() {
+            progress(&format!("refining candidate {}", si + 1));
+            let (cost, assignment) = refine(&sa, &sb, ny, &bcost, start, opts);
+            let images = polish(b.fm, &sa, &sb, ny, &assignment, opts, set, mean)?;
+            results.push((cost, images, signs.clone()));
+        }
+        t_refine += t.elapsed().as_secs_f64();
+    }
+    timings.push(("branch_and_bound".to_string(), t_bnb));
+    timings.push(("hierarchical_refinement".to_string(), t_refine));
+    results.sort_by(|x, y| x.0.total_cmp(&y.0));
+    // Orientation from local triples.
+    let (nra, nrb) = (vertex_normals(a.mesh), vertex_normals(b.mesh));
+    let mut candidates = Vec::new();
+    let mut ranked = Vec::new();
+    for (cost, asg, signs) in results {
+        let pairs: Vec<(usize, usize)> = (0..nf).map(|i| (sa.samples[i], asg[i])).collect();
+        // For each point, the best-conditioned triple among its 4 nearest matched neighbours,
+        // its orientation on A (against the vertex normal) compared with that of the images on B.
+        let orient = |m: &Mesh, n: &[[f64; 3]], x: usize, y: usize, z: usize| {
+            let c = cross(sub(m.positions[y], m.positions[x]), sub(m.positions[z], m.positions[x]));
+            let e1 = sub(m.positions[y], m.positions[x]);
+            let e2 = sub(m.positions[z], m.positions[x]);
+            let scale = (dot(e1, e1) * dot(e2, e2)).sqrt() * dot(n[x], n[x]).sqrt();
+            if scale > 0.0 { dot(n[x], c) / scale } else { 0.0 }
+        };
+        let (mut agree, mut total) = (0.0, 0.0);
+        for i in 0..nf {
+            let mut near: Vec<usize> = (0..nf).filter(|&m| m != i).collect();
+            near.sort_by(|&p, &q| sa.dist[i * nf + p].total_cmp(&sa.dist[i * nf + q]));
+            near.truncate(4);
+            let mut best = (0.0, 0, 0);
+            for (u, &j) in near.iter().enumerate() {
+                for &k in &near[u + 1..] {
+                    let o = orient(a.mesh, &nra, pairs[i].0, pairs[j].0, pairs[k].0);
+                    if o.abs() > best.0 {
+                        best = (o.abs(), j, k);
+                    }
+                }
+            }
+            let (_, j, k) = best;
+            if j == k {
+                continue;
+            }
+            let oa = orient(a.mesh, &nra, pairs[i].0, pairs[j].0, pairs[k].0);
+            let ob = orient(b.mesh, &nrb, pairs[i].1, pairs[j].1, pairs[k].1);
+            let w = oa.abs().min(ob.abs());
+            total += w;
+            if oa.signum() == ob.signum() {
+                agree += w;
+            }
+        }
+        let share = if total > 0.0 { agree / total } else { 0.5 };
+        ranked.push(MatchCandidate {
+            cost,
+            orientation: if share >= 0.5 { Orientation::Preserving } else { Orientation::Reversing },
+            orientation_agreement: share,
+            sign_sequence: signs,
+            pairs,
+        });
+    }
+    // Best first; then the best of the other orientation (direct and reflected maps of a
+    // symmetric shape); then the rest by cost.
+    if let Some(first) = ranked.first().map(|c| c.orientation) {
+        if let Some(pos) = ranked.iter().position(|c| c.orientation != first) {
+            let other = ranked.remove(pos);
+            ranked.insert(1, other);
+        }
+    }
+    ranked.truncate(opts.candidates.max(1));
+    candidates.extend(ranked);
+    Ok(MatchResult { candidates, timings, bnb_nodes: nodes, bnb_proven_optimal: proven })
+}
+
+/// Vertex-level polish of the final level. First each point of A moves to the vertex of B,
+/// within the spacing of B's samples around its image, that minimises its share of `dis`
+/// (descriptor term where the descriptor is defined at every vertex, plus distances to the
+/// other matched points) (their images held at their sample points, whose distance rows to
+/// every vertex are known). Then `rounds` more passes use exact distance rows from the current
+/// images (one fast march per point). Returns vertices of B.
+#[allow(clippy::too_many_arguments)]
+fn polish(fm: &FastMarching, sa: &Side, sb: &Side, ny: usize, a: &[usize], opts: &MatchOptions, set: &DescriptorSet, mean: f64) -> Result<Vec<usize>> {
+    let (nf, rounds) = (opts.fine, opts.polish_rounds);
+    let fa_rows: Vec<Vec<f64>> = (0..nf).map(|i| (0..set.fa.ncols()).map(|j| set.fa[(i, j)]).collect()).collect();
+    let linear = |i: usize, v: usize| -> f64 {
+        match &set.fb_all {
+            Some(fb) => {
+                let row: Vec<f64> = (0..fb.ncols()).map(|j| fb[(v, j)]).collect();
+                set.norm.distance(&fa_rows[i], &row) / mean
+            }
+            None => 0.0,
+        }
+    };
+    let mut spacing = f64::INFINITY;
+    for y in 0..ny {
+        for z in 0..y {
+            spacing = spacing.min(sb.dist[y * ny + z]);
+        }
+    }
+    let step = |rows: &[&Vec<f64>], center: &[usize]| -> Vec<usize> {
+        (0..nf)
+            .map(|i| {
+                let fit = |v: usize| {
+                    linear(i, v) + 2.0 * opts.alpha * (0..nf).filter(|&m| m != i).map(|m| (sa.dist[i * nf + m] - rows[m][v]).abs()).sum::<f64>()
+                };
+                let mut best = (fit(center[i]), center[i]);
+                for (v, &d) in rows[i].iter().enumerate() {
+                    if d <= spacing {
+                        let f = fit(v);
+                        if f < best.0 {
+                            best = (f, v);
+                        }
+                    }
+                }
+                best.1
+            })
+            .collect()
+    };
+    let sample_rows: Vec<&Vec<f64>> = a.iter().map(|&y| &sb.rows[y]).collect();
+    let centers: Vec<usize> = a.iter().map(|&y| sb.samples[y]).collect();
+    let mut images = step(&sample_rows, &centers);
+    for _ in 0..rounds {
+        let rows: Vec<Vec<f64>> =
+            fm.distances_each(&images)?.into_iter().map(|r| r.into_iter().map(|d| d * sb.scale).collect()).collect();
+        let refs: Vec<&Vec<f64>> = rows.iter().collect();
+        let next = step(&refs, &images);
+        if next == images {
+            break;
+        }
+        images = next;
+    }
+    Ok(images)
+}
+
+/// Hierarchical refinement from a coarse assignment (indices into B's samples); returns the
+/// final cost and the assignment of all `fine` points.
+fn refine(sa: &Side, sb: &Side, ny: usize, bcost: &dyn Fn(usize, usize) -> f64, start: Vec<usize>, opts: &MatchOptions) -> (f64, Vec<usize>) {
+    let nf = opts.fine;
+    let mut a = start;
+    let mut n = a.len();
+    let mut last_cost: f64;
+    loop {
+        let next = if n >= nf { nf } else { (2 * n).min(nf) };
+        // Images implied for the new points by their nearest matched neighbours.
+        for i in n..next {
+            let mut near: Vec<usize> = (0..n).collect();
+            near.sort_by(|&p, &q| sa.dist[i * nf + p].total_cmp(&sa.dist[i * nf + q]));
+            near.truncate(6);
+            let best = (0..ny)
+                .min_by(|&y, &z| {
+                    let f = |y: usize| near.iter().map(|&m| (sa.dist[i * nf + m] - sb.dist[y * ny + a[m]]).abs()).sum::<f64>();
+                    f(y).total_cmp(&f(z))
+                })
+                .unwrap();
+            a.push(best);
+        }
+        // Neighbourhood radius from the sampling density of this level.
+        let mut packing = f64::INFINITY;
+        for i in 0..next {
+            for m in 0..i {
+                packing = packing.min(sa.dist[i * nf + m]);
+            }
+        }
+        let radius = 2.0 * packing;
+        let cand: Vec<Vec<usize>> = (0..next)
+            .map(|i| {
+                let c = a[i];
+                let mut ys: Vec<usize> = (0..ny).filter(|&y| sb.dist[c * ny + y] <= radius).collect();
+                ys.sort_by(|&p, &q| sb.dist[c * ny + p].total_cmp(&sb.dist[c * ny + q]));
+                ys.truncate(opts.candidates_per_point.max(1));
+                if !ys.contains(&c) {
+                    ys.insert(0, c);
+                }
+                ys
+            })
+            .collect();
+        let qap = Qap {
+            n: next,
+            ny,
+            dx: (0..next * next).map(|k| sa.dist[(k / next) * nf + k % next]).collect(),
+            dy: sb.dist.clone(),
+            b: (0..next).map(|i| cand[i].iter().map(|&y| bcost(i, y)).collect()).collect(),
+            cand,
+            alpha: opts.alpha,
+            constraint: opts.constraint,
+        };
+        // A feasible start: for the bijective constraint, resolve collisions by assignment.
+        if !qap.feasible(&a) {
+            let big = 1e9;
+            let mut cost = vec![big; next * ny];
+            for i in 0..next {
+                for &y in &qap.cand[i] {
+                    cost[i * ny + y] = sb.dist[a[i] * ny + y];
+                }
+            }
+            a = super::lap::assign(&cost, next, ny);
+        }
+        let r = relaxed_refine(&qap, &a, &opts.relaxed);
+        a = r.assignment;
+        last_cost = *r.history.last().unwrap();
+        n = next;
+        if n >= nf {
+            break;
+        }
+    }
+    (last_cost, a)
+}

@@ -1,0 +1,182 @@
+//! The correspondence problem, its solvers and the whole sparse matching on generated shapes.
+
+use shapecorr::geodesic::{FastMarching, Source};
+use shapecorr::laplacian::{LaplaceBeltrami, MassKind};
+use shapecorr::matching::relaxed::relaxation_trace;
+use shapecorr::matching::pipeline::DescriptorKind;
+use shapecorr::matching::*;
+use shapecorr::spectral::{smallest_eigenpairs, EigenOptions, Eigenpairs};
+use shapecorr::util::Rng;
+use shapecorr::{shapes, Mesh};
+
+fn random_qap(rng: &mut Rng, n: usize, ny: usize, constraint: Constraint) -> Qap {
+    let pts = |rng: &mut Rng, k: usize| -> Vec<[f64; 2]> { (0..k).map(|_| [rng.uniform(), rng.uniform()]).collect() };
+    let (px, py) = (pts(rng, n), pts(rng, ny));
+    let d = |p: &[[f64; 2]]| -> Vec<f64> {
+        let k = p.len();
+        (0..k * k).map(|t| ((p[t / k][0] - p[t % k][0]).powi(2) + (p[t / k][1] - p[t % k][1]).powi(2)).sqrt()).collect()
+    };
+    Qap {
+        n,
+        ny,
+        dx: d(&px),
+        dy: d(&py),
+        cand: vec![(0..ny).collect(); n],
+        b: (0..n).map(|_| (0..ny).map(|_| rng.uniform()).collect()).collect(),
+        alpha: 0.7,
+        constraint,
+    }
+}
+
+#[test]
+fn branch_and_bound_equals_brute_force() {
+    let mut rng = Rng::new(42);
+    for constraint in [Constraint::Bijective, Constraint::Surjective] {
+        for &(n, ny) in &[(3, 3), (4, 5), (5, 5), (5, 7), (6, 6)] {
+            for _ in 0..5 {
+                let q = random_qap(&mut rng, n, ny, constraint);
+                let (best, _) = brute_force(&q);
+                let r = branch_and_bound(&q, &BnbOptions::default());
+                assert!(r.proven_optimal);
+                let (c, a) = &r.solutions[0];
+                assert!((c - best).abs() < 1e-9, "{constraint:?} n={n} ny={ny}: bnb {c} vs brute {best}");
+                assert!(q.feasible(a));
+                assert!((q.objective(a) - c).abs() < 1e-9);
+            }
+        }
+    }
+    // A tiny node limit is reported, not hidden.
+    let q = random_qap(&mut rng, 7, 9, Constraint::Bijective);
+    assert!(!branch_and_bound(&q, &BnbOptions { node_limit: 5, ..Default::default() }).proven_optimal);
+    // keep = 3 returns the three best, ascending.
+    let r = branch_and_bound(&q, &BnbOptions { node_limit: 1_000_000, keep: 3, ..Default::default() });
+    assert_eq!(r.solutions.len(), 3);
+    assert!(r.solutions.windows(2).all(|w| w[0].0 <= w[1].0));
+}
+
+#[test]
+fn relaxed_iterations_do_not_increase_the_objective() {
+    let mut rng = Rng::new(7);
+    for constraint in [Constraint::Bijective, Constraint::Surjective] {
+        let q = random_qap(&mut rng, 12, 16, constraint);
+        let start: Vec<usize> = (0..12).collect();
+        let trace = relaxation_trace(&q, &start, &RelaxedOptions::default());
+        assert!(trace.len() > 1);
+        assert!(trace.windows(2).all(|w| w[1] <= w[0] + 1e-12), "{trace:?}");
+        let r = relaxed_refine(&q, &start, &RelaxedOptions::default());
+        assert!(r.history.windows(2).all(|w| w[1] <= w[0]), "{:?}", r.history);
+        assert!(q.feasible(&r.assignment));
+        assert!(*r.history.last().unwrap() <= q.objective(&start));
+    }
+}
+
+struct Prepared {
+    mesh: Mesh,
+    fm: FastMarching,
+    lb: LaplaceBeltrami,
+    pairs: Eigenpairs,
+}
+
+fn prepare(mesh: Mesh) -> Prepared {
+    let lb = LaplaceBeltrami::new(&mesh, MassKind::Voronoi).unwrap();
+    let (pairs, _) = smallest_eigenpairs(&lb, 50, &EigenOptions::default()).unwrap();
+    Prepared { fm: FastMarching::new(&mesh), mesh, lb, pairs }
+}
+
+fn run(a: &Prepared, b: &Prepared, opts: &MatchOptions) -> MatchResult {
+    match_shapes(
+        &MatchShape { mesh: &a.mesh, fm: &a.fm, lb: &a.lb, pairs: &a.pairs },
+        &MatchShape { mesh: &b.mesh, fm: &b.fm, lb: &b.lb, pairs: &b.pairs },
+        opts,
+        &mut |_| {},
+    )
+    .unwrap()
+}
+
+/// Mean geodesic error on B (over sqrt(area)) of `pairs` against the true map `truth`.
+fn error(b: &Prepared, pairs: &[(usize, usize)], truth: &dyn Fn(usize) -> usize) -> f64 {
+    let area: f64 = b.lb.mass.iter().sum();
+    pairs
+        .iter()
+        .map(|&(i, j)| b.fm.distances(&[Source::Vertex(j)], f64::INFINITY).unwrap()[truth(i)] / area.sqrt())
+        .sum::<f64>()
+        / pairs.len() as f64
+}
+
+/// A sphere with Gaussian bumps: intrinsically asymmetric, or (with `mirror`) symmetric under
+/// y -> -y only (bumps in mirrored pairs and on the plane y = 0).
+fn bumpy(mirror: bool) -> Mesh {
+    let mut bumps: Vec<([f64; 3], f64)> = vec![([1.0, 0.0, 0.0], 0.6), ([0.0, 0.0, 1.0], 0.35), ([-0.6, 0.0, -0.8], 0.2)];
+    if mirror {
+        bumps.push(([0.3, 0.8, 0.52], 0.45));
+        bumps.push(([0.3, -0.8, 0.52], 0.45));
+    } else {
+        bumps.push(([0.3, 0.8, 0.52], 0.45));
+        bumps.push(([-0.2, -0.7, -0.69], 0.3));
+    }
+    let mut m = shapes::icosphere(4, 1.0);
+    for p in &mut m.positions {
+        let r = 1.0 + bumps.iter().map(|(c, a)| a * (-((p[0] - c[0]).powi(2) + (p[1] - c[1]).powi(2) + (p[2] - c[2]).powi(2)) / 0.15).exp()).sum::<f64>();
+        *p = [p[0] * r, p[1] * r, p[2] * r];
+    }
+    m
+}
+
+#[test]
+fn recovers_a_vertex_permuted_copy() {
+    let x = bumpy(false);
+    let perm = Rng::new(3).permutation(x.num_vertices());
+    let (a, b) = (prepare(x.clone()), prepare(x.permuted(&perm)));
+    let r = run(&a, &b, &MatchOptions { fine: 32, ..Default::default() });
+    let best = &r.candidates[0];
+    assert_eq!(best.pairs.len(), 32);
+    let e = error(&b, &best.pairs, &|i| perm[i]);
+    assert!(e < 0.03, "mean error {e}");
+    assert_eq!(best.orientation, Orientation::Preserving);
+    assert!(r.bnb_proven_optimal);
+}
+
+#[test]
+fn recovers_the_bent_strip_up_to_the_strip_symmetries() {
+    let (nx, ny) = (48, 12);
+    let a = prepare(shapes::grid(nx, ny, 4.0, 1.0));
+    let b = prepare(shapes::bent_strip(nx, ny, 4.0, 1.0, 1.0));
+    let r = run(&a, &b, &MatchOptions { fine: 24, coarse: 8, coarse_y: 16, ..Default::default() });
+    // The rectangle's isometries: identity, the two mirrors and the half turn.
+    let id = |i: usize, fx: bool, fy: bool| {
+        let (u, v) = (i % (nx + 1), i / (nx + 1));
+        let u = if fx { nx - u } else { u };
+        let v = if fy { ny - v } else { v };
+        v * (nx + 1) + u
+    };
+    let e = [(false, false), (true, false), (false, true), (true, true)]
+        .iter()
+        .map(|&(fx, fy)| error(&b, &r.candidates[0].pairs, &|i| id(i, fx, fy)))
+        .fold(f64::INFINITY, f64::min);
+    assert!(e < 0.05, "mean error {e}");
+}
+
+#[test]
+fn finds_direct_and_reflected_maps_of_a_mirror_symmetric_shape() {
+    let x = bumpy(true);
+    let key = |p: &[f64; 3]| ((p[0] * 1e9).round() as i64, (p[1] * 1e9).round() as i64, (p[2] * 1e9).round() as i64);
+    let index: std::collections::HashMap<_, usize> = x.positions.iter().enumerate().map(|(i, p)| (key(p), i)).collect();
+    let sym: Vec<usize> = x.positions.iter().map(|p| index[&key(&[p[0], -p[1], p[2]])]).collect();
+    // Mirror image through x = 0 with faces reversed (outward normals): the identity vertex map
+    // reverses orientation, the identity composed with the symmetry preserves it.
+    let mut y = x.clone();
+    y.positions.iter_mut().for_each(|p| p[0] = -p[0]);
+    y.faces.iter_mut().for_each(|t| t.swap(1, 2));
+    let (a, b) = (prepare(x), prepare(y));
+    // The symmetry-aware descriptor: one coarse problem per sign sequence (with a lighter
+    // metric term, so that the sequence's descriptor can pull the coarse solution to the
+    // reflected map despite the sampling mismatch).
+    let r = run(&a, &b, &MatchOptions { fine: 32, descriptor: DescriptorKind::EigSign, alpha: 0.2, ..Default::default() });
+    assert_eq!(r.candidates.len(), 2);
+    assert!(r.candidates.iter().all(|c| c.sign_sequence.is_some()));
+    let pres = r.candidates.iter().find(|c| c.orientation == Orientation::Preserving).expect("a preserving candidate");
+    let rev = r.candidates.iter().find(|c| c.orientation == Orientation::Reversing).expect("a reversing candidate");
+    let e_pres = error(&b, &pres.pairs, &|i| sym[i]);
+    let e_rev = error(&b, &rev.pairs, &|i| i);
+    assert!(e_pres < 0.05 && e_rev < 0.05, "preserving {e_pres}, reversing {e_rev}");
+}
