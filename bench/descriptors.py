@@ -19,7 +19,7 @@ import subprocess
 import sys
 import tempfile
 
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+from common import ROOT, build, numpy_or_reexec, peers_python
 
 
 def main():
@@ -33,14 +33,9 @@ def main():
     tosca = os.path.join(a.data, "TOSCA_Isometric_5k")
     if not os.path.isdir(tosca):
         sys.exit(f"data absent: this benchmark needs {tosca} (pass --data DIR)")
-    py = a.python or subprocess.run(["bash", os.path.join(ROOT, "bench", "setup-peers.sh")],
-                                    check=True, capture_output=True, text=True).stdout.strip() + "/bin/python"
-    try:
-        import numpy as np
-    except ImportError:
-        os.execv(py, [py, os.path.abspath(__file__), "--python", py] + sys.argv[1:])
-    subprocess.run(["cargo", "build", "--release", "-q"], cwd=ROOT, check=True)
-    exe = os.path.join(ROOT, "target", "release", "shapecorr")
+    py = peers_python(a.python)
+    np = numpy_or_reexec(py, __file__)
+    exe = build()
     peer = os.path.join(ROOT, "bench", "peer_descriptors.py")
     tmp = tempfile.mkdtemp(prefix="shapecorr-desc-")
     mesh = os.path.join(tosca, "vtx_5k", "cat0.off")

@@ -17,7 +17,7 @@ import sys
 import tempfile
 import time
 
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+from common import ROOT, build, numpy_or_reexec, peers_python
 
 
 def timed(cmd):
@@ -37,15 +37,10 @@ def main():
     cat5 = os.path.join(a.data, "TOSCA_Isometric_5k", "vtx_5k", "cat0.off")
     if not (os.path.exists(cat28) and os.path.exists(cat5)):
         sys.exit(f"data absent: this benchmark needs {cat28} and {cat5} (pass --data DIR)")
-    py = a.python or subprocess.run(["bash", os.path.join(ROOT, "bench", "setup-peers.sh")],
-                                    check=True, capture_output=True, text=True).stdout.strip() + "/bin/python"
+    py = peers_python(a.python)
     peer = os.path.join(ROOT, "bench", "peer_geodesic.py")
-    subprocess.run(["cargo", "build", "--release", "-q"], cwd=ROOT, check=True)
-    exe = os.path.join(ROOT, "target", "release", "shapecorr")
-    try:
-        import numpy as np
-    except ImportError:  # run again with the peers' interpreter, which has numpy
-        os.execv(py, [py, os.path.abspath(__file__), "--python", py] + sys.argv[1:])
+    exe = build()
+    np = numpy_or_reexec(py, __file__)
     tmp = tempfile.mkdtemp(prefix="shapecorr-geo-")
 
     print("## Accuracy (mean relative error, vertices beyond 5% of the largest distance)")

@@ -21,7 +21,7 @@ import sys
 import tempfile
 import time
 
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+from common import ROOT, build, numpy_or_reexec, peers_python
 
 
 def read_off(path):
@@ -39,14 +39,9 @@ def main():
     ap.add_argument("--limit", type=int, default=0, help="at most N pairs per dataset, evenly spread (0: all)")
     ap.add_argument("extra", nargs="*")
     a = ap.parse_args()
-    py = a.python or subprocess.run(["bash", os.path.join(ROOT, "bench", "setup-peers.sh")],
-                                    check=True, capture_output=True, text=True).stdout.strip() + "/bin/python"
-    try:
-        import numpy as np
-    except ImportError:
-        os.execv(py, [py, os.path.abspath(__file__), "--python", py] + sys.argv[1:])
-    subprocess.run(["cargo", "build", "--release", "-q"], cwd=ROOT, check=True)
-    exe = os.path.join(ROOT, "target", "release", "shapecorr")
+    py = peers_python(a.python)
+    np = numpy_or_reexec(py, __file__)
+    exe = build()
     sets = []
     tosca = os.path.join(a.data, "TOSCA_Isometric_5k")
     faust = os.path.join(a.data, "FAUST_5k")

@@ -45,14 +45,20 @@ pub fn hks(pairs: &Eigenpairs, times: &[f64], scaled: bool) -> Mat<f64> {
     let coefs = Mat::from_fn(times.len(), pairs.values.len(), |t, i| (-pairs.values[i] * times[t]).exp());
     let mut out = weighted_squares(pairs, &coefs);
     if scaled {
-        for t in 0..times.len() {
-            let s: f64 = (0..pairs.values.len()).map(|i| coefs[(t, i)]).sum();
-            for v in 0..out.nrows() {
-                out[(v, t)] /= s;
-            }
-        }
+        divide_by_coefficient_sums(&mut out, &coefs);
     }
     out
+}
+
+/// Divides column `c` of `out` by `sum_i coefs[(c, i)]` (the heat trace for HKS, the energy
+/// normaliser for WKS).
+fn divide_by_coefficient_sums(out: &mut Mat<f64>, coefs: &Mat<f64>) {
+    for c in 0..coefs.nrows() {
+        let s: f64 = (0..coefs.ncols()).map(|i| coefs[(c, i)]).sum();
+        for v in 0..out.nrows() {
+            out[(v, c)] /= s;
+        }
+    }
 }
 
 /// Heat kernel map from the vertex `sources`: `n x (S * T)`, column `s * T + t` is
@@ -108,12 +114,7 @@ pub fn wks(pairs: &Eigenpairs, energies: &[f64], sigma: f64, scaled: bool) -> Re
     });
     let mut out = weighted_squares(pairs, &coefs);
     if scaled {
-        for e in 0..energies.len() {
-            let s: f64 = (0..pairs.values.len()).map(|i| coefs[(e, i)]).sum();
-            for v in 0..out.nrows() {
-                out[(v, e)] /= s;
-            }
-        }
+        divide_by_coefficient_sums(&mut out, &coefs);
     }
     Ok(out)
 }
