@@ -362,9 +362,8 @@ pub fn match_shapes(
     let mut ranked = Vec::new();
     for (cost, asg, signs) in results {
         let pairs: Vec<(usize, usize)> = (0..nf).map(|i| (sa.samples[i], asg[i])).collect();
-        // Every triple of a point with two of its 6 nearest matched neighbours votes, weighted
-        // by how well-conditioned it is on both shapes: its orientation on A (against the vertex
-        // normal) compared with that of the images on B.
+        // For each point, the best-conditioned triple among its 4 nearest matched neighbours,
+        // its orientation on A (against the vertex normal) compared with that of the images on B.
         let orient = |m: &Mesh, n: &[[f64; 3]], x: usize, y: usize, z: usize| {
             let c = cross(sub(m.positions[y], m.positions[x]), sub(m.positions[z], m.positions[x]));
             let e1 = sub(m.positions[y], m.positions[x]);
@@ -376,17 +375,26 @@ pub fn match_shapes(
         for i in 0..nf {
             let mut near: Vec<usize> = (0..nf).filter(|&m| m != i).collect();
             near.sort_by(|&p, &q| sa.dist[i * nf + p].total_cmp(&sa.dist[i * nf + q]));
-            near.truncate(6);
+            near.truncate(4);
+            let mut best = (0.0, 0, 0);
             for (u, &j) in near.iter().enumerate() {
                 for &k in &near[u + 1..] {
-                    let oa = orient(a.mesh, &nra, pairs[i].0, pairs[j].0, pairs[k].0);
-                    let ob = orient(b.mesh, &nrb, pairs[i].1, pairs[j].1, pairs[k].1);
-                    let w = oa.abs().min(ob.abs());
-                    total += w;
-                    if oa.signum() == ob.signum() {
-                        agree += w;
+                    let o = orient(a.mesh, &nra, pairs[i].0, pairs[j].0, pairs[k].0);
+                    if o.abs() > best.0 {
+                        best = (o.abs(), j, k);
                     }
                 }
+            }
+            let (_, j, k) = best;
+            if j == k {
+                continue;
+            }
+            let oa = orient(a.mesh, &nra, pairs[i].0, pairs[j].0, pairs[k].0);
+            let ob = orient(b.mesh, &nrb, pairs[i].1, pairs[j].1, pairs[k].1);
+            let w = oa.abs().min(ob.abs());
+            total += w;
+            if oa.signum() == ob.signum() {
+                agree += w;
             }
         }
         let share = if total > 0.0 { agree / total } else { 0.5 };
