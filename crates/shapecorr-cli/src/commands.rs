@@ -145,43 +145,76 @@ pub enum Command {
         #[arg(long)]
         json: bool,
     },
-    /// Sparse correspondence from A to B (Dubrovina & Kimmel): coarse branch and bound,
-    /// hierarchical refinement, ranked candidates. Writes DIR/sparse.txt ("i j" per line:
-    /// vertex i of A matched to vertex j of B, 0-based), DIR/candidates.json and
-    /// DIR/summary.json.
+    /// Correspondence from A to B: sparse matching (Dubrovina & Kimmel: coarse branch and
+    /// bound, hierarchical refinement, ranked candidates), then a dense map (functional map
+    /// with the sparse matches as landmarks, ZoomOut). Direction A to B: DIR/sparse.txt has
+    /// lines "i j" (vertex i of A matched to vertex j of B), DIR/map.txt has one line per vertex
+    /// i of A holding its vertex of B, DIR/fmap.npy is the k_B x k_A functional map from A to
+    /// B; all indices 0-based. Also DIR/candidates.json and DIR/summary.json.
     Match {
         a: PathBuf,
         b: PathBuf,
         #[arg(long)]
         out: PathBuf,
-        /// Stop after the sparse stage (the only stage so far; accepted for scripts).
-        #[arg(long)]
-        sparse: bool,
-        /// geodesic | diffusion
-        #[arg(long, default_value = "geodesic")]
-        metric: String,
-        /// hks | wks | hist-geodesic | hist-diffusion | eigsign
-        #[arg(long, default_value = "wks")]
-        descriptor: String,
-        #[arg(long, default_value_t = 1.0)]
-        alpha: f64,
-        #[arg(long, default_value_t = 10)]
-        coarse: usize,
-        #[arg(long, default_value_t = 64)]
-        fine: usize,
-        /// bijective (each point of B used at most once) | surjective (points of B may repeat)
-        #[arg(long, default_value = "bijective")]
-        constraint: String,
-        /// Ranked correspondences to return.
-        #[arg(long, default_value_t = 2)]
-        candidates: usize,
-        /// Eigenpairs per shape.
-        #[arg(short, long, default_value_t = 50)]
-        k: usize,
+        #[command(flatten)]
+        pipeline: crate::pipeline_cmds::PipelineArgs,
         /// Replace the contents of an existing, non-empty output directory.
         #[arg(long)]
         force: bool,
         /// No progress messages.
+        #[arg(long)]
+        quiet: bool,
+    },
+    /// Error of a map with the standard protocol: for each ground-truth row k, the fast-marching
+    /// geodesic distance on B between map(A.vts[k]) and B.vts[k], divided by sqrt(area of B).
+    /// Accepts a dense map.txt (line i: vertex of B for vertex i of A) or a sparse "i j" file.
+    Eval {
+        /// map.txt (dense) or sparse.txt ("i j" lines), 0-based, A to B.
+        #[arg(long)]
+        map: PathBuf,
+        /// The mesh of B (errors are measured on it).
+        #[arg(long)]
+        target: PathBuf,
+        /// The mesh of A: lets sparse matches at vertices outside A.vts use the nearest row.
+        #[arg(long)]
+        source: Option<PathBuf>,
+        /// Ground truth on A (1-based .vts).
+        #[arg(long)]
+        source_vts: PathBuf,
+        /// Ground truth on B (1-based .vts), row k corresponding to row k of --source-vts.
+        #[arg(long)]
+        target_vts: PathBuf,
+        /// Left/right symmetric image of each row on B (1-based .sym.vts): adds the
+        /// symmetric-credit error.
+        #[arg(long)]
+        target_sym: Option<PathBuf>,
+        /// Write the JSON here (otherwise it goes to stdout).
+        #[arg(long)]
+        json: Option<PathBuf>,
+        /// Cumulative error curve (0 to 0.25) as PNG: direct in blue, symmetric credit in orange.
+        #[arg(long)]
+        plot: Option<PathBuf>,
+    },
+    /// Matches and evaluates every listed pair of a dataset (TOSCA_r / FAUST_r layout: meshes in
+    /// DIR or DIR/vtx_5k, ground truth in corres/), each shape's spectrum computed once. Writes
+    /// OUT/pairs/A-B.json, OUT/summary.md, OUT/summary.json and OUT/curve.png.
+    Bench {
+        /// Dataset folder.
+        #[arg(long, default_value = "../shared/data/TOSCA_Isometric_5k")]
+        dataset: PathBuf,
+        /// Pairs file (two names per line), or "all" for every pair of the meshes present.
+        /// Default: DIR/test_pairs.txt when all its shapes are present, else all pairs.
+        #[arg(long)]
+        pairs: Option<String>,
+        #[arg(long, default_value = "bench-out")]
+        out: PathBuf,
+        /// At most N pairs, evenly spread over the list (0: all).
+        #[arg(long, default_value_t = 0)]
+        limit: usize,
+        #[command(flatten)]
+        pipeline: crate::pipeline_cmds::PipelineArgs,
+        #[arg(long)]
+        force: bool,
         #[arg(long)]
         quiet: bool,
     },
@@ -217,8 +250,12 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Demo { k } => demo(k),
         Command::Generate { shape, resolution, out } => generate(&shape, resolution, out),
         Command::Info { mesh, json } => info(mesh, json),
-        Command::Match { a, b, out, sparse: _, metric, descriptor, alpha, coarse, fine, constraint, candidates, k, force, quiet } => {
-            match_cmd(MatchArgs { a, b, out, metric, descriptor, alpha, coarse, fine, constraint, candidates, k, force, quiet })
+        Command::Match { a, b, out, pipeline, force, quiet } => crate::pipeline_cmds::match_cmd(a, b, out, pipeline, force, quiet),
+        Command::Eval { map, target, source, source_vts, target_vts, target_sym, json, plot } => {
+            crate::pipeline_cmds::eval_cmd(map, target, source, source_vts, target_vts, target_sym, json, plot)
+        }
+        Command::Bench { dataset, pairs, out, limit, pipeline, force, quiet } => {
+            crate::pipeline_cmds::bench_cmd(dataset, pairs, out, limit, pipeline, force, quiet)
         }
         Command::Descriptors { mesh, kind, k, times, count, no_scale, sources, samples, bins, dmax, diffusion_time, out } => {
             descriptors(DescriptorArgs { mesh, kind, k, times, count, scaled: !no_scale, sources, samples, bins, dmax, diffusion_time, out })
@@ -569,123 +606,3 @@ fn signs(a: PathBuf, b: PathBuf, k: usize, count: usize) -> Result<()> {
     Ok(())
 }
 
-struct MatchArgs {
-    a: PathBuf,
-    b: PathBuf,
-    out: PathBuf,
-    metric: String,
-    descriptor: String,
-    alpha: f64,
-    coarse: usize,
-    fine: usize,
-    constraint: String,
-    candidates: usize,
-    k: usize,
-    force: bool,
-    quiet: bool,
-}
-
-/// Creates `dir`, refusing to reuse a non-empty one unless `force`.
-fn prepare_output_dir(dir: &PathBuf, force: bool) -> Result<()> {
-    if dir.exists() {
-        if !dir.is_dir() {
-            bail!("{}: exists and is not a directory", dir.display());
-        }
-        let nonempty = std::fs::read_dir(dir).with_context(|| dir.display().to_string())?.next().is_some();
-        if nonempty && !force {
-            bail!("{}: output directory exists and is not empty (use --force to overwrite its files)", dir.display());
-        }
-    } else {
-        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-    }
-    Ok(())
-}
-
-fn match_cmd(m: MatchArgs) -> Result<()> {
-    use shapecorr::geodesic::FastMarching;
-    use shapecorr::matching::pipeline::{DescriptorKind, Metric};
-    use shapecorr::matching::{match_shapes, Constraint, MatchOptions, MatchShape, Orientation};
-    let descriptor = match m.descriptor.as_str() {
-        "hks" => DescriptorKind::Hks,
-        "wks" => DescriptorKind::Wks,
-        "hist-geodesic" => DescriptorKind::HistGeodesic,
-        "hist-diffusion" => DescriptorKind::HistDiffusion,
-        "eigsign" => DescriptorKind::EigSign,
-        o => bail!("unknown --descriptor '{o}': hks, wks, hist-geodesic, hist-diffusion or eigsign"),
-    };
-    let metric = match m.metric.as_str() {
-        "geodesic" => Metric::Geodesic,
-        "diffusion" => Metric::Diffusion,
-        o => bail!("unknown --metric '{o}': geodesic or diffusion"),
-    };
-    let constraint = match m.constraint.as_str() {
-        "bijective" => Constraint::Bijective,
-        "surjective" => Constraint::Surjective,
-        o => bail!("unknown --constraint '{o}': bijective or surjective"),
-    };
-    prepare_output_dir(&m.out, m.force)?;
-    let t0 = Instant::now();
-    let quiet = m.quiet;
-    let mut progress = |s: &str| {
-        if !quiet {
-            eprintln!("[{:6.2}s] {s}", t0.elapsed().as_secs_f64());
-        }
-    };
-    progress("spectra");
-    let (x, y) = (load_spectral(&m.a, m.k)?, load_spectral(&m.b, m.k)?);
-    let t_spectra = t0.elapsed().as_secs_f64();
-    let (fx, fy) = (FastMarching::new(&x.mesh), FastMarching::new(&y.mesh));
-    let opts = MatchOptions { descriptor, metric, alpha: m.alpha, constraint, coarse: m.coarse, fine: m.fine, candidates: m.candidates, ..Default::default() };
-    let r = match_shapes(
-        &MatchShape { mesh: &x.mesh, fm: &fx, lb: &x.lb, pairs: &x.pairs },
-        &MatchShape { mesh: &y.mesh, fm: &fy, lb: &y.lb, pairs: &y.pairs },
-        &opts,
-        &mut progress,
-    )?;
-    let best = r.candidates.first().context("no correspondence found")?;
-    shapecorr::io::write_atomic(&m.out.join("sparse.txt"), |w| {
-        for (i, j) in &best.pairs {
-            writeln!(w, "{i} {j}")?;
-        }
-        Ok(())
-    })?;
-    let cands: Vec<serde_json::Value> = r
-        .candidates
-        .iter()
-        .enumerate()
-        .map(|(i, c)| {
-            json!({
-                "rank": i + 1,
-                "cost": c.cost,
-                "orientation": if c.orientation == Orientation::Preserving { "preserving" } else { "reversing" },
-                "orientation_agreement": c.orientation_agreement,
-                "sign_sequence": c.sign_sequence,
-                "pairs": c.pairs.iter().map(|(i, j)| [*i, *j]).collect::<Vec<_>>(),
-            })
-        })
-        .collect();
-    let text = serde_json::to_string_pretty(&cands)?;
-    shapecorr::io::write_atomic(&m.out.join("candidates.json"), |w| w.write_all(text.as_bytes()))?;
-    let mut timings = serde_json::Map::new();
-    timings.insert("spectra".into(), json!(t_spectra));
-    for (k, v) in &r.timings {
-        timings.insert(k.clone(), json!(v));
-    }
-    timings.insert("total".into(), json!(t0.elapsed().as_secs_f64()));
-    let summary = json!({
-        "a": m.a.display().to_string(),
-        "b": m.b.display().to_string(),
-        "map_direction": "pairs are (vertex of A, vertex of B), 0-based",
-        "parameters": {
-            "descriptor": m.descriptor, "metric": m.metric, "alpha": m.alpha, "coarse": m.coarse,
-            "coarse_y": opts.coarse_y, "fine": m.fine, "constraint": m.constraint, "candidates": m.candidates, "k": m.k,
-            "candidates_per_point": opts.candidates_per_point,
-        },
-        "seconds": timings,
-        "branch_and_bound": { "nodes": r.bnb_nodes, "proven_optimal": r.bnb_proven_optimal, "node_limit": opts.bnb.node_limit },
-    });
-    let text = serde_json::to_string_pretty(&summary)?;
-    shapecorr::io::write_atomic(&m.out.join("summary.json"), |w| w.write_all(text.as_bytes()))?;
-    progress("done");
-    Ok(())
-}

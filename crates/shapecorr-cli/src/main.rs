@@ -2,6 +2,7 @@
 //! only: 0 on success, 2 on any error (message on stderr).
 
 mod commands;
+mod pipeline_cmds;
 
 use clap::Parser;
 

@@ -184,7 +184,21 @@ impl FastMarching {
     /// Distances from `sources` (to the nearest one), marching no farther than `radius`
     /// (`f64::INFINITY` for no limit). Length `V`.
     pub fn distances(&self, sources: &[Source], radius: f64) -> Result<Vec<f64>> {
-        self.march_from(sources, radius, None)
+        self.march_from(sources, radius, None, None)
+    }
+
+    /// Geodesic distance from vertex `source` to the nearest of `targets` (fast marching,
+    /// stopped when the first of them is reached, so the cost grows with the distance);
+    /// infinite when none is reachable or `targets` is empty.
+    pub fn distance_to_nearest(&self, source: usize, targets: &[usize]) -> Result<f64> {
+        for &t in targets {
+            check_vertex(t, self.positions.len())?;
+        }
+        if targets.is_empty() {
+            return Ok(f64::INFINITY);
+        }
+        let d = self.march_from(&[Source::Vertex(source)], f64::INFINITY, None, Some(targets))?;
+        Ok(targets.iter().map(|&t| d[t]).fold(f64::INFINITY, f64::min))
     }
 
     /// Distances from `sources`, where the front stops spreading wherever it reaches a vertex
@@ -195,7 +209,7 @@ impl FastMarching {
         if bound.len() != self.positions.len() {
             return Err(Error::InvalidArgument(format!("bound has {} entries for {} vertices", bound.len(), self.positions.len())));
         }
-        self.march_from(sources, f64::INFINITY, Some(bound))
+        self.march_from(sources, f64::INFINITY, Some(bound), None)
     }
 
     /// Number of vertices.
@@ -203,7 +217,7 @@ impl FastMarching {
         self.positions.len()
     }
 
-    fn march_from(&self, sources: &[Source], radius: f64, bound: Option<&[f64]>) -> Result<Vec<f64>> {
+    fn march_from(&self, sources: &[Source], radius: f64, bound: Option<&[f64]>, stop_at: Option<&[usize]>) -> Result<Vec<f64>> {
         let n = self.positions.len();
         let mut seeds = Vec::new();
         for s in sources {
@@ -228,6 +242,7 @@ impl FastMarching {
             &seeds,
             radius,
             bound,
+            stop_at,
             |u, visit| self.neighbors[u].iter().chain(&self.split_dependents[u]).for_each(|&v| visit(v)),
             |u, v, t, accepted| self.update(u, v, t, accepted),
         ))
@@ -264,12 +279,14 @@ fn vertex_neighbors(n: usize, faces: &[[usize; 3]]) -> Vec<Vec<usize>> {
 /// (vertex, distance) values; when vertex `u` is accepted, every vertex `v` that
 /// `targets(u, ..)` visits gets the candidate `relax(u, v, t, accepted)`. Vertices never
 /// accepted, or beyond `radius`, end at infinity. With `bound`, the front does not spread from
-/// a vertex whose distance is not below its bound (its value is still final).
+/// a vertex whose distance is not below its bound (its value is still final). With `stop_at`,
+/// the march ends when one of those vertices is accepted.
 fn march(
     n: usize,
     seeds: &[(usize, f64)],
     radius: f64,
     bound: Option<&[f64]>,
+    stop_at: Option<&[usize]>,
     targets: impl Fn(usize, &mut dyn FnMut(usize)),
     relax: impl Fn(usize, usize, &[f64], &[bool]) -> f64,
 ) -> Vec<f64> {
@@ -290,6 +307,9 @@ fn march(
             break;
         }
         accepted[u] = true;
+        if stop_at.is_some_and(|s| s.contains(&u)) {
+            break;
+        }
         if bound.is_some_and(|b| d >= b[u]) {
             continue;
         }
@@ -395,6 +415,7 @@ pub fn dijkstra(mesh: &Mesh, sources: &[usize], radius: f64) -> Result<Vec<f64>>
         n,
         &seeds,
         radius,
+        None,
         None,
         |u, visit| neighbors[u].iter().for_each(|&v| visit(v)),
         |u, v, t, _| t[u] + dist(p, u, v),

@@ -10,8 +10,11 @@
 //!   1/length^2 (see [`laplacian`] for the sign and form of the operator).
 //! - Dense `n x k` arrays are column-major `faer::Mat<f64>`; rows are vertices.
 
+pub mod correspond;
+pub mod dense;
 pub mod descriptors;
 pub mod error;
+pub mod eval;
 pub mod geodesic;
 pub mod heat;
 pub mod intrinsic;
@@ -19,6 +22,7 @@ pub mod io;
 pub mod laplacian;
 pub mod matching;
 pub mod mesh;
+pub mod render;
 pub mod sampling;
 pub mod shapes;
 pub mod spectral;

@@ -1,0 +1,530 @@
+//! `match`, `eval` and `bench`: the correspondence pipeline, its evaluation with the standard
+//! protocol, and the benchmark over a dataset.
+
+use anyhow::{bail, Context, Result};
+use serde_json::json;
+use shapecorr::correspond::{correspond, CorrespondOptions, Correspondence, Prepared};
+use shapecorr::dense::{DenseOptions, ZoomOutOptions};
+use shapecorr::eval::{self, ErrorStats, Evaluation, GroundTruth, MapFile};
+use shapecorr::matching::pipeline::{DescriptorKind, Metric};
+use shapecorr::matching::{Constraint, MatchOptions, Orientation};
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// Options shared by `match` and `bench`.
+#[derive(clap::Args, Debug, Clone)]
+pub struct PipelineArgs {
+    /// Stop after the sparse stage (no map.txt / fmap.npy).
+    #[arg(long)]
+    pub sparse: bool,
+    /// Metric of the quadratic term: geodesic | diffusion
+    #[arg(long, default_value = "geodesic")]
+    pub metric: String,
+    /// Descriptor of the linear term: hks | wks | hist-geodesic | hist-diffusion | eigsign
+    #[arg(long, default_value = "wks")]
+    pub descriptor: String,
+    /// Weight of the quadratic (metric) term.
+    #[arg(long, default_value_t = 1.0)]
+    pub alpha: f64,
+    /// Points of A solved exactly by branch and bound.
+    #[arg(long, default_value_t = 10)]
+    pub coarse: usize,
+    /// Points of A at the end of the sparse hierarchy.
+    #[arg(long, default_value_t = 64)]
+    pub fine: usize,
+    /// bijective (each point of B used at most once) | surjective (points of B may repeat)
+    #[arg(long, default_value = "bijective")]
+    pub constraint: String,
+    /// Ranked sparse correspondences (each gets a dense map; the best-oriented one is kept).
+    #[arg(long, default_value_t = 2)]
+    pub candidates: usize,
+    /// Eigenpairs of the sparse stage's descriptors.
+    #[arg(long, default_value_t = 50)]
+    pub k_sparse: usize,
+    /// Eigenpairs per shape for the dense stage (ZoomOut's final basis size).
+    #[arg(short, long, default_value_t = 100)]
+    pub k: usize,
+    /// Basis size of the initial functional map.
+    #[arg(long, default_value_t = DenseOptions::default().k_fit)]
+    pub k_fit: usize,
+    /// Weight of the Laplacian-commutativity term of the functional map fit.
+    #[arg(long, default_value_t = DenseOptions::default().mu_lap)]
+    pub mu_lap: f64,
+    /// WKS descriptors in the functional map fit (0: none).
+    #[arg(long, default_value_t = DenseOptions::default().wks_count)]
+    pub wks: usize,
+    /// Heat kernel map times from each sparse match (units of the area; comma separated;
+    /// "none" for no landmark descriptors).
+    #[arg(long, default_value = "0.002,0.01")]
+    pub landmark_times: String,
+    /// Skip ZoomOut (use the pointwise map of the fitted functional map).
+    #[arg(long)]
+    pub no_zoomout: bool,
+    /// ZoomOut basis growth per iteration.
+    #[arg(long, default_value_t = 5)]
+    pub zoomout_step: usize,
+}
+
+impl PipelineArgs {
+    fn options(&self) -> Result<CorrespondOptions> {
+        let descriptor = match self.descriptor.as_str() {
+            "hks" => DescriptorKind::Hks,
+            "wks" => DescriptorKind::Wks,
+            "hist-geodesic" => DescriptorKind::HistGeodesic,
+            "hist-diffusion" => DescriptorKind::HistDiffusion,
+            "eigsign" => DescriptorKind::EigSign,
+            o => bail!("unknown --descriptor '{o}': hks, wks, hist-geodesic, hist-diffusion or eigsign"),
+        };
+        let metric = match self.metric.as_str() {
+            "geodesic" => Metric::Geodesic,
+            "diffusion" => Metric::Diffusion,
+            o => bail!("unknown --metric '{o}': geodesic or diffusion"),
+        };
+        let constraint = match self.constraint.as_str() {
+            "bijective" => Constraint::Bijective,
+            "surjective" => Constraint::Surjective,
+            o => bail!("unknown --constraint '{o}': bijective or surjective"),
+        };
+        let landmark_times = if self.landmark_times == "none" {
+            Vec::new()
+        } else {
+            self.landmark_times
+                .split(',')
+                .map(|t| t.trim().parse::<f64>().ok().filter(|x| *x > 0.0 && x.is_finite()))
+                .collect::<Option<Vec<_>>>()
+                .with_context(|| format!("--landmark-times '{}': expected positive numbers separated by commas, or none", self.landmark_times))?
+        };
+        let sparse = MatchOptions { descriptor, metric, alpha: self.alpha, constraint, coarse: self.coarse, fine: self.fine, candidates: self.candidates, ..Default::default() };
+        let dense = (!self.sparse).then(|| DenseOptions {
+            k_fit: self.k_fit,
+            wks_count: self.wks,
+            landmark_times,
+            mu_lap: self.mu_lap,
+            zoomout: (!self.no_zoomout).then(|| ZoomOutOptions { k_end: self.k, step: self.zoomout_step }),
+            ..Default::default()
+        });
+        Ok(CorrespondOptions { sparse, k_sparse: self.k_sparse, dense })
+    }
+
+    /// Eigenpairs each shape needs.
+    fn eigenpairs(&self) -> usize {
+        if self.sparse { self.k_sparse } else { self.k.max(self.k_sparse).max(self.k_fit) }
+    }
+
+    fn parameters(&self) -> serde_json::Value {
+        json!({
+            "descriptor": self.descriptor, "metric": self.metric, "alpha": self.alpha, "coarse": self.coarse,
+            "fine": self.fine, "constraint": self.constraint, "candidates": self.candidates,
+            "k_sparse": self.k_sparse, "k": self.k, "dense": !self.sparse, "k_fit": self.k_fit, "mu_lap": self.mu_lap,
+            "wks": self.wks, "landmark_times": self.landmark_times, "zoomout": !self.no_zoomout, "zoomout_step": self.zoomout_step,
+        })
+    }
+}
+
+/// Creates `dir`, refusing to reuse a non-empty one unless `force`.
+pub fn prepare_output_dir(dir: &Path, force: bool) -> Result<()> {
+    if dir.exists() {
+        if !dir.is_dir() {
+            bail!("{}: exists and is not a directory", dir.display());
+        }
+        let nonempty = std::fs::read_dir(dir).with_context(|| dir.display().to_string())?.next().is_some();
+        if nonempty && !force {
+            bail!("{}: output directory exists and is not empty (use --force to overwrite its files)", dir.display());
+        }
+    } else {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    }
+    Ok(())
+}
+
+fn prepare(path: &Path, k: usize) -> Result<Prepared> {
+    let mesh = shapecorr::io::read_mesh(path)?;
+    Prepared::new(mesh, k).with_context(|| path.display().to_string())
+}
+
+fn write_text(path: &Path, text: &str) -> Result<()> {
+    shapecorr::io::write_atomic(path, |w| w.write_all(text.as_bytes()))?;
+    Ok(())
+}
+
+fn orientation_name(o: Orientation) -> &'static str {
+    if o == Orientation::Preserving { "preserving" } else { "reversing" }
+}
+
+/// The map the pipeline returns: the chosen dense map, or None for sparse only.
+fn chosen_map(c: &Correspondence) -> Option<&shapecorr::dense::DenseMap> {
+    c.chosen.map(|i| &c.dense[i])
+}
+
+/// Writes sparse.txt, candidates.json, map.txt and fmap.npy (when dense) into `dir`.
+fn write_outputs(dir: &Path, c: &Correspondence) -> Result<()> {
+    let best = c.sparse.candidates.first().context("no correspondence found")?;
+    let mut s = String::new();
+    for (i, j) in &best.pairs {
+        s.push_str(&format!("{i} {j}\n"));
+    }
+    write_text(&dir.join("sparse.txt"), &s)?;
+    let cands: Vec<serde_json::Value> = c
+        .sparse
+        .candidates
+        .iter()
+        .enumerate()
+        .map(|(i, cand)| {
+            let mut v = json!({
+                "rank": i + 1,
+                "cost": cand.cost,
+                "orientation": orientation_name(cand.orientation),
+                "orientation_agreement": cand.orientation_agreement,
+                "sign_sequence": cand.sign_sequence,
+                "pairs": cand.pairs.iter().map(|(i, j)| [*i, *j]).collect::<Vec<_>>(),
+            });
+            if let Some(d) = c.dense.get(i) {
+                v["dense_orientation_agreement"] = json!(d.orientation_agreement);
+                v["dense_chosen"] = json!(c.chosen == Some(i));
+            }
+            v
+        })
+        .collect();
+    write_text(&dir.join("candidates.json"), &serde_json::to_string_pretty(&cands)?)?;
+    if let Some(d) = chosen_map(c) {
+        let mut s = String::with_capacity(8 * d.map.images.len());
+        for j in &d.map.images {
+            s.push_str(&format!("{j}\n"));
+        }
+        write_text(&dir.join("map.txt"), &s)?;
+        let (r, k) = (d.c_ab.nrows(), d.c_ab.ncols());
+        let data: Vec<f64> = (0..r).flat_map(|i| (0..k).map(move |j| (i, j))).map(|(i, j)| d.c_ab[(i, j)]).collect();
+        shapecorr::io::write_npy_f64(&dir.join("fmap.npy"), r, k, &data)?;
+    }
+    Ok(())
+}
+
+fn timings_json(spectra: f64, c: &Correspondence, total: f64) -> serde_json::Value {
+    let mut t = serde_json::Map::new();
+    t.insert("spectra".into(), json!(spectra));
+    for (k, v) in &c.timings {
+        t.insert(k.clone(), json!(v));
+    }
+    t.insert("total".into(), json!(total));
+    serde_json::Value::Object(t)
+}
+
+/// `shapecorr match`.
+pub fn match_cmd(a: PathBuf, b: PathBuf, out: PathBuf, p: PipelineArgs, force: bool, quiet: bool) -> Result<()> {
+    let opts = p.options()?;
+    prepare_output_dir(&out, force)?;
+    let t0 = Instant::now();
+    let mut progress = |s: &str| {
+        if !quiet {
+            eprintln!("[{:6.2}s] {s}", t0.elapsed().as_secs_f64());
+        }
+    };
+    progress("spectra");
+    let (x, y) = (prepare(&a, p.eigenpairs())?, prepare(&b, p.eigenpairs())?);
+    let t_spectra = t0.elapsed().as_secs_f64();
+    let c = correspond(&x, &y, &opts, &mut progress)?;
+    write_outputs(&out, &c)?;
+    let summary = json!({
+        "a": a.display().to_string(),
+        "b": b.display().to_string(),
+        "map_direction": "A to B: sparse.txt lines 'i j' match vertex i of A to vertex j of B; map.txt line i holds the vertex of B matched to vertex i of A; fmap.npy is the k_B x k_A functional map from A to B (0-based indices)",
+        "parameters": p.parameters(),
+        "seconds": timings_json(t_spectra, &c, t0.elapsed().as_secs_f64()),
+        "branch_and_bound": { "nodes": c.sparse.bnb_nodes, "proven_optimal": c.sparse.bnb_proven_optimal, "node_limit": opts.sparse.bnb.node_limit },
+        "dense": chosen_map(&c).map(|d| json!({
+            "chosen_candidate": c.chosen.map(|i| i + 1),
+            "orientation_agreement": d.orientation_agreement,
+            "zoomout_iterations": d.zoomout_iterations,
+            "basis": [d.c_ab.nrows(), d.c_ab.ncols()],
+        })),
+    });
+    write_text(&out.join("summary.json"), &serde_json::to_string_pretty(&summary)?)?;
+    progress("done");
+    Ok(())
+}
+
+fn stats_json(s: &ErrorStats) -> serde_json::Value {
+    json!({
+        "count": s.count, "mean": s.mean, "median": s.median, "within_0.05": s.within_005, "within_0.25": s.within_025,
+        "curve": s.curve.iter().map(|(t, v)| [*t, *v]).collect::<Vec<_>>(),
+    })
+}
+
+fn evaluation_json(e: &Evaluation) -> serde_json::Value {
+    json!({ "direct": stats_json(&e.direct), "symmetric": e.symmetric.as_ref().map(stats_json) })
+}
+
+/// Curve plot: direct in blue, symmetric credit in orange.
+fn plot(path: &Path, evals: &[&ErrorStats], sym: &[&ErrorStats]) -> Result<()> {
+    let mut curves = Vec::new();
+    for s in evals {
+        curves.push(([31, 119, 180], s.curve.clone()));
+    }
+    for s in sym {
+        curves.push(([255, 127, 14], s.curve.clone()));
+    }
+    shapecorr::render::plot::plot_curves(&curves, 0.25, 640, 480)?.write_png(path)?;
+    Ok(())
+}
+
+/// `shapecorr eval`.
+#[allow(clippy::too_many_arguments)]
+pub fn eval_cmd(map: PathBuf, target: PathBuf, source: Option<PathBuf>, source_vts: PathBuf, target_vts: PathBuf, target_sym: Option<PathBuf>, json_out: Option<PathBuf>, plot_out: Option<PathBuf>) -> Result<()> {
+    let mb = shapecorr::io::read_mesh(&target)?;
+    let ma = source.as_ref().map(shapecorr::io::read_mesh).transpose()?;
+    let nb = mb.num_vertices();
+    let f = eval::read_map(&map, ma.as_ref().map(|m| m.num_vertices()), nb)?;
+    let sv_bound = match (&ma, &f) {
+        (Some(m), _) => m.num_vertices(),
+        (None, MapFile::Dense(v)) => v.images.len(),
+        (None, MapFile::Sparse(_)) => usize::MAX,
+    };
+    let sv = eval::read_vts(&source_vts, sv_bound)?;
+    let tv = eval::read_vts(&target_vts, nb)?;
+    let sym = target_sym.as_ref().map(|p| eval::read_vts(p, nb)).transpose()?;
+    let gt = GroundTruth { source_vts: &sv, target_vts: &tv, target_sym: sym.as_deref() };
+    let area = mb.area();
+    let fm = shapecorr::geodesic::FastMarching::new(&mb);
+    let (kind, e) = match &f {
+        MapFile::Dense(v) => ("dense", eval::evaluate_map(&fm, area, v, &gt)?),
+        MapFile::Sparse(p) => ("sparse", eval::evaluate_sparse(&fm, area, p, &gt, ma.as_ref())?),
+    };
+    let mut v = evaluation_json(&e);
+    v["map"] = json!(map.display().to_string());
+    v["kind"] = json!(kind);
+    v["geodesics"] = json!("fast marching on the target, divided by sqrt(area of the target)");
+    let text = serde_json::to_string_pretty(&v)?;
+    match &json_out {
+        Some(p) => write_text(p, &text)?,
+        None => println!("{text}"),
+    }
+    if json_out.is_some() {
+        print_stats("direct", &e.direct);
+        if let Some(s) = &e.symmetric {
+            print_stats("symmetric credit", s);
+        }
+    }
+    if let Some(p) = &plot_out {
+        plot(p, &[&e.direct], &e.symmetric.iter().collect::<Vec<_>>())?;
+    }
+    Ok(())
+}
+
+fn print_stats(label: &str, s: &ErrorStats) {
+    println!("{label}: {} points, mean {:.4} (x100: {:.2}), median {:.4}, within 0.05: {:.1}%, within 0.25: {:.1}%", s.count, s.mean, 100.0 * s.mean, s.median, 100.0 * s.within_005, 100.0 * s.within_025);
+}
+
+/// Where a dataset keeps its meshes and ground truth.
+struct Dataset {
+    meshes: PathBuf,
+    corres: PathBuf,
+}
+
+impl Dataset {
+    fn open(dir: &Path) -> Result<Dataset> {
+        if !dir.is_dir() {
+            bail!("{}: dataset directory absent (expected e.g. ../shared/data/TOSCA_Isometric_5k)", dir.display());
+        }
+        let meshes = if dir.join("vtx_5k").is_dir() { dir.join("vtx_5k") } else { dir.to_path_buf() };
+        let corres = meshes.join("corres");
+        if !corres.is_dir() {
+            bail!("{}: no corres/ folder of .vts ground truth", meshes.display());
+        }
+        Ok(Dataset { meshes, corres })
+    }
+    fn mesh(&self, name: &str) -> PathBuf {
+        self.meshes.join(format!("{name}.off"))
+    }
+}
+
+fn class_of(name: &str) -> String {
+    if name.starts_with("tr_reg_") {
+        return "faust".into();
+    }
+    name.trim_end_matches(|c: char| c.is_ascii_digit()).to_string()
+}
+
+/// `shapecorr bench`.
+pub fn bench_cmd(dataset: PathBuf, pairs: Option<String>, out: PathBuf, limit: usize, p: PipelineArgs, force: bool, quiet: bool) -> Result<()> {
+    let opts = p.options()?;
+    let ds = Dataset::open(&dataset)?;
+    let present = |n: &str| ds.mesh(n).is_file();
+    let mut list: Vec<(String, String)> = Vec::new();
+    let default_file = dataset.join("test_pairs.txt");
+    let all_present = || -> Result<Vec<(String, String)>> {
+        let mut names: Vec<String> = std::fs::read_dir(&ds.meshes)
+            .with_context(|| ds.meshes.display().to_string())?
+            .filter_map(|e| e.ok())
+            .filter_map(|e| e.file_name().to_str().and_then(|s| s.strip_suffix(".off")).map(str::to_string))
+            .collect();
+        names.sort();
+        let mut v = Vec::new();
+        for i in 0..names.len() {
+            for j in i + 1..names.len() {
+                v.push((names[i].clone(), names[j].clone()));
+            }
+        }
+        Ok(v)
+    };
+    let from_file = |f: &Path| -> Result<Vec<(String, String)>> {
+        let text = std::fs::read_to_string(f).with_context(|| f.display().to_string())?;
+        let mut v = Vec::new();
+        for (ln, l) in text.lines().enumerate() {
+            let t: Vec<&str> = l.split_whitespace().collect();
+            match t.len() {
+                0 => {}
+                2 => v.push((t[0].to_string(), t[1].to_string())),
+                _ => bail!("{}: line {}: expected two shape names", f.display(), ln + 1),
+            }
+        }
+        Ok(v)
+    };
+    match pairs.as_deref() {
+        Some("all") => list = all_present()?,
+        Some(f) => list = from_file(Path::new(f))?,
+        None => {
+            if default_file.is_file() {
+                let v = from_file(&default_file)?;
+                if v.iter().all(|(a, b)| present(a) && present(b)) {
+                    list = v;
+                }
+            }
+            if list.is_empty() {
+                list = all_present()?;
+                if !quiet {
+                    eprintln!("bench: the shapes of {} are not all present; using all {} pairs of the shapes present", default_file.display(), list.len());
+                }
+            }
+        }
+    }
+    let missing: Vec<&(String, String)> = list.iter().filter(|(a, b)| !present(a) || !present(b)).collect();
+    if !missing.is_empty() {
+        bail!("{} pairs name absent meshes, e.g. {} {}", missing.len(), missing[0].0, missing[0].1);
+    }
+    if limit > 0 && list.len() > limit {
+        let stride = list.len() as f64 / limit as f64;
+        list = (0..limit).map(|i| list[(i as f64 * stride) as usize].clone()).collect();
+    }
+    prepare_output_dir(&out, force)?;
+    std::fs::create_dir_all(out.join("pairs")).with_context(|| out.display().to_string())?;
+    let t0 = Instant::now();
+    let mut cache: BTreeMap<String, Prepared> = BTreeMap::new();
+    struct Row {
+        class: String,
+        direct: f64,
+        sym: f64,
+        sparse_direct: f64,
+        seconds: f64,
+    }
+    let mut rows: Vec<Row> = Vec::new();
+    let mut all_errors = Vec::new();
+    let mut all_sym = Vec::new();
+    for (n, (xa, xb)) in list.iter().enumerate() {
+        let mut spectra = 0.0;
+        for name in [xa, xb] {
+            if !cache.contains_key(name) {
+                let t = Instant::now();
+                let s = prepare(&ds.mesh(name), p.eigenpairs())?;
+                spectra += t.elapsed().as_secs_f64();
+                cache.insert(name.clone(), s);
+            }
+        }
+        let (a, b) = (&cache[xa], &cache[xb]);
+        let t = Instant::now();
+        let c = correspond(a, b, &opts, &mut |_| {})?;
+        let secs = t.elapsed().as_secs_f64();
+        let sv = eval::read_vts(&ds.corres.join(format!("{xa}.vts")), a.mesh.num_vertices())?;
+        let tv = eval::read_vts(&ds.corres.join(format!("{xb}.vts")), b.mesh.num_vertices())?;
+        let symf = ds.corres.join(format!("{xb}.sym.vts"));
+        let sym = if symf.is_file() { Some(eval::read_vts(&symf, b.mesh.num_vertices())?) } else { None };
+        let gt = GroundTruth { source_vts: &sv, target_vts: &tv, target_sym: sym.as_deref() };
+        let best = &c.sparse.candidates[0];
+        let es = eval::evaluate_sparse(&b.fm, b.area(), &best.pairs, &gt, Some(&a.mesh))?;
+        let ed = match chosen_map(&c) {
+            Some(d) => Some(eval::evaluate_map(&b.fm, b.area(), &d.map, &gt)?),
+            None => None,
+        };
+        let e = ed.as_ref().unwrap_or(&es);
+        let row = Row {
+            class: class_of(xa),
+            direct: e.direct.mean,
+            sym: e.symmetric.as_ref().map(|s| s.mean).unwrap_or(f64::NAN),
+            sparse_direct: es.direct.mean,
+            seconds: secs,
+        };
+        all_errors.extend_from_slice(&e.errors);
+        if let Some(s) = &e.sym_errors {
+            all_sym.extend_from_slice(s);
+        }
+        let pj = json!({
+            "a": xa, "b": xb, "seconds": secs, "spectra_seconds": spectra,
+            "timings": c.timings.iter().map(|(k, v)| (k.clone(), json!(v))).collect::<serde_json::Map<_, _>>(),
+            "sparse": evaluation_json(&es),
+            "dense": ed.as_ref().map(evaluation_json),
+            "chosen_candidate": c.chosen.map(|i| i + 1),
+            "candidates": c.sparse.candidates.iter().enumerate().map(|(i, k)| json!({
+                "orientation": orientation_name(k.orientation), "cost": k.cost,
+                "dense_orientation_agreement": c.dense.get(i).map(|d| d.orientation_agreement),
+            })).collect::<Vec<_>>(),
+        });
+        write_text(&out.join("pairs").join(format!("{xa}-{xb}.json")), &serde_json::to_string_pretty(&pj)?)?;
+        if !quiet {
+            eprintln!(
+                "[{:4}/{}] {xa} -> {xb}: mean x100 {:.2} (sym {:.2}, sparse {:.2}), {:.2} s  [{:.0} s elapsed]",
+                n + 1,
+                list.len(),
+                100.0 * row.direct,
+                100.0 * row.sym,
+                100.0 * row.sparse_direct,
+                secs,
+                t0.elapsed().as_secs_f64()
+            );
+        }
+        rows.push(row);
+    }
+    // Summary table per class.
+    let mut classes: BTreeMap<String, Vec<&Row>> = BTreeMap::new();
+    for r in &rows {
+        classes.entry(r.class.clone()).or_default().push(r);
+    }
+    let stage = if p.sparse { "sparse" } else { "dense" };
+    let mut md = format!(
+        "| class | pairs | mean x100 ({stage}) | max pair x100 | mean x100 (sym) | sparse mean x100 | s/pair |\n|---|---|---|---|---|---|---|\n"
+    );
+    let mut table = Vec::new();
+    let line = |name: &str, rs: &[&Row]| -> (String, serde_json::Value) {
+        let n = rs.len() as f64;
+        let mean = |f: &dyn Fn(&Row) -> f64| rs.iter().map(|r| f(r)).sum::<f64>() / n;
+        let (d, s, sp, t) = (mean(&|r| r.direct), mean(&|r| r.sym), mean(&|r| r.sparse_direct), mean(&|r| r.seconds));
+        let mx = rs.iter().map(|r| r.direct).fold(0.0, f64::max);
+        (
+            format!("| {name} | {} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} |\n", rs.len(), 100.0 * d, 100.0 * mx, 100.0 * s, 100.0 * sp, t),
+            json!({"class": name, "pairs": rs.len(), "mean": d, "max_pair": mx, "mean_sym": s, "sparse_mean": sp, "seconds_per_pair": t}),
+        )
+    };
+    for (k, v) in &classes {
+        let (l, j) = line(k, v);
+        md.push_str(&l);
+        table.push(j);
+    }
+    let all: Vec<&Row> = rows.iter().collect();
+    let (l, j) = line("all", &all);
+    md.push_str(&l);
+    table.push(j);
+    write_text(&out.join("summary.md"), &md)?;
+    let overall = ErrorStats::new(&all_errors);
+    let overall_sym = (!all_sym.is_empty()).then(|| ErrorStats::new(&all_sym));
+    let summary = json!({
+        "dataset": dataset.display().to_string(), "pairs": rows.len(), "parameters": p.parameters(),
+        "table": table,
+        "points_direct": stats_json(&overall),
+        "points_symmetric": overall_sym.as_ref().map(stats_json),
+        "seconds": t0.elapsed().as_secs_f64(),
+        "note": "mean per class is the mean over pairs of each pair's mean error (x100 in summary.md); errors are fast-marching geodesic distances on the target over sqrt(target area)",
+    });
+    write_text(&out.join("summary.json"), &serde_json::to_string_pretty(&summary)?)?;
+    plot(&out.join("curve.png"), &[&overall], &overall_sym.iter().collect::<Vec<_>>())?;
+    print!("{md}");
+    Ok(())
+}

@@ -1,0 +1,77 @@
+//! Pointwise maps from functional maps, and ZoomOut spectral upsampling (Melzi et al. 2019).
+//!
+//! Conventions: `phi_a` (`nA x kA`) and `phi_b` (`nB x kB`) are mass-orthonormal eigenbases
+//! (`phi^T M phi = I`), rows are vertices. `C_ba` (`ka x kb`) takes coefficients on B to
+//! coefficients on A: the pull-back of functions by a map from A to B. A map from A to B is a
+//! vector `images` of length `nA` with `images[i]` the vertex of B matched to vertex `i` of A.
+
+use super::nn::nearest_rows;
+use faer::linalg::matmul::matmul;
+use faer::{Accum, Mat, MatRef, Par};
+
+/// The map from A to B that `c_ba` (`ka x kb`) encodes: vertex `i` of A goes to the vertex `j`
+/// of B whose transported embedding `phi_b[j, :kb] c_ba^T` is nearest to `phi_a[i, :ka]`.
+///
+/// This is the adjoint form of ZoomOut and pyFM (for an orthogonal `c_ba` it equals comparing
+/// `phi_a c_ba` with `phi_b`); it keeps the queries at their true scale where a noisy map's
+/// `c_ba` shrinks, which measurably matters (TOSCA cat0 -> cat1: mean error x100 7.3 with
+/// the other form, see the README).
+pub fn pointwise_from_fmap(phi_a: MatRef<'_, f64>, phi_b: MatRef<'_, f64>, c_ba: &Mat<f64>) -> Vec<usize> {
+    let (ka, kb) = (c_ba.nrows(), c_ba.ncols());
+    let mut p = Mat::<f64>::zeros(phi_b.nrows(), ka);
+    matmul(p.as_mut(), Accum::Replace, phi_b.subcols(0, kb), c_ba.transpose(), 1.0, Par::Seq);
+    nearest_rows(p.as_ref(), phi_a.subcols(0, ka))
+}
+
+/// The functional map (`ka x kb`, B to A coefficients) of the pull-back by `images` (A to B):
+/// `C = phi_a[:, :ka]^T M_a phi_b[images, :kb]`.
+pub fn fmap_from_pointwise(phi_a: MatRef<'_, f64>, mass_a: &[f64], phi_b: MatRef<'_, f64>, images: &[usize], ka: usize, kb: usize) -> Mat<f64> {
+    let n = phi_a.nrows();
+    let wa = Mat::from_fn(n, ka, |v, i| phi_a[(v, i)] * mass_a[v]);
+    let pb = Mat::from_fn(n, kb, |v, j| phi_b[(images[v], j)]);
+    let mut c = Mat::<f64>::zeros(ka, kb);
+    matmul(c.as_mut(), Accum::Replace, wa.transpose(), pb.as_ref(), 1.0, Par::Seq);
+    c
+}
+
+/// Options of [`zoomout`].
+#[derive(Clone, Debug)]
+pub struct ZoomOutOptions {
+    /// Basis size at the end (at most the eigenpairs available on each shape).
+    pub k_end: usize,
+    /// Basis growth per iteration.
+    pub step: usize,
+}
+
+impl Default for ZoomOutOptions {
+    fn default() -> Self {
+        ZoomOutOptions { k_end: 100, step: 5 }
+    }
+}
+
+/// What [`zoomout`] returns.
+pub struct ZoomOut {
+    /// Final functional map, `k_end x k_end`, B to A coefficients.
+    pub c_ba: Mat<f64>,
+    /// Final map from A to B (length `nA`).
+    pub images: Vec<usize>,
+    pub iterations: usize,
+}
+
+/// ZoomOut from `c0` (`k0 x k0`): alternately the pointwise map of the current functional map
+/// and the functional map of that pointwise map in a basis `step` larger, up to `k_end`.
+pub fn zoomout(phi_a: MatRef<'_, f64>, mass_a: &[f64], phi_b: MatRef<'_, f64>, c0: &Mat<f64>, opts: &ZoomOutOptions) -> ZoomOut {
+    let k_end = opts.k_end.min(phi_a.ncols()).min(phi_b.ncols());
+    let mut c = c0.clone();
+    let mut k = c.nrows().min(c.ncols());
+    let mut iterations = 0;
+    let step = opts.step.max(1);
+    while k < k_end {
+        let images = pointwise_from_fmap(phi_a, phi_b, &c);
+        k = (k + step).min(k_end);
+        c = fmap_from_pointwise(phi_a, mass_a, phi_b, &images, k, k);
+        iterations += 1;
+    }
+    let images = pointwise_from_fmap(phi_a, phi_b, &c);
+    ZoomOut { c_ba: c, images, iterations }
+}
