@@ -51,6 +51,12 @@ pub struct PipelineArgs {
     /// Weight of the Laplacian-commutativity term of the functional map fit.
     #[arg(long, default_value_t = DenseOptions::default().mu_lap)]
     pub mu_lap: f64,
+    /// Weight of the orientation-preserving term of the functional map fit (0: off).
+    #[arg(long, default_value_t = DenseOptions::default().mu_orient)]
+    pub mu_orient: f64,
+    /// Weight of the descriptor-commutativity term of the functional map fit (0: off).
+    #[arg(long, default_value_t = DenseOptions::default().mu_dcomm)]
+    pub mu_dcomm: f64,
     /// WKS descriptors in the functional map fit (0: none).
     #[arg(long, default_value_t = DenseOptions::default().wks_count)]
     pub wks: usize,
@@ -58,12 +64,18 @@ pub struct PipelineArgs {
     /// "none" for no landmark descriptors).
     #[arg(long, default_value = "0.002,0.01")]
     pub landmark_times: String,
+    /// Weight of the landmark descriptors against the WKS ones.
+    #[arg(long, default_value_t = DenseOptions::default().landmark_weight)]
+    pub landmark_weight: f64,
     /// Skip ZoomOut (use the pointwise map of the fitted functional map).
     #[arg(long)]
     pub no_zoomout: bool,
     /// ZoomOut basis growth per iteration.
     #[arg(long, default_value_t = 5)]
     pub zoomout_step: usize,
+    /// Vertices of A (farthest points) that estimate ZoomOut's intermediate maps (0: all).
+    #[arg(long, default_value_t = ZoomOutOptions::default().subsample)]
+    pub zoomout_subsample: usize,
 }
 
 impl PipelineArgs {
@@ -101,10 +113,13 @@ impl PipelineArgs {
             wks_count: self.wks,
             landmark_times,
             mu_lap: self.mu_lap,
-            zoomout: (!self.no_zoomout).then(|| ZoomOutOptions { k_end: self.k, step: self.zoomout_step }),
+            mu_orient: self.mu_orient,
+            landmark_weight: self.landmark_weight,
+            mu_dcomm: self.mu_dcomm,
+            zoomout: (!self.no_zoomout).then(|| ZoomOutOptions { k_end: self.k, step: self.zoomout_step, subsample: self.zoomout_subsample }),
             ..Default::default()
         });
-        Ok(CorrespondOptions { sparse, k_sparse: self.k_sparse, dense })
+        Ok(CorrespondOptions { sparse, k_sparse: self.k_sparse, dense, ..Default::default() })
     }
 
     /// Eigenpairs each shape needs.
@@ -116,8 +131,8 @@ impl PipelineArgs {
         json!({
             "descriptor": self.descriptor, "metric": self.metric, "alpha": self.alpha, "coarse": self.coarse,
             "fine": self.fine, "constraint": self.constraint, "candidates": self.candidates,
-            "k_sparse": self.k_sparse, "k": self.k, "dense": !self.sparse, "k_fit": self.k_fit, "mu_lap": self.mu_lap,
-            "wks": self.wks, "landmark_times": self.landmark_times, "zoomout": !self.no_zoomout, "zoomout_step": self.zoomout_step,
+            "k_sparse": self.k_sparse, "k": self.k, "dense": !self.sparse, "k_fit": self.k_fit, "mu_lap": self.mu_lap, "mu_orient": self.mu_orient, "mu_dcomm": self.mu_dcomm,
+            "wks": self.wks, "landmark_times": self.landmark_times, "landmark_weight": self.landmark_weight, "zoomout": !self.no_zoomout, "zoomout_step": self.zoomout_step, "zoomout_subsample": self.zoomout_subsample,
         })
     }
 }
@@ -154,7 +169,7 @@ fn orientation_name(o: Orientation) -> &'static str {
 
 /// The map the pipeline returns: the chosen dense map, or None for sparse only.
 fn chosen_map(c: &Correspondence) -> Option<&shapecorr::dense::DenseMap> {
-    c.chosen.map(|i| &c.dense[i])
+    c.dense.as_ref()
 }
 
 /// Writes sparse.txt, candidates.json, map.txt and fmap.npy (when dense) into `dir`.
@@ -179,9 +194,10 @@ fn write_outputs(dir: &Path, c: &Correspondence) -> Result<()> {
                 "sign_sequence": cand.sign_sequence,
                 "pairs": cand.pairs.iter().map(|(i, j)| [*i, *j]).collect::<Vec<_>>(),
             });
-            if let Some(d) = c.dense.get(i) {
+            if let Some(d) = c.screening.iter().find(|s| s.source == Some(i)) {
                 v["dense_orientation_agreement"] = json!(d.orientation_agreement);
-                v["dense_chosen"] = json!(c.chosen == Some(i));
+                v["dense_distortion"] = json!(d.distortion);
+                v["dense_chosen"] = json!(c.chosen.map(|k| c.screening[k].source) == Some(Some(i)));
             }
             v
         })
@@ -198,6 +214,16 @@ fn write_outputs(dir: &Path, c: &Correspondence) -> Result<()> {
         shapecorr::io::write_npy_f64(&dir.join("fmap.npy"), r, k, &data)?;
     }
     Ok(())
+}
+
+fn screening_json(c: &Correspondence) -> serde_json::Value {
+    json!(c.screening.iter().enumerate().map(|(k, s)| json!({
+        "landmarks": s.source.map(|i| format!("sparse candidate {}", i + 1)).unwrap_or_else(|| "none".into()),
+        "orientation_agreement": s.orientation_agreement,
+        "distortion": s.distortion,
+        "support": s.support,
+        "chosen": c.chosen == Some(k),
+    })).collect::<Vec<_>>())
 }
 
 fn timings_json(spectra: f64, c: &Correspondence, total: f64) -> serde_json::Value {
@@ -233,7 +259,7 @@ pub fn match_cmd(a: PathBuf, b: PathBuf, out: PathBuf, p: PipelineArgs, force: b
         "seconds": timings_json(t_spectra, &c, t0.elapsed().as_secs_f64()),
         "branch_and_bound": { "nodes": c.sparse.bnb_nodes, "proven_optimal": c.sparse.bnb_proven_optimal, "node_limit": opts.sparse.bnb.node_limit },
         "dense": chosen_map(&c).map(|d| json!({
-            "chosen_candidate": c.chosen.map(|i| i + 1),
+            "screening": screening_json(&c),
             "orientation_agreement": d.orientation_agreement,
             "zoomout_iterations": d.zoomout_iterations,
             "basis": [d.c_ab.nrows(), d.c_ab.ncols()],
@@ -459,14 +485,14 @@ pub fn bench_cmd(dataset: PathBuf, pairs: Option<String>, out: PathBuf, limit: u
         }
         let pj = json!({
             "a": xa, "b": xb, "seconds": secs, "spectra_seconds": spectra,
+            "end_to_end_seconds": secs + a.seconds + b.seconds,
             "timings": c.timings.iter().map(|(k, v)| (k.clone(), json!(v))).collect::<serde_json::Map<_, _>>(),
             "sparse": evaluation_json(&es),
             "dense": ed.as_ref().map(evaluation_json),
-            "chosen_candidate": c.chosen.map(|i| i + 1),
-            "candidates": c.sparse.candidates.iter().enumerate().map(|(i, k)| json!({
+            "candidates": c.sparse.candidates.iter().map(|k| json!({
                 "orientation": orientation_name(k.orientation), "cost": k.cost,
-                "dense_orientation_agreement": c.dense.get(i).map(|d| d.orientation_agreement),
             })).collect::<Vec<_>>(),
+            "screening": screening_json(&c),
         });
         write_text(&out.join("pairs").join(format!("{xa}-{xb}.json")), &serde_json::to_string_pretty(&pj)?)?;
         if !quiet {

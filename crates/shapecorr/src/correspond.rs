@@ -3,7 +3,8 @@
 //!
 //! Map direction: A to B throughout (see [`crate::dense`]).
 
-use crate::dense::{dense_map, DenseMap, DenseOptions, DenseShape};
+use crate::dense::{orientation_agreement, DenseMap, DenseOptions, DenseShape, DenseSolver, ZoomOutOptions};
+use crate::sampling::{farthest_point_sampling, FpsOptions};
 use crate::error::{Error, Result};
 use crate::geodesic::FastMarching;
 use crate::laplacian::{LaplaceBeltrami, MassKind};
@@ -49,21 +50,44 @@ pub struct CorrespondOptions {
     pub k_sparse: usize,
     /// The dense stage (None: sparse matching only).
     pub dense: Option<DenseOptions>,
+    /// Sparse candidates screened by the dense stage (at least `sparse.candidates`).
+    pub screen_candidates: usize,
+    /// Samples of A for the screening's metric distortion.
+    pub screen_samples: usize,
 }
 
 impl Default for CorrespondOptions {
     fn default() -> Self {
-        CorrespondOptions { sparse: MatchOptions::default(), k_sparse: 50, dense: Some(DenseOptions::default()) }
+        CorrespondOptions { sparse: MatchOptions::default(), k_sparse: 50, dense: Some(DenseOptions::default()), screen_candidates: 4, screen_samples: 32 }
     }
+}
+
+/// How the dense stage judged one sparse candidate: a quick dense map (the fit, then ZoomOut to
+/// 50 functions in steps of 10) and its quality.
+#[derive(Clone, Debug)]
+pub struct Screening {
+    /// The sparse candidate whose matches were the landmarks (None: no landmarks).
+    pub source: Option<usize>,
+    /// Area-weighted share of faces whose orientation the quick map keeps (1: direct map).
+    pub orientation_agreement: f64,
+    /// Mean `|d_A(s_i, s_j) - d_B(T s_i, T s_j)|` over pairs of farthest-point samples of A,
+    /// geodesic distances in units of sqrt(area) of each shape.
+    pub distortion: f64,
+    /// Mean disagreement (geodesic on B over sqrt(area)) with the closest other screened map
+    /// that keeps the orientation.
+    pub support: f64,
 }
 
 /// What [`correspond`] returns.
 pub struct Correspondence {
     pub sparse: MatchResult,
-    /// Dense map of each sparse candidate, in the candidates' order.
-    pub dense: Vec<DenseMap>,
-    /// Index (into the candidates) of the chosen dense map: the one whose dense map keeps the
-    /// orientation best (a direct map before a reflected one).
+    /// Screening of the landmark-free map, then of each sparse candidate (empty without dense).
+    pub screening: Vec<Screening>,
+    /// The dense map (ZoomOut to the full basis) from the chosen candidate.
+    pub dense: Option<DenseMap>,
+    /// Index into `screening` of the chosen start: among the quick maps that keep the
+    /// orientation (agreement at least 0.5; all of them if none does), one with less than half
+    /// the distortion of every other, else the best sum of ranks by support and distortion.
     pub chosen: Option<usize>,
     /// `(stage, seconds)`.
     pub timings: Vec<(String, f64)>,
@@ -74,34 +98,123 @@ fn leading(p: &Eigenpairs, k: usize) -> Eigenpairs {
     Eigenpairs { values: p.values[..k].to_vec(), vectors: Mat::from_fn(p.vectors.nrows(), k, |i, j| p.vectors[(i, j)]) }
 }
 
-/// Sparse candidates from A to B, then (with `opts.dense`) a dense map from each.
+/// Sparse candidates from A to B, then (with `opts.dense`) a dense map from the best one.
 pub fn correspond(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progress: &mut dyn FnMut(&str)) -> Result<Correspondence> {
     if opts.k_sparse < 2 {
         return Err(Error::InvalidArgument("k_sparse must be at least 2".into()));
     }
     let (pa, pb) = (leading(&a.pairs, opts.k_sparse), leading(&b.pairs, opts.k_sparse));
+    let mut sopts = opts.sparse.clone();
+    if opts.dense.is_some() {
+        sopts.candidates = sopts.candidates.max(opts.screen_candidates);
+        sopts.coarse_starts = sopts.coarse_starts.max(sopts.candidates);
+    }
     let sparse = match_shapes(
         &MatchShape { mesh: &a.mesh, fm: &a.fm, lb: &a.lb, pairs: &pa },
         &MatchShape { mesh: &b.mesh, fm: &b.fm, lb: &b.lb, pairs: &pb },
-        &opts.sparse,
+        &sopts,
         progress,
     )?;
     let mut timings = sparse.timings.clone();
-    let mut dense = Vec::new();
+    let mut screening = Vec::new();
+    let mut dense = None;
     let mut chosen = None;
     if let Some(d) = &opts.dense {
         let t = Instant::now();
-        for (ci, c) in sparse.candidates.iter().enumerate() {
-            progress(&format!("dense map from candidate {}", ci + 1));
-            dense.push(dense_map(
-                &DenseShape { mesh: &a.mesh, mass: &a.lb.mass, pairs: &a.pairs },
-                &DenseShape { mesh: &b.mesh, mass: &b.lb.mass, pairs: &b.pairs },
-                &c.pairs,
-                d,
-            )?);
+        progress("dense stage: set-up");
+        let (da, db) = (
+            DenseShape { mesh: &a.mesh, mass: &a.lb.mass, pairs: &a.pairs },
+            DenseShape { mesh: &b.mesh, mass: &b.lb.mass, pairs: &b.pairs },
+        );
+        let solver = DenseSolver::new(&da, &db, d)?;
+        let ns = opts.screen_samples.clamp(2, a.mesh.num_vertices());
+        let samples = farthest_point_sampling(&a.fm, ns, &FpsOptions::default())?.samples;
+        let rows_a = a.fm.distances_each(&samples)?;
+        let (sa, sb) = (1.0 / a.area().sqrt(), 1.0 / b.area().sqrt());
+        let quick = ZoomOutOptions { k_end: 50.min(d.zoomout.as_ref().map_or(d.k_fit, |z| z.k_end)), step: 10, subsample: d.zoomout.as_ref().map_or(0, |z| z.subsample) };
+        let mut sample_images: Vec<Vec<usize>> = Vec::new();
+        let mut quick_maps: Vec<Mat<f64>> = Vec::new();
+        let mut sample_rows: Vec<Vec<Vec<f64>>> = Vec::new();
+        // Screened: the landmark-free fit, then each sparse candidate's.
+        let mut sources: Vec<Option<usize>> = vec![None];
+        sources.extend((0..sparse.candidates.len()).map(Some));
+        for src in &sources {
+            progress(&match src {
+                None => "dense stage: screening the landmark-free map".to_string(),
+                Some(ci) => format!("dense stage: screening candidate {}", ci + 1),
+            });
+            let landmarks: &[(usize, usize)] = match src {
+                None => &[],
+                Some(ci) => &sparse.candidates[*ci].pairs,
+            };
+            let c0 = solver.fit(landmarks)?;
+            let z = solver.zoomout(&c0, &quick);
+            let images: Vec<usize> = samples.iter().map(|&s| z.images[s]).collect();
+            let rows_b = b.fm.distances_each(&images)?;
+            sample_images.push(images.clone());
+            quick_maps.push(z.c_ba.clone());
+            let (mut sum, mut cnt) = (0.0, 0usize);
+            for i in 0..ns {
+                for j in i + 1..ns {
+                    let (x, y) = (rows_a[i][samples[j]] * sa, rows_b[i][images[j]] * sb);
+                    if x.is_finite() && y.is_finite() {
+                        sum += (x - y).abs();
+                        cnt += 1;
+                    }
+                }
+            }
+            if let Ok(dir) = std::env::var("SHAPECORR_DEBUG_DIR") {
+                let name = match src { None => "free".to_string(), Some(ci) => format!("c{ci}") };
+                let text: String = z.images.iter().map(|j| format!("{j}\n")).collect();
+                let _ = std::fs::write(std::path::Path::new(&dir).join(format!("quick-{name}.txt")), text);
+            }
+            sample_rows.push(rows_b);
+            screening.push(Screening {
+                source: *src,
+                orientation_agreement: orientation_agreement(&a.mesh, &b.mesh, &z.images),
+                distortion: if cnt > 0 { sum / cnt as f64 } else { f64::INFINITY },
+                support: f64::INFINITY,
+            });
         }
-        chosen = (0..dense.len()).max_by(|&x, &y| dense[x].orientation_agreement.total_cmp(&dense[y].orientation_agreement).then(y.cmp(&x)));
-        timings.push(("dense".to_string(), t.elapsed().as_secs_f64()));
+        // Consensus: maps from independent starts that land on the same correspondence
+        // support each other. For every two screened maps, their mean disagreement at the
+        // samples (geodesic on B, units of sqrt(area)). Only maps that keep the orientation
+        // compete (all of them if none does).
+        let m = screening.len();
+        let mut dis = vec![vec![f64::INFINITY; m]; m];
+        for i in 0..m {
+            for j in 0..m {
+                if i != j {
+                    let v: f64 = (0..ns).map(|s| 0.5 * (sample_rows[i][s][sample_images[j][s]] + sample_rows[j][s][sample_images[i][s]])).sum::<f64>() / ns as f64;
+                    dis[i][j] = v * sb;
+                }
+            }
+        }
+        let direct: Vec<usize> = (0..m).filter(|&i| screening[i].orientation_agreement >= 0.5).collect();
+        let pool: Vec<usize> = if direct.is_empty() { (0..m).collect() } else { direct };
+        let support = |i: usize| pool.iter().filter(|&&j| j != i).map(|&j| dis[i][j]).fold(f64::INFINITY, f64::min);
+        for i in 0..m {
+            screening[i].support = support(i);
+        }
+        // A map far less distorted than every other (an exact isometry found) wins outright;
+        // otherwise the best sum of the ranks by support and by distortion (measured on 30
+        // TOSCA_r pairs: mean error x100 of the quick maps 6.6 against 8.2 by support alone
+        // and 11.6 by distortion alone; see the README).
+        let rank = |key: &dyn Fn(usize) -> f64, i: usize| pool.iter().filter(|&&j| key(j) < key(i)).count();
+        let dominant = pool.iter().copied().find(|&i| pool.iter().all(|&j| j == i || screening[i].distortion < 0.5 * screening[j].distortion));
+        chosen = dominant.or_else(|| {
+            pool.iter().copied().min_by(|&x, &y| {
+                let score = |i: usize| rank(&|j| screening[j].support, i) + rank(&|j| screening[j].distortion, i);
+                score(x).cmp(&score(y)).then(screening[x].distortion.total_cmp(&screening[y].distortion)).then(x.cmp(&y))
+            })
+        });
+        timings.push(("dense_screening".to_string(), t.elapsed().as_secs_f64()));
+        if let Some(ci) = chosen {
+            let t = Instant::now();
+            progress("dense stage: full map from the chosen start");
+            dense = Some(solver.dense_map_from(quick_maps.swap_remove(ci)));
+            timings.push(("dense".to_string(), t.elapsed().as_secs_f64()));
+        }
     }
-    Ok(Correspondence { sparse, dense, chosen, timings })
+    Ok(Correspondence { sparse, screening, dense, chosen, timings })
 }

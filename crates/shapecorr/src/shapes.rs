@@ -248,3 +248,17 @@ pub fn uv_sphere(nu: usize, nv: usize) -> Mesh {
     }
     Mesh { positions, faces }
 }
+
+/// An icosphere of subdivision `level` with a smooth asymmetric radial bump field
+/// (`r = 1 + amplitude * f(p)`, `f` a fixed mix of low-degree monomials): a closed shape with no
+/// isometric self-map but the identity, for tests that need one correct answer.
+pub fn bumpy_sphere(level: usize, amplitude: f64) -> Mesh {
+    let mut m = icosphere(level, 1.0);
+    for p in &mut m.positions {
+        let [x, y, z] = *p;
+        let f = 0.6 * x + 0.35 * y * y - 0.5 * x * z + 0.45 * z * z * z + 0.3 * x * y + 0.25 * y * z * z;
+        let r = 1.0 + amplitude * f;
+        *p = [x * r, y * r, z * r];
+    }
+    m
+}

@@ -85,3 +85,114 @@ pub(crate) fn solve_spd(a: &Mat<f64>, b: &[f64]) -> Option<Vec<f64>> {
     }
     Some(y)
 }
+
+/// The Hessian (`ka kb x ka kb`, unknowns `vec(C)` column-major) of
+/// `sum_ops ||C op_b - op_a C||_F^2` over `ops` (`op_a` `ka x ka` on A, `op_b` `kb x kb` on B):
+/// with `K = (op_b^T (x) I) - (I (x) op_a)`, the sum of
+/// `K^T K = (op_b op_b^T (x) I) + (I (x) op_a^T op_a) - (op_b (x) op_a) - (op_b^T (x) op_a^T)`.
+pub fn operator_hessian(ka: usize, kb: usize, ops: &[(&Mat<f64>, &Mat<f64>)]) -> Result<Mat<f64>> {
+    if ops.iter().any(|(a, b)| a.nrows() != ka || a.ncols() != ka || b.nrows() != kb || b.ncols() != kb) {
+        return Err(Error::InvalidArgument("operator_hessian: inconsistent operator shapes".into()));
+    }
+    let n = ka * kb;
+    let idx = |i: usize, j: usize| i + ka * j;
+    let mut h = Mat::<f64>::zeros(n, n);
+    for (a, b) in ops {
+        let bbt = Mat::from_fn(kb, kb, |j, q| (0..kb).map(|r| b[(j, r)] * b[(q, r)]).sum::<f64>());
+        let ata = Mat::from_fn(ka, ka, |i, p| (0..ka).map(|r| a[(r, i)] * a[(r, p)]).sum::<f64>());
+        for j in 0..kb {
+            for q in 0..kb {
+                let (x1, x2, x3) = (bbt[(j, q)], b[(j, q)], b[(q, j)]);
+                for i in 0..ka {
+                    let row = idx(i, j);
+                    h[(row, idx(i, q))] += x1;
+                    for p in 0..ka {
+                        let mut v = -x2 * a[(i, p)] - x3 * a[(p, i)];
+                        if j == q {
+                            v += ata[(i, p)];
+                        }
+                        h[(row, idx(p, q))] += v;
+                    }
+                }
+            }
+        }
+    }
+    Ok(h)
+}
+
+/// The functional map `C` (`ka x kb`, B to A coefficients) minimising
+/// `w_descr ||C db - da||^2 + sum_ij mask_ij C_ij^2 + sum_t w_t x^T H_t x` (`x = vec(C)`,
+/// column-major; `mask` row-major `ka x kb`, already weighted; `hessians` from
+/// [`operator_hessian`]). Solved by a dense Cholesky of size `ka kb` (meant for `k <= 50`).
+pub fn fit_fmap_with_operators(da: &Mat<f64>, db: &Mat<f64>, w_descr: f64, mask: &[f64], hessians: &[(f64, &Mat<f64>)]) -> Result<Mat<f64>> {
+    use faer::linalg::solvers::Solve;
+    let (ka, kb, d) = (da.nrows(), db.nrows(), da.ncols());
+    let n = ka * kb;
+    if db.ncols() != d || mask.len() != n || hessians.iter().any(|(_, h)| h.nrows() != n || h.ncols() != n) {
+        return Err(Error::InvalidArgument("fit_fmap_with_operators: inconsistent shapes".into()));
+    }
+    let idx = |i: usize, j: usize| i + ka * j;
+    let mut h = Mat::<f64>::zeros(n, n);
+    for (w, ht) in hessians {
+        for c in 0..n {
+            for r in 0..n {
+                h[(r, c)] += w * ht[(r, c)];
+            }
+        }
+    }
+    let mut rhs = Mat::<f64>::zeros(n, 1);
+    // Descriptor term: ||C db - da||^2 -> (db db^T (x) I), rhs vec(da db^T).
+    let gram = Mat::from_fn(kb, kb, |p, q| (0..d).map(|c| db[(p, c)] * db[(q, c)]).sum::<f64>());
+    for j in 0..kb {
+        for q in 0..kb {
+            let g = w_descr * gram[(j, q)];
+            for i in 0..ka {
+                h[(idx(i, j), idx(i, q))] += g;
+            }
+        }
+        for i in 0..ka {
+            rhs[(idx(i, j), 0)] = w_descr * (0..d).map(|c| da[(i, c)] * db[(j, c)]).sum::<f64>();
+        }
+    }
+    // Laplacian commutativity (diagonal).
+    for i in 0..ka {
+        for j in 0..kb {
+            h[(idx(i, j), idx(i, j))] += mask[i * kb + j];
+        }
+    }
+    for p in 0..n {
+        h[(p, p)] += 1e-12 * (1.0 + h[(p, p)].abs());
+    }
+    let llt = h.llt(faer::Side::Lower).map_err(|_| Error::numerical("functional map fit", "normal equations not positive definite"))?;
+    let x = llt.solve(&rhs);
+    Ok(Mat::from_fn(ka, kb, |i, j| x[(idx(i, j), 0)]))
+}
+
+/// The resolvent Laplacian mask of Ren et al. (SGP 2019), row-major `ka x kb`: bounded in `k`,
+/// zero where eigenvalues agree. Both spectra are divided by the largest eigenvalue of either.
+pub fn resolvent_mask(la: &[f64], lb: &[f64], gamma: f64) -> Vec<f64> {
+    let scale = la.iter().chain(lb).fold(0.0f64, |m, x| m.max(x.abs())).max(1e-300);
+    let f = |l: f64| {
+        let g = (l.abs() / scale).powf(gamma);
+        (g / (g * g + 1.0), 1.0 / (g * g + 1.0))
+    };
+    let mut m = Vec::with_capacity(la.len() * lb.len());
+    for &x in la {
+        let (r1, i1) = f(x);
+        for &y in lb {
+            let (r2, i2) = f(y);
+            m.push((r1 - r2).powi(2) + (i1 - i2).powi(2));
+        }
+    }
+    m
+}
+
+/// Effective number of independent descriptors, `(tr G)^2 / ||G||_F^2` with `G = F^T F` over
+/// the non-constant coefficients (rows 1..) of `f` (`k x p`).
+pub fn effective_count(f: &Mat<f64>) -> f64 {
+    let (k, p) = (f.nrows(), f.ncols());
+    let g = Mat::from_fn(p, p, |a, b| (1..k).map(|r| f[(r, a)] * f[(r, b)]).sum::<f64>());
+    let tr: f64 = (0..p).map(|a| g[(a, a)]).sum();
+    let fro: f64 = (0..p).flat_map(|a| (0..p).map(move |b| (a, b))).map(|(a, b)| g[(a, b)].powi(2)).sum();
+    if fro > 0.0 { tr * tr / fro } else { 1.0 }
+}

@@ -14,6 +14,7 @@
 
 pub mod fmap;
 pub mod nn;
+pub mod operators;
 pub mod zoomout;
 
 use crate::descriptors as desc;
@@ -44,8 +45,10 @@ pub struct DenseShape<'a> {
 pub struct DenseOptions {
     /// Basis size of the initial functional map.
     pub k_fit: usize,
-    /// WKS descriptors in the fit (0: none).
+    /// WKS energies whose spacing sets the band width (as pyFM's `n_descr`; 0: no WKS).
     pub wks_count: usize,
+    /// Every `wks_stride`-th of those energies is used (pyFM's `subsample_step`).
+    pub wks_stride: usize,
     /// Heat kernel map times from each landmark, in units of the area (area-normalised
     /// shapes); empty: no landmark descriptors.
     pub landmark_times: Vec<f64>,
@@ -53,6 +56,16 @@ pub struct DenseOptions {
     pub landmark_weight: f64,
     /// Weight of the Laplacian-commutativity term.
     pub mu_lap: f64,
+    /// Use the resolvent Laplacian mask (Ren et al. 2019) with term normalisation as pyFM,
+    /// instead of the squared eigenvalue differences.
+    pub resolvent: bool,
+    /// Weight of the orientation-preserving term (commutativity with the orientation
+    /// operators of WKS descriptors; Ren et al. 2018). 0: off.
+    pub mu_orient: f64,
+    /// Weight of the descriptor-commutativity term (multiplication operators). 0: off.
+    pub mu_dcomm: f64,
+    /// WKS descriptors (evenly chosen among `wks_count`) whose operators enter those terms.
+    pub operator_descriptors: usize,
     /// ZoomOut upsampling (None: the pointwise map of the fitted map).
     pub zoomout: Option<ZoomOutOptions>,
 }
@@ -61,10 +74,15 @@ impl Default for DenseOptions {
     fn default() -> Self {
         DenseOptions {
             k_fit: 30,
-            wks_count: 32,
+            wks_count: 100,
+            wks_stride: 5,
             landmark_times: vec![0.002, 0.01],
             landmark_weight: 1.0,
-            mu_lap: 0.1,
+            mu_lap: 0.01,
+            resolvent: true,
+            mu_orient: 1.0,
+            mu_dcomm: 0.1,
+            operator_descriptors: 20,
             zoomout: Some(ZoomOutOptions::default()),
         }
     }
@@ -96,78 +114,205 @@ fn normalized(s: &DenseShape<'_>) -> (Vec<f64>, Mat<f64>, Vec<f64>) {
     )
 }
 
-/// Dense map from A to B from sparse `landmarks` `(vertex of A, vertex of B)`.
-pub fn dense_map(a: &DenseShape<'_>, b: &DenseShape<'_>, landmarks: &[(usize, usize)], opts: &DenseOptions) -> Result<DenseMap> {
-    let (na, nb) = (a.mesh.num_vertices(), b.mesh.num_vertices());
-    if a.mass.len() != na || b.mass.len() != nb || a.pairs.vectors.nrows() != na || b.pairs.vectors.nrows() != nb {
-        return Err(Error::InvalidArgument("dense_map: mass or eigenvectors do not match the meshes".into()));
-    }
-    if let Some(&(i, j)) = landmarks.iter().find(|&&(i, j)| i >= na || j >= nb) {
-        return Err(Error::InvalidArgument(format!("landmark ({i}, {j}) out of range ({na} and {nb} vertices)")));
-    }
-    let kmax = a.pairs.values.len().min(b.pairs.values.len());
-    let k = opts.k_fit.min(kmax);
-    if k < 2 {
-        return Err(Error::InvalidArgument(format!("dense_map needs at least 2 eigenpairs per shape, have {kmax}")));
-    }
-    let mut timings = Vec::new();
-    let t = Instant::now();
-    let (la, pa, ma) = normalized(a);
-    let (lb, pb, mb) = normalized(b);
-    // Descriptor coefficients (k x d) on each shape.
-    let mut cols_a: Vec<Vec<f64>> = Vec::new();
-    let mut cols_b: Vec<Vec<f64>> = Vec::new();
-    let mut push = |ca: Vec<f64>, cb: Vec<f64>, w: f64| {
-        let n = ca.iter().map(|x| x * x).sum::<f64>().sqrt();
-        if n > 0.0 {
-            cols_a.push(ca.iter().map(|x| w * x / n).collect());
-            cols_b.push(cb.iter().map(|x| w * x / n).collect());
+/// The dense stage prepared once for a pair of shapes (normalised bases, WKS descriptors,
+/// commutativity operators), then asked for functional maps from any set of landmarks.
+pub struct DenseSolver<'a> {
+    a: &'a DenseShape<'a>,
+    b: &'a DenseShape<'a>,
+    opts: DenseOptions,
+    k: usize,
+    la: Vec<f64>,
+    lb: Vec<f64>,
+    pa: Mat<f64>,
+    pb: Mat<f64>,
+    ma: Vec<f64>,
+    /// Unit-norm WKS coefficient columns (length k) on A and B.
+    wks: Vec<(Vec<f64>, Vec<f64>)>,
+    /// Hessians of the orientation and descriptor-commutativity terms (unweighted), with
+    /// their normalising sums (`k (|op_a|^2 + |op_b|^2)`, minus `2 tr tr` for the latter).
+    h_orient: Option<(Mat<f64>, f64)>,
+    h_dcomm: Option<(Mat<f64>, f64)>,
+    /// Seconds spent in `new`.
+    pub setup_seconds: f64,
+}
+
+impl<'a> DenseSolver<'a> {
+    pub fn new(a: &'a DenseShape<'a>, b: &'a DenseShape<'a>, opts: &DenseOptions) -> Result<DenseSolver<'a>> {
+        let t = Instant::now();
+        let (na, nb) = (a.mesh.num_vertices(), b.mesh.num_vertices());
+        if a.mass.len() != na || b.mass.len() != nb || a.pairs.vectors.nrows() != na || b.pairs.vectors.nrows() != nb {
+            return Err(Error::InvalidArgument("dense map: mass or eigenvectors do not match the meshes".into()));
         }
-    };
-    if opts.wks_count > 0 {
-        let (e, sigma) = desc::default_wks_energies(&la, opts.wks_count)?;
-        let ea = Eigenpairs { values: la.clone(), vectors: pa.clone() };
-        let eb = Eigenpairs { values: lb.clone(), vectors: pb.clone() };
-        let fa = desc::wks(&ea, &e, sigma, true)?;
-        let fb = desc::wks(&eb, &e, sigma, true)?;
-        let proj = |f: &Mat<f64>, p: &Mat<f64>, m: &[f64], c: usize| -> Vec<f64> {
-            (0..k).map(|i| (0..p.nrows()).map(|v| p[(v, i)] * m[v] * f[(v, c)]).sum()).collect()
+        let kmax = a.pairs.values.len().min(b.pairs.values.len());
+        let k = opts.k_fit.min(kmax);
+        if k < 2 {
+            return Err(Error::InvalidArgument(format!("dense map needs at least 2 eigenpairs per shape, have {kmax}")));
+        }
+        let (la, pa, ma) = normalized(a);
+        let (lb, pb, mb) = normalized(b);
+        let mut wks = Vec::new();
+        let mut ops: Vec<(bool, Mat<f64>, Mat<f64>)> = Vec::new();
+        if opts.wks_count > 0 {
+            let (e, sigma) = desc::default_wks_energies(&la, opts.wks_count)?;
+            let e: Vec<f64> = e.into_iter().step_by(opts.wks_stride.max(1)).collect();
+            let ea = Eigenpairs { values: la.clone(), vectors: pa.clone() };
+            let eb = Eigenpairs { values: lb.clone(), vectors: pb.clone() };
+            let fa = desc::wks(&ea, &e, sigma, true)?;
+            let fb = desc::wks(&eb, &e, sigma, true)?;
+            let proj = |f: &Mat<f64>, p: &Mat<f64>, m: &[f64], c: usize| -> Vec<f64> {
+                (0..k).map(|i| (0..p.nrows()).map(|v| p[(v, i)] * m[v] * f[(v, c)]).sum()).collect()
+            };
+            for c in 0..fa.ncols() {
+                let (ca, cb) = (proj(&fa, &pa, &ma, c), proj(&fb, &pb, &mb, c));
+                let n = ca.iter().map(|x| x * x).sum::<f64>().sqrt();
+                if n > 0.0 {
+                    wks.push((ca.iter().map(|x| x / n).collect(), cb.iter().map(|x| x / n).collect()));
+                }
+            }
+            let nops = opts.operator_descriptors.min(fa.ncols());
+            if nops > 0 && (opts.mu_orient > 0.0 || opts.mu_dcomm > 0.0) {
+                let (sa, sb) = (pa.subcols(0, k), pb.subcols(0, k));
+                let (fba, fbb) = (operators::FaceBasis::new(a.mesh, sa), operators::FaceBasis::new(b.mesh, sb));
+                for o in 0..nops {
+                    let c = if nops == 1 { fa.ncols() / 2 } else { o * (fa.ncols() - 1) / (nops - 1) };
+                    let (va, vb): (Vec<f64>, Vec<f64>) = ((0..na).map(|v| fa[(v, c)]).collect(), (0..nb).map(|v| fb[(v, c)]).collect());
+                    // Unit M-norm descriptors, as in the fit.
+                    let (na2, nb2) = (
+                        (0..na).map(|v| ma[v] * va[v] * va[v]).sum::<f64>().sqrt().max(1e-300),
+                        (0..nb).map(|v| mb[v] * vb[v] * vb[v]).sum::<f64>().sqrt().max(1e-300),
+                    );
+                    let va: Vec<f64> = va.iter().map(|x| x / na2).collect();
+                    let vb: Vec<f64> = vb.iter().map(|x| x / nb2).collect();
+                    if opts.mu_orient > 0.0 {
+                        ops.push((true, fba.orientation_operator(a.mesh, sa, &va), fbb.orientation_operator(b.mesh, sb, &vb)));
+                    }
+                    if opts.mu_dcomm > 0.0 {
+                        ops.push((false, operators::multiplication_operator(sa, &ma, &va), operators::multiplication_operator(sb, &mb, &vb)));
+                    }
+                }
+            }
+        }
+        let hess = |orient: bool| -> Result<Option<(Mat<f64>, f64)>> {
+            let sel: Vec<(&Mat<f64>, &Mat<f64>)> = ops.iter().filter(|o: &&(bool, Mat<f64>, Mat<f64>)| o.0 == orient).map(|o| (&o.1, &o.2)).collect();
+            if sel.is_empty() {
+                return Ok(None);
+            }
+            let kf = k as f64;
+            let t: f64 = sel
+                .iter()
+                .map(|(a, b)| {
+                    let fro = kf * (a.norm_l2().powi(2) + b.norm_l2().powi(2));
+                    let tr = (0..k).map(|i| a[(i, i)]).sum::<f64>() * (0..k).map(|i| b[(i, i)]).sum::<f64>();
+                    if orient { fro } else { fro - 2.0 * tr }
+                })
+                .sum();
+            Ok(Some((fmap::operator_hessian(k, k, &sel)?, t)))
         };
-        for c in 0..fa.ncols() {
-            push(proj(&fa, &pa, &ma, c), proj(&fb, &pb, &mb, c), 1.0);
-        }
+        let (h_orient, h_dcomm) = (hess(true)?, hess(false)?);
+        Ok(DenseSolver { a, b, opts: opts.clone(), k, la, lb, pa, pb, ma, wks, h_orient, h_dcomm, setup_seconds: t.elapsed().as_secs_f64() })
     }
-    for &t in &opts.landmark_times {
-        for &(i, j) in landmarks {
-            // Coefficients of the heat kernel h_t(x, .) are exp(-lambda t) phi(x).
-            let ca = (0..k).map(|c| (-la[c] * t).exp() * pa[(i, c)]).collect();
-            let cb = (0..k).map(|c| (-lb[c] * t).exp() * pb[(j, c)]).collect();
-            push(ca, cb, opts.landmark_weight);
+
+    /// The initial functional map (`k_fit x k_fit`, B to A coefficients) from `landmarks`
+    /// `(vertex of A, vertex of B)` plus the landmark-free terms.
+    pub fn fit(&self, landmarks: &[(usize, usize)]) -> Result<Mat<f64>> {
+        let (na, nb, k) = (self.pa.nrows(), self.pb.nrows(), self.k);
+        if let Some(&(i, j)) = landmarks.iter().find(|&&(i, j)| i >= na || j >= nb) {
+            return Err(Error::InvalidArgument(format!("landmark ({i}, {j}) out of range ({na} and {nb} vertices)")));
         }
+        let mut cols: Vec<(Vec<f64>, Vec<f64>)> = self.wks.clone();
+        for &t in &self.opts.landmark_times {
+            for &(i, j) in landmarks {
+                // Coefficients of the heat kernel h_t(x, .) are exp(-lambda t) phi(x).
+                let ca: Vec<f64> = (0..k).map(|c| (-self.la[c] * t).exp() * self.pa[(i, c)]).collect();
+                let cb: Vec<f64> = (0..k).map(|c| (-self.lb[c] * t).exp() * self.pb[(j, c)]).collect();
+                let n = ca.iter().map(|x| x * x).sum::<f64>().sqrt();
+                if n > 0.0 {
+                    let w = self.opts.landmark_weight / n;
+                    cols.push((ca.iter().map(|x| w * x).collect(), cb.iter().map(|x| w * x).collect()));
+                }
+            }
+        }
+        if cols.is_empty() {
+            return Err(Error::InvalidArgument("dense map: no descriptors (no WKS and no landmarks)".into()));
+        }
+        let d = cols.len();
+        let da = Mat::from_fn(k, d, |i, c| cols[c].0[i]);
+        let db = Mat::from_fn(k, d, |i, c| cols[c].1[i]);
+        let o = &self.opts;
+        if self.h_orient.is_none() && self.h_dcomm.is_none() && !o.resolvent {
+            return fmap::fit_fmap(&da, &db, &self.la[..k], &self.lb[..k], o.mu_lap);
+        }
+        // Term normalisers as pyFM's `canonical_taus`: each term is scaled to be comparable
+        // at its typical size, so that the weights are ratios.
+        let p_eff = (0.5 * (fmap::effective_count(&da) + fmap::effective_count(&db))).max(1e-12);
+        let kf = k as f64;
+        let tau_d = (kf * (1..k).flat_map(|r| (0..d).map(move |c| (r, c))).map(|(r, c)| da[(r, c)].powi(2)).sum::<f64>() / kf / p_eff).max(1e-300);
+        let mask = if o.resolvent {
+            fmap::resolvent_mask(&self.la[..k], &self.lb[..k], 0.5)
+        } else {
+            let m: Vec<f64> = (0..k * k).map(|x| (self.la[x / k] - self.lb[x % k]).powi(2)).collect();
+            let n = m.iter().map(|x| x * x).sum::<f64>().sqrt().max(1e-300);
+            m.into_iter().map(|x| x / n).collect()
+        };
+        let tau_l = (kf * mask.iter().sum::<f64>() / (kf * kf)).max(1e-300);
+        let mask: Vec<f64> = mask.into_iter().map(|x| o.mu_lap * x / tau_l).collect();
+        let mut hs: Vec<(f64, &Mat<f64>)> = Vec::new();
+        for (h, w) in [(&self.h_orient, o.mu_orient), (&self.h_dcomm, o.mu_dcomm)] {
+            if let Some((h, t)) = h {
+                let tau = (t * kf / (kf * kf) / p_eff).max(1e-300);
+                hs.push((w / tau, h));
+            }
+        }
+        fmap::fit_fmap_with_operators(&da, &db, 1.0 / tau_d, &mask, &hs)
     }
-    if cols_a.is_empty() {
-        return Err(Error::InvalidArgument("dense_map: no descriptors (no WKS and no landmarks)".into()));
+
+    /// The map from A to B that `c_ba` encodes (see [`zoomout::pointwise_from_fmap`]).
+    pub fn pointwise(&self, c_ba: &Mat<f64>) -> Vec<usize> {
+        zoomout::pointwise_from_fmap(self.pa.as_ref(), self.pb.as_ref(), c_ba)
     }
-    let d = cols_a.len();
-    let da = Mat::from_fn(k, d, |i, c| cols_a[c][i]);
-    let db = Mat::from_fn(k, d, |i, c| cols_b[c][i]);
-    let c0 = fmap::fit_fmap(&da, &db, &la[..k], &lb[..k], opts.mu_lap)?;
-    timings.push(("fmap_fit".to_string(), t.elapsed().as_secs_f64()));
-    let t = Instant::now();
-    let (c_ba, images, iterations) = match &opts.zoomout {
-        Some(z) => {
-            let r = zoomout::zoomout(pa.as_ref(), &ma, pb.as_ref(), &c0, z);
-            (r.c_ba, r.images, r.iterations)
-        }
-        None => {
-            let images = zoomout::pointwise_from_fmap(pa.as_ref(), pb.as_ref(), &c0);
-            (c0, images, 0)
-        }
-    };
-    timings.push(("zoomout".to_string(), t.elapsed().as_secs_f64()));
-    let orientation_agreement = orientation_agreement(a.mesh, b.mesh, &images);
-    let c_ab = c_ba.transpose().to_owned();
-    Ok(DenseMap { map: VertexMap { images }, c_ba, c_ab, orientation_agreement, zoomout_iterations: iterations, timings })
+
+    /// ZoomOut from `c0` with `z`.
+    pub fn zoomout(&self, c0: &Mat<f64>, z: &ZoomOutOptions) -> zoomout::ZoomOut {
+        let sample = (z.subsample > 0 && z.subsample < self.pa.nrows()).then(|| euclidean_fps(&self.a.mesh.positions, z.subsample));
+        zoomout::zoomout(self.pa.as_ref(), &self.ma, self.pb.as_ref(), c0, z, sample.as_deref())
+    }
+
+    /// The whole dense stage from `landmarks`: fit, then ZoomOut (if enabled).
+    pub fn dense_map(&self, landmarks: &[(usize, usize)]) -> Result<DenseMap> {
+        let t = Instant::now();
+        let c0 = self.fit(landmarks)?;
+        let fit = t.elapsed().as_secs_f64();
+        let mut d = self.dense_map_from(c0);
+        d.timings.insert(0, ("fmap_fit".to_string(), fit));
+        Ok(d)
+    }
+
+    /// ZoomOut (if enabled) from the functional map `c0` (B to A coefficients, any size up to
+    /// the basis), e.g. one that a quick ZoomOut already upsampled.
+    pub fn dense_map_from(&self, c0: Mat<f64>) -> DenseMap {
+        let mut timings = Vec::new();
+        let t = Instant::now();
+        let (c_ba, images, iterations) = match &self.opts.zoomout {
+            Some(z) => {
+                let r = self.zoomout(&c0, z);
+                (r.c_ba, r.images, r.iterations)
+            }
+            None => {
+                let images = self.pointwise(&c0);
+                (c0, images, 0)
+            }
+        };
+        timings.push(("zoomout".to_string(), t.elapsed().as_secs_f64()));
+        let orientation_agreement = orientation_agreement(self.a.mesh, self.b.mesh, &images);
+        let c_ab = c_ba.transpose().to_owned();
+        DenseMap { map: VertexMap { images }, c_ba, c_ab, orientation_agreement, zoomout_iterations: iterations, timings }
+    }
+}
+
+/// Dense map from A to B from sparse `landmarks` `(vertex of A, vertex of B)` (one-shot
+/// [`DenseSolver`]).
+pub fn dense_map(a: &DenseShape<'_>, b: &DenseShape<'_>, landmarks: &[(usize, usize)], opts: &DenseOptions) -> Result<DenseMap> {
+    DenseSolver::new(a, b, opts)?.dense_map(landmarks)
 }
 
 /// Area-weighted share of the faces of A whose image triangle on B (through `images`, A to B)
@@ -200,4 +345,28 @@ pub fn orientation_agreement(a: &Mesh, b: &Mesh, images: &[usize]) -> f64 {
         }
     }
     if total > 0.0 { agree / total } else { 0.5 }
+}
+
+/// `count` vertices by farthest point sampling in space (Euclidean), from vertex 0;
+/// deterministic.
+pub fn euclidean_fps(positions: &[[f64; 3]], count: usize) -> Vec<usize> {
+    let n = positions.len();
+    let mut best = vec![f64::INFINITY; n];
+    let mut out = Vec::with_capacity(count.min(n));
+    let mut cur = 0;
+    for _ in 0..count.min(n) {
+        out.push(cur);
+        let mut far = (-1.0, cur);
+        for v in 0..n {
+            let d: f64 = (0..3).map(|c| (positions[cur][c] - positions[v][c]).powi(2)).sum();
+            if d < best[v] {
+                best[v] = d;
+            }
+            if best[v] > far.0 {
+                far = (best[v], v);
+            }
+        }
+        cur = far.1;
+    }
+    out
 }

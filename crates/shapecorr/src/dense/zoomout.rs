@@ -41,11 +41,16 @@ pub struct ZoomOutOptions {
     pub k_end: usize,
     /// Basis growth per iteration.
     pub step: usize,
+    /// Number of vertices of A (farthest points in space) whose images estimate each
+    /// intermediate functional map (least squares over them, as pyFM's subsampled ZoomOut);
+    /// 0: every vertex (the M-weighted projection). The final map is always computed for every
+    /// vertex.
+    pub subsample: usize,
 }
 
 impl Default for ZoomOutOptions {
     fn default() -> Self {
-        ZoomOutOptions { k_end: 100, step: 5 }
+        ZoomOutOptions { k_end: 100, step: 5, subsample: 0 }
     }
 }
 
@@ -59,19 +64,51 @@ pub struct ZoomOut {
 }
 
 /// ZoomOut from `c0` (`k0 x k0`): alternately the pointwise map of the current functional map
-/// and the functional map of that pointwise map in a basis `step` larger, up to `k_end`.
-pub fn zoomout(phi_a: MatRef<'_, f64>, mass_a: &[f64], phi_b: MatRef<'_, f64>, c0: &Mat<f64>, opts: &ZoomOutOptions) -> ZoomOut {
+/// and the functional map of that pointwise map in a basis `step` larger, up to `k_end`. With
+/// `sample` (vertices of A), the intermediate maps are computed for those vertices only.
+pub fn zoomout(phi_a: MatRef<'_, f64>, mass_a: &[f64], phi_b: MatRef<'_, f64>, c0: &Mat<f64>, opts: &ZoomOutOptions, sample: Option<&[usize]>) -> ZoomOut {
     let k_end = opts.k_end.min(phi_a.ncols()).min(phi_b.ncols());
     let mut c = c0.clone();
     let mut k = c.nrows().min(c.ncols());
     let mut iterations = 0;
     let step = opts.step.max(1);
+    let na = phi_a.nrows();
+    let sample = sample.filter(|s| !s.is_empty() && s.len() < na && s.iter().all(|&v| v < na));
+    let sub_a = sample.map(|s| Mat::from_fn(s.len(), phi_a.ncols(), |i, j| phi_a[(s[i], j)]));
     while k < k_end {
-        let images = pointwise_from_fmap(phi_a, phi_b, &c);
-        k = (k + step).min(k_end);
-        c = fmap_from_pointwise(phi_a, mass_a, phi_b, &images, k, k);
+        let knext = (k + step).min(k_end);
+        c = match &sub_a {
+            Some(sa) => {
+                let images = pointwise_from_fmap(sa.as_ref(), phi_b, &c);
+                least_squares_fmap(sa.as_ref(), phi_b, &images, knext, knext).unwrap_or_else(|| {
+                    let full = pointwise_from_fmap(phi_a, phi_b, &c);
+                    fmap_from_pointwise(phi_a, mass_a, phi_b, &full, knext, knext)
+                })
+            }
+            _ => {
+                let images = pointwise_from_fmap(phi_a, phi_b, &c);
+                fmap_from_pointwise(phi_a, mass_a, phi_b, &images, knext, knext)
+            }
+        };
+        k = knext;
         iterations += 1;
     }
     let images = pointwise_from_fmap(phi_a, phi_b, &c);
     ZoomOut { c_ba: c, images, iterations }
 }
+
+/// `C = argmin ||phi_s[:, :ka] C - phi_b[images, :kb]||_F` (`ka x kb`) by the normal equations;
+/// None when `phi_s` is rank deficient.
+fn least_squares_fmap(phi_s: MatRef<'_, f64>, phi_b: MatRef<'_, f64>, images: &[usize], ka: usize, kb: usize) -> Option<Mat<f64>> {
+    use faer::linalg::solvers::Solve;
+    let n = phi_s.nrows();
+    let pa = phi_s.subcols(0, ka);
+    let pb = Mat::from_fn(n, kb, |v, j| phi_b[(images[v], j)]);
+    let mut g = Mat::<f64>::zeros(ka, ka);
+    matmul(g.as_mut(), Accum::Replace, pa.transpose(), pa, 1.0, Par::Seq);
+    let mut r = Mat::<f64>::zeros(ka, kb);
+    matmul(r.as_mut(), Accum::Replace, pa.transpose(), pb.as_ref(), 1.0, Par::Seq);
+    let llt = g.llt(faer::Side::Lower).ok()?;
+    Some(llt.solve(&r))
+}
+

@@ -1,0 +1,163 @@
+//! The dense stage (functional maps, ZoomOut), the whole pipeline and the evaluation protocol on
+//! generated shapes.
+
+use shapecorr::correspond::{correspond, CorrespondOptions, Prepared};
+use shapecorr::dense::nn::nearest_rows;
+use shapecorr::dense::{dense_map, orientation_agreement, DenseOptions, DenseShape, VertexMap};
+use shapecorr::eval::{self, ErrorStats, GroundTruth, MapFile};
+use shapecorr::geodesic::FastMarching;
+use shapecorr::util::Rng;
+use shapecorr::{shapes, Mesh};
+
+fn quick_options() -> CorrespondOptions {
+    let mut o = CorrespondOptions::default();
+    o.sparse.fine = 24;
+    o.sparse.y_samples = Some(120);
+    o.screen_samples = 16;
+    o
+}
+
+/// Direct errors of `map` (A to B) against the truth `truth[i]` (vertex of B for vertex i).
+fn errors(b: &Mesh, map: &[usize], truth: &[usize]) -> ErrorStats {
+    let fm = FastMarching::new(b);
+    let rows: Vec<usize> = (0..truth.len()).collect();
+    let gt = GroundTruth { source_vts: &rows, target_vts: truth, target_sym: None };
+    eval::evaluate_map(&fm, b.area(), &VertexMap { images: map.to_vec() }, &gt).unwrap().direct
+}
+
+#[test]
+fn identity_map_has_zero_error_and_a_one_step_shift_has_the_known_error() {
+    // Grid 21 x 11 over 2 x 1: spacing h = 0.1 along x, area 2.
+    let m = shapes::grid(20, 10, 2.0, 1.0);
+    let n = m.num_vertices();
+    let fm = FastMarching::new(&m);
+    let ids: Vec<usize> = (0..n).collect();
+    let gt = GroundTruth { source_vts: &ids, target_vts: &ids, target_sym: None };
+    let e = eval::evaluate_map(&fm, m.area(), &VertexMap { images: ids.clone() }, &gt).unwrap();
+    assert_eq!(e.direct.mean, 0.0);
+    assert_eq!(e.direct.within_005, 1.0);
+    // Shift every vertex one step along +x (the last column stays): along grid lines fast
+    // marching is exact, so the error is h / sqrt(area) on every shifted vertex.
+    let x = |v: usize| v % 21;
+    let shifted: Vec<usize> = (0..n).map(|v| if x(v) < 20 { v + 1 } else { v }).collect();
+    let e = eval::evaluate_map(&fm, m.area(), &VertexMap { images: shifted }, &gt).unwrap();
+    let expect = 0.1 / 2f64.sqrt();
+    let moved: Vec<f64> = (0..n).filter(|&v| x(v) < 20).map(|v| e.errors[v]).collect();
+    assert!(moved.iter().all(|d| (d - expect).abs() < 1e-9), "{:?}", &moved[..5]);
+    assert!((e.direct.mean - expect * 20.0 / 21.0).abs() < 1e-9);
+    // Symmetric credit can only lower the error.
+    let sym: Vec<usize> = (0..n).map(|v| v - x(v) + (20 - x(v))).collect();
+    let gt = GroundTruth { source_vts: &ids, target_vts: &ids, target_sym: Some(&sym) };
+    let e = eval::evaluate_map(&fm, m.area(), &VertexMap { images: sym.clone() }, &gt).unwrap();
+    assert!(e.symmetric.as_ref().unwrap().mean == 0.0 && e.direct.mean > 0.1);
+}
+
+#[test]
+fn nearest_rows_is_exact() {
+    let mut rng = Rng::new(3);
+    let p = faer::Mat::from_fn(300, 7, |_, _| rng.normal());
+    let q = faer::Mat::from_fn(50, 7, |_, _| rng.normal());
+    let got = nearest_rows(p.as_ref(), q.as_ref());
+    for (i, &g) in got.iter().enumerate() {
+        let d = |j: usize| (0..7).map(|c| (p[(j, c)] - q[(i, c)]).powi(2)).sum::<f64>();
+        let best = (0..300).min_by(|&a, &b| d(a).total_cmp(&d(b))).unwrap();
+        assert_eq!(g, best);
+    }
+}
+
+#[test]
+fn pipeline_recovers_a_vertex_permuted_copy() {
+    let a = shapes::bumpy_sphere(4, 0.25);
+    let perm = Rng::new(11).permutation(a.num_vertices());
+    let b = a.permuted(&perm);
+    // Vertex i of a is vertex perm[i] of b.
+    let truth = perm.clone();
+    let (pa, pb) = (Prepared::new(a, 100).unwrap(), Prepared::new(b.clone(), 100).unwrap());
+    let c = correspond(&pa, &pb, &quick_options(), &mut |_| {}).unwrap();
+    let d = c.dense.expect("dense map");
+    assert_eq!(d.map.images.len(), pa.mesh.num_vertices());
+    let e = errors(&b, &d.map.images, &truth);
+    assert!(e.mean < 0.01 && e.within_005 > 0.99, "mean {} within 0.05 {}", e.mean, e.within_005);
+    assert!(d.orientation_agreement > 0.95);
+    assert_eq!((d.c_ab.nrows(), d.c_ab.ncols()), (100, 100));
+}
+
+#[test]
+fn pipeline_recovers_the_bent_strip_isometry() {
+    // A 4 x 1 strip and its bent copy (same vertex order, so the truth is the identity). The
+    // rectangle has two orientation-preserving isometries (identity, half turn); the pipeline
+    // must find one of them almost exactly and keep the orientation.
+    let (nx, ny) = (48, 12);
+    let a = shapes::grid(nx, ny, 4.0, 1.0);
+    let b = shapes::bent_strip(nx, ny, 4.0, 1.0, 1.2);
+    let n = a.num_vertices();
+    let id: Vec<usize> = (0..n).collect();
+    let half: Vec<usize> = (0..n).map(|v| n - 1 - v).collect();
+    let (pa, pb) = (Prepared::new(a, 100).unwrap(), Prepared::new(b.clone(), 100).unwrap());
+    let c = correspond(&pa, &pb, &quick_options(), &mut |_| {}).unwrap();
+    let d = c.dense.expect("dense map");
+    let (e1, e2) = (errors(&b, &d.map.images, &id), errors(&b, &d.map.images, &half));
+    let e = if e1.mean < e2.mean { e1 } else { e2 };
+    assert!(e.mean < 0.02, "mean error {} (identity {}, half turn {})", e.mean, errors(&b, &d.map.images, &id).mean, errors(&b, &d.map.images, &half).mean);
+    assert!(d.orientation_agreement > 0.9, "orientation {}", d.orientation_agreement);
+}
+
+#[test]
+fn map_direction_with_different_vertex_counts() {
+    // A coarse and a fine copy of the same bumpy sphere; known landmarks (nearest fine vertex
+    // of each of 30 coarse vertices). The map must have one entry per vertex of A, point into
+    // B, and send each vertex of A near the same point in space.
+    let a = shapes::bumpy_sphere(3, 0.25);
+    let b = shapes::bumpy_sphere(4, 0.25);
+    let near = |p: [f64; 3]| (0..b.num_vertices()).min_by(|&x, &y| d2(b.positions[x], p).total_cmp(&d2(b.positions[y], p))).unwrap();
+    fn d2(p: [f64; 3], q: [f64; 3]) -> f64 {
+        (0..3).map(|c| (p[c] - q[c]).powi(2)).sum()
+    }
+    let landmarks: Vec<(usize, usize)> = (0..30).map(|i| i * a.num_vertices() / 30).map(|v| (v, near(a.positions[v]))).collect();
+    let (pa, pb) = (Prepared::new(a.clone(), 80).unwrap(), Prepared::new(b.clone(), 80).unwrap());
+    let opts = DenseOptions { zoomout: Some(shapecorr::dense::ZoomOutOptions { k_end: 80, step: 5, subsample: 0 }), ..Default::default() };
+    let d = dense_map(
+        &DenseShape { mesh: &pa.mesh, mass: &pa.lb.mass, pairs: &pa.pairs },
+        &DenseShape { mesh: &pb.mesh, mass: &pb.lb.mass, pairs: &pb.pairs },
+        &landmarks,
+        &opts,
+    )
+    .unwrap();
+    assert_eq!(d.map.images.len(), a.num_vertices());
+    assert!(d.map.images.iter().all(|&j| j < b.num_vertices()));
+    assert_eq!((d.c_ab.nrows(), d.c_ab.ncols()), (80, 80));
+    let truth: Vec<usize> = a.positions.iter().map(|&p| near(p)).collect();
+    let e = errors(&b, &d.map.images, &truth);
+    assert!(e.mean < 0.02, "mean error {}", e.mean);
+    assert!(orientation_agreement(&a, &b, &d.map.images) > 0.95);
+}
+
+#[test]
+fn map_files_and_vts_are_checked() {
+    let dir = std::env::temp_dir().join(format!("shapecorr-dense-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let w = |name: &str, text: &str| {
+        let p = dir.join(name);
+        std::fs::write(&p, text).unwrap();
+        p
+    };
+    assert_eq!(eval::read_map(&w("d.txt", "2\n0\n1\n"), Some(3), 3).unwrap(), MapFile::Dense(VertexMap { images: vec![2, 0, 1] }));
+    assert_eq!(eval::read_map(&w("s.txt", "0 2\n5 1\n"), None, 3).unwrap(), MapFile::Sparse(vec![(0, 2), (5, 1)]));
+    for (name, text, needle) in [
+        ("r.txt", "0\n3\n", "out of range"),
+        ("m.txt", "0\n1 2\n", "mixes"),
+        ("n.txt", "x\n", "not a non-negative integer"),
+        ("e.txt", "", "empty"),
+        ("c.txt", "0\n1\n", "lines"),
+    ] {
+        let e = eval::read_map(&w(name, text), Some(3), 3).unwrap_err().to_string();
+        assert!(e.contains(needle) && e.contains(name), "{name}: {e}");
+    }
+    assert_eq!(eval::read_vts(&w("a.vts", "1\n3\n"), 3).unwrap(), vec![0, 2]);
+    let e = eval::read_vts(&w("b.vts", "0\n"), 3).unwrap_err().to_string();
+    assert!(e.contains("1-based") && e.contains("b.vts"), "{e}");
+    let e = eval::read_vts(&w("c.vts", "4\n"), 3).unwrap_err().to_string();
+    assert!(e.contains("out of range"), "{e}");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
