@@ -30,9 +30,10 @@ pub struct PipelineArgs {
     /// Points of A solved exactly by branch and bound.
     #[arg(long, default_value_t = 10)]
     pub coarse: usize,
-    /// Points of A at the end of the sparse hierarchy.
-    #[arg(long, default_value_t = 64)]
-    pub fine: usize,
+    /// Points of A at the end of the sparse hierarchy (default 64 with --sparse; 32 when the
+    /// sparse matches only seed the dense map, which measured as accurate and faster).
+    #[arg(long)]
+    pub fine: Option<usize>,
     /// bijective (each point of B used at most once) | surjective (points of B may repeat)
     #[arg(long, default_value = "bijective")]
     pub constraint: String,
@@ -107,7 +108,7 @@ impl PipelineArgs {
                 .collect::<Option<Vec<_>>>()
                 .with_context(|| format!("--landmark-times '{}': expected positive numbers separated by commas, or none", self.landmark_times))?
         };
-        let sparse = MatchOptions { descriptor, metric, alpha: self.alpha, constraint, coarse: self.coarse, fine: self.fine, candidates: self.candidates, ..Default::default() };
+        let sparse = MatchOptions { descriptor, metric, alpha: self.alpha, constraint, coarse: self.coarse, fine: self.fine(), candidates: self.candidates, ..Default::default() };
         let dense = (!self.sparse).then(|| DenseOptions {
             k_fit: self.k_fit,
             wks_count: self.wks,
@@ -122,6 +123,10 @@ impl PipelineArgs {
         Ok(CorrespondOptions { sparse, k_sparse: self.k_sparse, dense, ..Default::default() })
     }
 
+    fn fine(&self) -> usize {
+        self.fine.unwrap_or(if self.sparse { 64 } else { 32 })
+    }
+
     /// Eigenpairs each shape needs.
     fn eigenpairs(&self) -> usize {
         if self.sparse { self.k_sparse } else { self.k.max(self.k_sparse).max(self.k_fit) }
@@ -130,7 +135,7 @@ impl PipelineArgs {
     fn parameters(&self) -> serde_json::Value {
         json!({
             "descriptor": self.descriptor, "metric": self.metric, "alpha": self.alpha, "coarse": self.coarse,
-            "fine": self.fine, "constraint": self.constraint, "candidates": self.candidates,
+            "fine": self.fine(), "constraint": self.constraint, "candidates": self.candidates,
             "k_sparse": self.k_sparse, "k": self.k, "dense": !self.sparse, "k_fit": self.k_fit, "mu_lap": self.mu_lap, "mu_orient": self.mu_orient, "mu_dcomm": self.mu_dcomm,
             "wks": self.wks, "landmark_times": self.landmark_times, "landmark_weight": self.landmark_weight, "zoomout": !self.no_zoomout, "zoomout_step": self.zoomout_step, "zoomout_subsample": self.zoomout_subsample,
         })

@@ -194,3 +194,76 @@ fn match_writes_its_files_and_protects_existing_output() {
     let forced = bin().arg("match").arg(&a).arg(&b).arg("--out").arg(&out).args(["--fine", "20", "--quiet", "--force"]).status().unwrap();
     assert!(forced.success());
 }
+
+#[test]
+fn dense_match_eval_and_bench() {
+    let d = tmpdir("dense");
+    let data = d.join("data");
+    std::fs::create_dir_all(data.join("corres")).unwrap();
+    let (a, b) = (data.join("flat.off"), data.join("bent.off"));
+    assert!(bin().args(["generate", "strip", "-r", "40", "--out"]).arg(&a).status().unwrap().success());
+    assert!(bin().args(["generate", "bent-strip", "-r", "40", "--out"]).arg(&b).status().unwrap().success());
+    let n = shapecorr::io::read_mesh(&a).unwrap().num_vertices();
+    // Same vertex order: the truth is the identity; the half turn is the other direct isometry
+    // of the rectangle, given as the "symmetric" ground truth.
+    let ids: String = (1..=n).map(|i| format!("{i}\n")).collect();
+    let half: String = (1..=n).map(|i| format!("{}\n", n + 1 - i)).collect();
+    for name in ["flat", "bent"] {
+        std::fs::write(data.join("corres").join(format!("{name}.vts")), &ids).unwrap();
+        std::fs::write(data.join("corres").join(format!("{name}.sym.vts")), &half).unwrap();
+    }
+    let out = d.join("out");
+    let r = bin().arg("match").arg(&a).arg(&b).arg("--out").arg(&out).args(["--fine", "20", "--quiet"]).output().unwrap();
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let map = std::fs::read_to_string(out.join("map.txt")).unwrap();
+    assert_eq!(map.lines().count(), n);
+    assert!(map.lines().all(|l| l.parse::<usize>().unwrap() < n));
+    let (rows, cols, _) = shapecorr::io::read_npy_f64(&out.join("fmap.npy")).unwrap();
+    assert_eq!((rows, cols), (100, 100));
+    let s: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    assert!(s["dense"]["orientation_agreement"].as_f64().unwrap() > 0.9, "{s}");
+    let ev = |m: &str, extra: &[&str]| -> serde_json::Value {
+        let o = bin()
+            .args(["eval", "--map"])
+            .arg(out.join(m))
+            .arg("--target")
+            .arg(&b)
+            .arg("--source-vts")
+            .arg(data.join("corres/flat.vts"))
+            .arg("--target-vts")
+            .arg(data.join("corres/bent.vts"))
+            .arg("--target-sym")
+            .arg(data.join("corres/bent.sym.vts"))
+            .args(extra)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        serde_json::from_slice(&o.stdout).unwrap()
+    };
+    let v = ev("map.txt", &[]);
+    assert_eq!(v["kind"], "dense");
+    assert_eq!(v["direct"]["count"], n);
+    assert!(v["symmetric"]["mean"].as_f64().unwrap() < 0.03, "{v}");
+    assert_eq!(v["direct"]["curve"].as_array().unwrap().len(), 101);
+    let srcmesh = a.to_str().unwrap().to_string();
+    let v = ev("sparse.txt", &["--source", &srcmesh]);
+    assert_eq!(v["kind"], "sparse");
+    assert_eq!(v["direct"]["count"], 20);
+    // Plot.
+    let png = d.join("curve.png");
+    let o = bin().args(["eval", "--map"]).arg(out.join("map.txt")).arg("--target").arg(&b).arg("--source-vts").arg(data.join("corres/flat.vts")).arg("--target-vts").arg(data.join("corres/bent.vts")).arg("--json").arg(d.join("e.json")).arg("--plot").arg(&png).output().unwrap();
+    assert!(o.status.success());
+    assert_eq!(&std::fs::read(&png).unwrap()[..8], b"\x89PNG\r\n\x1a\n");
+    // Bench over the two-shape dataset: one pair, its JSON, the table and the plot.
+    std::fs::write(data.join("pairs.txt"), "flat bent\n").unwrap();
+    let bo = d.join("bench");
+    let o = bin().arg("bench").arg("--dataset").arg(&data).arg("--pairs").arg(data.join("pairs.txt")).arg("--out").arg(&bo).args(["--fine", "20", "--quiet"]).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(bo.join("pairs/flat-bent.json").is_file() && bo.join("curve.png").is_file());
+    let table = std::fs::read_to_string(bo.join("summary.md")).unwrap();
+    assert!(table.contains("| all | 1 |"), "{table}");
+    // A missing dataset is a clear error.
+    let o = bin().arg("bench").arg("--dataset").arg(d.join("nope")).arg("--out").arg(d.join("b2")).output().unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("absent"));
+}

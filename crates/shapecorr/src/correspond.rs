@@ -63,7 +63,7 @@ impl Default for CorrespondOptions {
 }
 
 /// How the dense stage judged one sparse candidate: a quick dense map (the fit, then ZoomOut to
-/// 50 functions in steps of 10) and its quality.
+/// 50 functions in steps of 5) and its quality.
 #[derive(Clone, Debug)]
 pub struct Screening {
     /// The sparse candidate whose matches were the landmarks (None: no landmarks).
@@ -131,7 +131,7 @@ pub fn correspond(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progress
         let samples = farthest_point_sampling(&a.fm, ns, &FpsOptions::default())?.samples;
         let rows_a = a.fm.distances_each(&samples)?;
         let (sa, sb) = (1.0 / a.area().sqrt(), 1.0 / b.area().sqrt());
-        let quick = ZoomOutOptions { k_end: 50.min(d.zoomout.as_ref().map_or(d.k_fit, |z| z.k_end)), step: 10, subsample: d.zoomout.as_ref().map_or(0, |z| z.subsample) };
+        let quick = ZoomOutOptions { k_end: 50.min(d.zoomout.as_ref().map_or(d.k_fit, |z| z.k_end)), step: 5, subsample: d.zoomout.as_ref().map_or(0, |z| z.subsample) };
         let mut sample_images: Vec<Vec<usize>> = Vec::new();
         let mut quick_maps: Vec<Mat<f64>> = Vec::new();
         let mut sample_rows: Vec<Vec<Vec<f64>>> = Vec::new();
@@ -162,11 +162,6 @@ pub fn correspond(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progress
                         cnt += 1;
                     }
                 }
-            }
-            if let Ok(dir) = std::env::var("SHAPECORR_DEBUG_DIR") {
-                let name = match src { None => "free".to_string(), Some(ci) => format!("c{ci}") };
-                let text: String = z.images.iter().map(|j| format!("{j}\n")).collect();
-                let _ = std::fs::write(std::path::Path::new(&dir).join(format!("quick-{name}.txt")), text);
             }
             sample_rows.push(rows_b);
             screening.push(Screening {

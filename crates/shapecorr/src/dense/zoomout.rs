@@ -50,7 +50,7 @@ pub struct ZoomOutOptions {
 
 impl Default for ZoomOutOptions {
     fn default() -> Self {
-        ZoomOutOptions { k_end: 100, step: 5, subsample: 0 }
+        ZoomOutOptions { k_end: 100, step: 5, subsample: 1000 }
     }
 }
 

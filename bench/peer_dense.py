@@ -1,0 +1,84 @@
+#!/usr/bin/env python3
+"""pyFM's quickstart pipeline (see peer_fmap.py) over every benchmark pair, in one process (pyFM
+imported once), each pair timed from loading the meshes to the final map, scored by
+`shapecorr eval` (the same protocol as `shapecorr bench`). Pairs: TOSCA_r test_pairs.txt, and
+every pair of the FAUST_r shapes present (as `shapecorr bench` picks them).
+
+Usage (any Python; re-executes under the peers' venv): bench/peer_dense.py [--data DIR]
+       [--dataset tosca|faust|both] [--limit N] [--out DIR]
+Writes OUT/pyfm-<dataset>.json: per pair {a, b, error (direct mean), sym_error, seconds}.
+"""
+import argparse
+import itertools
+import json
+import os
+import subprocess
+import sys
+import time
+
+from common import ROOT, build, numpy_or_reexec, peers_python
+
+
+def pairs_of(root):
+    vdir = os.path.join(root, "vtx_5k") if os.path.isdir(os.path.join(root, "vtx_5k")) else root
+    names = sorted(f[:-4] for f in os.listdir(vdir) if f.endswith(".off"))
+    tp = os.path.join(root, "test_pairs.txt")
+    if os.path.isfile(tp):
+        ps = [l.split() for l in open(tp) if l.strip()]
+        if all(a in names and b in names for a, b in ps):
+            return vdir, ps
+    return vdir, [list(p) for p in itertools.combinations(names, 2)]
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--data", default=os.path.join(ROOT, "..", "shared", "data"))
+    ap.add_argument("--python", default=None)
+    ap.add_argument("--dataset", default="both")
+    ap.add_argument("--limit", type=int, default=0)
+    ap.add_argument("--out", default=os.path.join(ROOT, "target", "bench-dense"))
+    a = ap.parse_args()
+    numpy_or_reexec(peers_python(a.python), __file__)
+    import numpy as np
+    from pyFM.functional import FunctionalMapping
+    from pyFM.mesh import TriMesh
+    exe = build()
+    os.makedirs(a.out, exist_ok=True)
+    sets = []
+    if a.dataset in ("tosca", "both"):
+        sets.append(("TOSCA_r", os.path.join(a.data, "TOSCA_Isometric_5k")))
+    if a.dataset in ("faust", "both"):
+        sets.append(("FAUST_r", os.path.join(a.data, "FAUST_5k")))
+    for name, root in sets:
+        if not os.path.isdir(root):
+            sys.exit(f"data absent: {root}")
+        vdir, pairs = pairs_of(root)
+        if a.limit and len(pairs) > a.limit:
+            stride = len(pairs) / a.limit
+            pairs = [pairs[int(i * stride)] for i in range(a.limit)]
+        cdir = os.path.join(vdir, "corres")
+        rows = []
+        for x, y in pairs:
+            t = time.perf_counter()
+            mesh1 = TriMesh.load(os.path.join(vdir, f"{y}.off"), area_normalize=True, center=False) if hasattr(TriMesh, "load") else TriMesh(os.path.join(vdir, f"{y}.off"), area_normalize=True, center=False)
+            mesh2 = TriMesh.load(os.path.join(vdir, f"{x}.off"), area_normalize=True, center=False) if hasattr(TriMesh, "load") else TriMesh(os.path.join(vdir, f"{x}.off"), area_normalize=True, center=False)
+            model = FunctionalMapping(mesh1, mesh2)
+            model.preprocess(n_descr=100, descr_type="WKS", subsample_step=5, k_process=200)
+            model.fit(K=(30, 30), w_descr=1e0, w_lap=1e-2, w_dcomm=1e-1, w_orient=1, orient_reversing=False, optinit="zeros")
+            fm = model.zoomout_refine(nit=16, step=5)
+            p2p_21 = model.get_p2p(FM=fm, n_jobs=1)
+            secs = time.perf_counter() - t
+            mp = os.path.join(a.out, f"pyfm-map-{x}-{y}.txt")
+            np.savetxt(mp, p2p_21.astype(int), fmt="%d")
+            ev = json.loads(subprocess.run([exe, "eval", "--map", mp, "--target", os.path.join(vdir, f"{y}.off"),
+                                            "--source-vts", os.path.join(cdir, f"{x}.vts"), "--target-vts",
+                                            os.path.join(cdir, f"{y}.vts"), "--target-sym", os.path.join(cdir, f"{y}.sym.vts")],
+                                           check=True, capture_output=True, text=True).stdout)
+            os.remove(mp)
+            rows.append({"a": x, "b": y, "error": ev["direct"]["mean"], "sym_error": ev["symmetric"]["mean"], "seconds": secs})
+            print(f"{name} {x} -> {y}: pyFM {100 * rows[-1]['error']:.2f} ({secs:.2f} s)", file=sys.stderr, flush=True)
+            json.dump(rows, open(os.path.join(a.out, f"pyfm-{name}.json"), "w"), indent=1)
+
+
+if __name__ == "__main__":
+    main()
