@@ -17,13 +17,19 @@ pub struct Cli {
 
 #[derive(Subcommand, Debug)]
 pub enum Command {
-    /// Built-in demonstration on shapes made in code (no files needed): a flat strip and the
-    /// same strip bent onto a cylinder (isometric surfaces) have the same Laplace-Beltrami
-    /// spectrum; prints both, the continuum values and their agreement.
+    /// Built-in demonstration on shapes made in code (no files needed): an L-shaped sheet in two
+    /// bent poses (exact isometries, true map = identity) is matched (sparse, then dense),
+    /// evaluated against the truth, and every output of `match` is written to DIR (pictures,
+    /// colour PLYs, report.html). Fails (exit 2) if the mean error exceeds 0.02.
     Demo {
-        /// Number of eigenvalues to compare.
-        #[arg(short, long, default_value_t = 20)]
-        k: usize,
+        /// Output directory (reused if an earlier demo wrote it).
+        #[arg(long, default_value = "shapecorr-demo")]
+        out: PathBuf,
+        /// Replace the contents of an existing, non-empty output directory.
+        #[arg(long)]
+        force: bool,
+        #[arg(long)]
+        quiet: bool,
     },
     /// Write a mesh generated in code: sphere (icosphere, radius 1; resolution = subdivision
     /// level), torus (radii 1 and 0.4, resolution x resolution/2 segments),
@@ -158,12 +164,30 @@ pub enum Command {
         out: PathBuf,
         #[command(flatten)]
         pipeline: crate::pipeline_cmds::PipelineArgs,
+        #[command(flatten)]
+        truth: crate::pipeline_cmds::TruthArgs,
         /// Replace the contents of an existing, non-empty output directory.
         #[arg(long)]
         force: bool,
         /// No progress messages.
         #[arg(long)]
         quiet: bool,
+        /// Print the summary JSON on stdout.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Render a mesh to PNG off-screen (z-buffer, Lambert shading, vertex colours; front, side
+    /// and back views side by side, framed automatically).
+    Render {
+        mesh: PathBuf,
+        /// Vertex colours: a text file with one "r g b" line (0-255) per vertex; default grey.
+        #[arg(long)]
+        colors: Option<PathBuf>,
+        #[arg(long)]
+        out: PathBuf,
+        /// Side of each view in pixels.
+        #[arg(long, default_value_t = 400)]
+        size: usize,
     },
     /// Error of a map with the standard protocol: for each ground-truth row k, the fast-marching
     /// geodesic distance on B between map(A.vts[k]) and B.vts[k], divided by sqrt(area of B).
@@ -247,10 +271,11 @@ pub enum Command {
 
 pub fn run(cli: Cli) -> Result<()> {
     match cli.command {
-        Command::Demo { k } => demo(k),
+        Command::Demo { out, force, quiet } => demo(out, force, quiet),
         Command::Generate { shape, resolution, out } => generate(&shape, resolution, out),
         Command::Info { mesh, json } => info(mesh, json),
-        Command::Match { a, b, out, pipeline, force, quiet } => crate::pipeline_cmds::match_cmd(a, b, out, pipeline, force, quiet),
+        Command::Match { a, b, out, pipeline, truth, force, quiet, json } => crate::pipeline_cmds::match_cmd(a, b, out, pipeline, truth, force, quiet, json),
+        Command::Render { mesh, colors, out, size } => crate::pipeline_cmds::render_cmd(mesh, colors, out, size),
         Command::Eval { map, target, source, source_vts, target_vts, target_sym, json, plot } => {
             crate::pipeline_cmds::eval_cmd(map, target, source, source_vts, target_vts, target_sym, json, plot)
         }
@@ -388,38 +413,56 @@ fn generate(shape: &str, r: usize, out: PathBuf) -> Result<()> {
     Ok(())
 }
 
-fn demo(k: usize) -> Result<()> {
+fn demo(out: PathBuf, force: bool, quiet: bool) -> Result<()> {
     use shapecorr::shapes;
-    let flat = shapes::grid(120, 30, 4.0, 1.0);
-    let bent = shapes::bent_strip(120, 30, 4.0, 1.0, 1.0);
-    println!("shapecorr demo: a 4 x 1 strip ({} vertices) and the same strip bent onto a cylinder of radius 1", flat.num_vertices());
-    let opts = EigenOptions::default();
-    let t = Instant::now();
-    let (a, _) = smallest_eigenpairs(&LaplaceBeltrami::new(&flat, MassKind::Voronoi)?, k, &opts)?;
-    let (b, info) = smallest_eigenpairs(&LaplaceBeltrami::new(&bent, MassKind::Voronoi)?, k, &opts)?;
-    println!("{:>4} {:>14} {:>14} {:>14} {:>10}", "i", "flat", "bent", "continuum", "rel.diff");
-    let mut exact: Vec<f64> = (0..40)
-        .flat_map(|m| (0..10).map(move |n| std::f64::consts::PI.powi(2) * ((m * m) as f64 / 16.0 + (n * n) as f64)))
-        .collect();
-    exact.sort_by(f64::total_cmp);
-    let mut worst = 0.0f64;
-    for i in 0..k {
-        let rel = if a.values[i] > 1e-9 { (a.values[i] - b.values[i]).abs() / a.values[i] } else { 0.0 };
-        worst = worst.max(rel);
-        println!("{i:>4} {:>14.8} {:>14.8} {:>14.8} {:>10.1e}", a.values[i], b.values[i], exact[i], rel);
-    }
+    // Two poses of one L-shaped sheet (arms of different lengths, so the only isometry is the
+    // identity), bent around different axes: exact isometries with the same vertex order, so
+    // the true map is the identity.
+    let flat = shapes::l_sheet(24);
+    let a = shapes::bend(&flat, 0, 1.1);
+    let b = shapes::bend(&flat, 1, 0.8);
+    let n = a.num_vertices();
+    println!("shapecorr demo: an L-shaped sheet ({n} vertices) in two bent poses, true map = identity");
+    let marker = out.join(".shapecorr-demo");
+    let ours = marker.is_file();
+    crate::pipeline_cmds::prepare_output_dir(&out, force || ours)?;
+    std::fs::write(&marker, "written by shapecorr demo\n").with_context(|| marker.display().to_string())?;
+    let t0 = Instant::now();
+    let mut progress = |s: &str| {
+        if !quiet {
+            eprintln!("[{:6.2}s] {s}", t0.elapsed().as_secs_f64());
+        }
+    };
+    progress("spectra");
+    let p = crate::pipeline_cmds::PipelineArgs::default_for_demo();
+    let (x, y) = (shapecorr::correspond::Prepared::new(a, p.k)?, shapecorr::correspond::Prepared::new(b, p.k)?);
+    // Spectra of isometric shapes agree.
+    let worst = (1..20).map(|i| (x.pairs.values[i] * x.area() - y.pairs.values[i] * y.area()).abs() / (x.pairs.values[i] * x.area())).fold(0.0, f64::max);
+    println!("spectra of the two poses: largest relative difference of the first 20 eigenvalues {worst:.1e}");
+    let ids: Vec<usize> = (0..n).collect();
+    let truth = crate::pipeline_cmds::Truth { source_vts: ids.clone(), target_vts: ids, target_sym: None };
+    let t_spectra = t0.elapsed().as_secs_f64();
+    let s = crate::pipeline_cmds::run_match(&x, &y, ("pose A", "pose B"), &out, &p, Some(&truth), t0, t_spectra, &mut progress)?;
+    let mean = s["evaluation"]["dense"]["direct"]["mean"].as_f64().context("no dense evaluation")?;
+    let within = s["evaluation"]["dense"]["direct"]["within_0.05"].as_f64().unwrap_or(0.0);
     println!(
-        "isometric shapes, same spectrum: largest relative difference {worst:.1e} ({:.2} s, max residual {:.1e})",
-        t.elapsed().as_secs_f64(),
-        info.max_residual
+        "dense map A -> B: mean error {:.4} of sqrt(area) (x100: {:.2}), {:.1}% of points within 0.05; {:.2} s",
+        mean,
+        100.0 * mean,
+        100.0 * within,
+        t0.elapsed().as_secs_f64()
     );
-    // The vertices lie on the cylinder, so the bent edges are chords: shorter than the flat
-    // ones by a relative h^2 / (24 R^2) (5e-5 here); the spectra agree to about that order.
-    if worst > 1e-3 {
-        bail!("the spectra of isometric shapes differ by {worst:.1e}");
+    println!("outputs in {}: map.txt, sparse.txt, candidates.json, fmap.npy, a_colored.ply, b_colored.ply, match.png, candidates.png, report.html, summary.json", out.display());
+    // The stated bound: the demo fails (exit 2) if the map is not close to the identity.
+    if !(mean <= DEMO_BOUND) {
+        bail!("demo: mean error {mean:.4} above the bound {DEMO_BOUND}");
     }
+    println!("within the demo's bound (mean error <= {DEMO_BOUND})");
     Ok(())
 }
+
+/// Mean normalised error the demo must stay under.
+pub const DEMO_BOUND: f64 = 0.02;
 
 fn geodesic(path: PathBuf, sources: &[usize], method: &str, out: PathBuf, each: bool, heat_time: f64) -> Result<()> {
     use shapecorr::geodesic::{dijkstra, FastMarching, Source};

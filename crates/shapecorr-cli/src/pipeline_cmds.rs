@@ -80,6 +80,17 @@ pub struct PipelineArgs {
 }
 
 impl PipelineArgs {
+    /// The defaults of `match`, as the demo uses them.
+    pub fn default_for_demo() -> PipelineArgs {
+        use clap::Parser;
+        #[derive(clap::Parser)]
+        struct W {
+            #[command(flatten)]
+            p: PipelineArgs,
+        }
+        W::parse_from(["demo"]).p
+    }
+
     fn options(&self) -> Result<CorrespondOptions> {
         let descriptor = match self.descriptor.as_str() {
             "hks" => DescriptorKind::Hks,
@@ -178,7 +189,7 @@ fn chosen_map(c: &Correspondence) -> Option<&shapecorr::dense::DenseMap> {
 }
 
 /// Writes sparse.txt, candidates.json, map.txt and fmap.npy (when dense) into `dir`.
-fn write_outputs(dir: &Path, c: &Correspondence) -> Result<()> {
+fn write_outputs(dir: &Path, c: &Correspondence, shown: usize) -> Result<()> {
     let best = c.sparse.candidates.first().context("no correspondence found")?;
     let mut s = String::new();
     for (i, j) in &best.pairs {
@@ -189,6 +200,7 @@ fn write_outputs(dir: &Path, c: &Correspondence) -> Result<()> {
         .sparse
         .candidates
         .iter()
+        .take(shown.max(1))
         .enumerate()
         .map(|(i, cand)| {
             let mut v = json!({
@@ -241,9 +253,135 @@ fn timings_json(spectra: f64, c: &Correspondence, total: f64) -> serde_json::Val
     serde_json::Value::Object(t)
 }
 
-/// `shapecorr match`.
-pub fn match_cmd(a: PathBuf, b: PathBuf, out: PathBuf, p: PipelineArgs, force: bool, quiet: bool) -> Result<()> {
+/// Ground truth given to `match` (or built by `demo`): rows of A and B, optional symmetry.
+pub struct Truth {
+    pub source_vts: Vec<usize>,
+    pub target_vts: Vec<usize>,
+    pub target_sym: Option<Vec<usize>>,
+}
+
+/// Optional ground-truth files of `match`.
+#[derive(clap::Args, Debug, Clone, Default)]
+pub struct TruthArgs {
+    /// Ground truth on A (1-based .vts): with --target-vts, the result is evaluated (summary,
+    /// report curve).
+    #[arg(long, requires = "target_vts")]
+    pub source_vts: Option<PathBuf>,
+    /// Ground truth on B (1-based .vts), row k corresponding to row k of --source-vts.
+    #[arg(long, requires = "source_vts")]
+    pub target_vts: Option<PathBuf>,
+    /// Symmetric image of each row on B (1-based .sym.vts), for symmetric credit.
+    #[arg(long, requires = "target_vts")]
+    pub target_sym: Option<PathBuf>,
+}
+
+impl TruthArgs {
+    fn load(&self, na: usize, nb: usize) -> Result<Option<Truth>> {
+        match (&self.source_vts, &self.target_vts) {
+            (Some(s), Some(t)) => Ok(Some(Truth {
+                source_vts: eval::read_vts(s, na)?,
+                target_vts: eval::read_vts(t, nb)?,
+                target_sym: self.target_sym.as_ref().map(|p| eval::read_vts(p, nb)).transpose()?,
+            })),
+            _ => Ok(None),
+        }
+    }
+}
+
+/// Everything `match` and `demo` write into `out`; returns the summary JSON.
+#[allow(clippy::too_many_arguments)]
+pub fn run_match(x: &Prepared, y: &Prepared, names: (&str, &str), out: &Path, p: &PipelineArgs, truth: Option<&Truth>, t0: Instant, t_spectra: f64, progress: &mut dyn FnMut(&str)) -> Result<serde_json::Value> {
+    use shapecorr::render::{colors, figures, html};
     let opts = p.options()?;
+    let c = correspond(x, y, &opts, progress)?;
+    write_outputs(out, &c, p.candidates)?;
+    let t_match = t0.elapsed().as_secs_f64();
+    // Evaluation against the truth, when given.
+    let evaluation = match truth {
+        Some(t) => {
+            let gt = GroundTruth { source_vts: &t.source_vts, target_vts: &t.target_vts, target_sym: t.target_sym.as_deref() };
+            let sparse = eval::evaluate_sparse(&y.fm, y.area(), &c.sparse.candidates[0].pairs, &gt, Some(&x.mesh))?;
+            let dense = chosen_map(&c).map(|d| eval::evaluate_map(&y.fm, y.area(), &d.map, &gt)).transpose()?;
+            Some((sparse, dense))
+        }
+        None => None,
+    };
+    // Pictures: colour PLY of both shapes, match.png, candidates.png, report.html.
+    progress("pictures");
+    let best = &c.sparse.candidates[0];
+    let (ca, cb) = match chosen_map(&c) {
+        Some(d) => {
+            let ca = colors::coordinate_colors(&x.mesh);
+            let cb = colors::transfer_colors(&d.map, &ca, &y.mesh);
+            (ca, cb)
+        }
+        None => {
+            let pal = colors::palette(best.pairs.len());
+            let la = colors::voronoi_labels(&x.mesh, &best.pairs.iter().map(|q| q.0).collect::<Vec<_>>());
+            let lb = colors::voronoi_labels(&y.mesh, &best.pairs.iter().map(|q| q.1).collect::<Vec<_>>());
+            let f = |l: Vec<usize>| -> Vec<[u8; 3]> { l.into_iter().map(|k| if k == usize::MAX { [128, 128, 128] } else { pal[k] }).collect() };
+            (f(la), f(lb))
+        }
+    };
+    shapecorr::io::write_ply(&out.join("a_colored.ply"), &x.mesh, Some(&ca))?;
+    shapecorr::io::write_ply(&out.join("b_colored.ply"), &y.mesh, Some(&cb))?;
+    figures::match_figure(&x.mesh, &y.mesh, &ca, &cb, &best.pairs, 400)?.write_png(&out.join("match.png"))?;
+    let shown: Vec<Vec<(usize, usize)>> = c.sparse.candidates.iter().take(p.candidates.max(1)).map(|k| k.pairs.clone()).collect();
+    figures::candidates_figure(&x.mesh, &y.mesh, &shown, 300)?.write_png(&out.join("candidates.png"))?;
+    let timings = timings_json(t_spectra, &c, t_match);
+    let cand_rows: Vec<serde_json::Value> = c
+        .sparse
+        .candidates
+        .iter()
+        .take(p.candidates.max(1))
+        .enumerate()
+        .map(|(i, k)| json!({"rank": i + 1, "cost": k.cost, "orientation": orientation_name(k.orientation), "orientation_agreement": k.orientation_agreement, "points": k.pairs.len()}))
+        .collect();
+    let mut curves = Vec::new();
+    if let Some((s, d)) = &evaluation {
+        let e = d.as_ref().unwrap_or(s);
+        curves.push(("direct".to_string(), e.direct.curve.clone()));
+        if let Some(sym) = &e.symmetric {
+            curves.push(("symmetric credit".to_string(), sym.curve.clone()));
+        }
+    }
+    let title = format!("shapecorr: {} -> {}", names.0, names.1);
+    let page = html::report_html(&html::ReportData {
+        title: &title,
+        a: &x.mesh,
+        b: &y.mesh,
+        colors_a: &ca,
+        colors_b: &cb,
+        map: chosen_map(&c).map(|d| d.map.images.as_slice()),
+        candidates_json: serde_json::to_string(&cand_rows)?,
+        timings_json: serde_json::to_string(&timings)?,
+        curves,
+    });
+    write_text(&out.join("report.html"), &page)?;
+    let summary = json!({
+        "a": names.0,
+        "b": names.1,
+        "map_direction": "A to B: sparse.txt lines 'i j' match vertex i of A to vertex j of B; map.txt line i holds the vertex of B matched to vertex i of A; fmap.npy is the k_B x k_A functional map from A to B (0-based indices)",
+        "parameters": p.parameters(),
+        "seconds": timings,
+        "branch_and_bound": { "nodes": c.sparse.bnb_nodes, "proven_optimal": c.sparse.bnb_proven_optimal, "node_limit": opts.sparse.bnb.node_limit },
+        "dense": chosen_map(&c).map(|d| json!({
+            "screening": screening_json(&c),
+            "orientation_agreement": d.orientation_agreement,
+            "zoomout_iterations": d.zoomout_iterations,
+            "basis": [d.c_ab.nrows(), d.c_ab.ncols()],
+        })),
+        "evaluation": evaluation.as_ref().map(|(s, d)| json!({"sparse": evaluation_json(s), "dense": d.as_ref().map(evaluation_json)})),
+        "files": ["sparse.txt", "candidates.json", "map.txt (dense)", "fmap.npy (dense)", "a_colored.ply", "b_colored.ply", "match.png", "candidates.png", "report.html", "summary.json"],
+    });
+    write_text(&out.join("summary.json"), &serde_json::to_string_pretty(&summary)?)?;
+    Ok(summary)
+}
+
+/// `shapecorr match`.
+#[allow(clippy::too_many_arguments)]
+pub fn match_cmd(a: PathBuf, b: PathBuf, out: PathBuf, p: PipelineArgs, truth: TruthArgs, force: bool, quiet: bool, as_json: bool) -> Result<()> {
+    p.options()?;
     prepare_output_dir(&out, force)?;
     let t0 = Instant::now();
     let mut progress = |s: &str| {
@@ -254,24 +392,13 @@ pub fn match_cmd(a: PathBuf, b: PathBuf, out: PathBuf, p: PipelineArgs, force: b
     progress("spectra");
     let (x, y) = (prepare(&a, p.eigenpairs())?, prepare(&b, p.eigenpairs())?);
     let t_spectra = t0.elapsed().as_secs_f64();
-    let c = correspond(&x, &y, &opts, &mut progress)?;
-    write_outputs(&out, &c)?;
-    let summary = json!({
-        "a": a.display().to_string(),
-        "b": b.display().to_string(),
-        "map_direction": "A to B: sparse.txt lines 'i j' match vertex i of A to vertex j of B; map.txt line i holds the vertex of B matched to vertex i of A; fmap.npy is the k_B x k_A functional map from A to B (0-based indices)",
-        "parameters": p.parameters(),
-        "seconds": timings_json(t_spectra, &c, t0.elapsed().as_secs_f64()),
-        "branch_and_bound": { "nodes": c.sparse.bnb_nodes, "proven_optimal": c.sparse.bnb_proven_optimal, "node_limit": opts.sparse.bnb.node_limit },
-        "dense": chosen_map(&c).map(|d| json!({
-            "screening": screening_json(&c),
-            "orientation_agreement": d.orientation_agreement,
-            "zoomout_iterations": d.zoomout_iterations,
-            "basis": [d.c_ab.nrows(), d.c_ab.ncols()],
-        })),
-    });
-    write_text(&out.join("summary.json"), &serde_json::to_string_pretty(&summary)?)?;
+    let gt = truth.load(x.mesh.num_vertices(), y.mesh.num_vertices())?;
+    let (na, nb) = (a.display().to_string(), b.display().to_string());
+    let summary = run_match(&x, &y, (&na, &nb), &out, &p, gt.as_ref(), t0, t_spectra, &mut progress)?;
     progress("done");
+    if as_json {
+        println!("{}", serde_json::to_string_pretty(&summary)?);
+    }
     Ok(())
 }
 
@@ -557,5 +684,43 @@ pub fn bench_cmd(dataset: PathBuf, pairs: Option<String>, out: PathBuf, limit: u
     write_text(&out.join("summary.json"), &serde_json::to_string_pretty(&summary)?)?;
     plot(&out.join("curve.png"), &[&overall], &overall_sym.iter().collect::<Vec<_>>())?;
     print!("{md}");
+    Ok(())
+}
+
+/// Reads "r g b" lines (0-255), one per vertex.
+fn read_colors(path: &Path, n: usize) -> Result<Vec<[u8; 3]>> {
+    let text = std::fs::read_to_string(path).with_context(|| path.display().to_string())?;
+    let mut out = Vec::with_capacity(n);
+    for (ln, l) in text.lines().enumerate() {
+        if l.trim().is_empty() {
+            continue;
+        }
+        let v: Vec<&str> = l.split_whitespace().collect();
+        let c: Option<Vec<u8>> = v.iter().map(|t| t.parse::<u8>().ok()).collect();
+        match c {
+            Some(c) if c.len() == 3 => out.push([c[0], c[1], c[2]]),
+            _ => bail!("{}: line {}: expected three integers 0-255 (r g b)", path.display(), ln + 1),
+        }
+    }
+    if out.len() != n {
+        bail!("{}: {} colours for {} vertices", path.display(), out.len(), n);
+    }
+    Ok(out)
+}
+
+/// `shapecorr render`.
+pub fn render_cmd(mesh: PathBuf, colors: Option<PathBuf>, out: PathBuf, size: usize) -> Result<()> {
+    use shapecorr::render::{raster, Canvas};
+    let m = shapecorr::io::read_mesh(&mesh)?;
+    let cols = match &colors {
+        Some(p) => read_colors(p, m.num_vertices())?,
+        None => vec![[200, 200, 200]; m.num_vertices()],
+    };
+    let views = raster::View::standard();
+    let mut c = Canvas::new(views.len() * size, size, [255, 255, 255])?;
+    for (i, v) in views.iter().enumerate() {
+        raster::render_mesh(&mut c, (i * size, 0, size, size), &m, &cols, *v);
+    }
+    c.write_png(&out)?;
     Ok(())
 }

@@ -267,3 +267,68 @@ fn dense_match_eval_and_bench() {
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("absent"));
 }
+
+#[test]
+fn demo_runs_end_to_end_within_its_bound_and_render_writes_png() {
+    let d = tmpdir("demo");
+    let out = d.join("demo");
+    let o = bin().arg("demo").arg("--out").arg(&out).arg("--quiet").output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(text.contains("within the demo's bound"), "{text}");
+    for f in ["map.txt", "sparse.txt", "candidates.json", "fmap.npy", "a_colored.ply", "b_colored.ply", "match.png", "candidates.png", "report.html", "summary.json"] {
+        assert!(out.join(f).is_file(), "{f} missing");
+    }
+    let s: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    assert!(s["evaluation"]["dense"]["direct"]["mean"].as_f64().unwrap() <= 0.02);
+    // A second run reuses its own directory.
+    assert!(bin().arg("demo").arg("--out").arg(&out).arg("--quiet").output().unwrap().status.success());
+    // The colour PLY reads back as a mesh.
+    let m = shapecorr::io::read_mesh(out.join("b_colored.ply")).unwrap();
+    assert!(m.num_vertices() > 1000);
+    // render: a mesh and a colour file.
+    let mesh = d.join("s.off");
+    assert!(bin().args(["generate", "sphere", "-r", "2", "--out"]).arg(&mesh).status().unwrap().success());
+    let n = shapecorr::io::read_mesh(&mesh).unwrap().num_vertices();
+    std::fs::write(d.join("c.txt"), "255 0 0\n".repeat(n)).unwrap();
+    let png = d.join("s.png");
+    let o = bin().arg("render").arg(&mesh).arg("--colors").arg(d.join("c.txt")).arg("--out").arg(&png).args(["--size", "64"]).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(&std::fs::read(&png).unwrap()[..4], b"\x89PNG");
+    std::fs::write(d.join("bad.txt"), "255 0\n").unwrap();
+    let o = bin().arg("render").arg(&mesh).arg("--colors").arg(d.join("bad.txt")).arg("--out").arg(d.join("x.png")).output().unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("bad.txt"));
+}
+
+/// The report page in headless Chromium: it must run its script without errors and draw both
+/// shapes. Skipped (with a message) where Chromium is not installed (Debian: `chromium`).
+#[test]
+fn report_html_loads_in_headless_chromium() {
+    let browser = ["chromium", "chromium-browser", "google-chrome"]
+        .iter()
+        .find(|b| Command::new(b).arg("--version").output().map(|o| o.status.success()).unwrap_or(false));
+    let Some(browser) = browser else {
+        eprintln!("SKIPPED report_html_loads_in_headless_chromium: no chromium on PATH (Debian package `chromium`)");
+        return;
+    };
+    let d = tmpdir("html");
+    let (a, b) = (d.join("a.off"), d.join("b.off"));
+    assert!(bin().args(["generate", "strip", "-r", "24", "--out"]).arg(&a).status().unwrap().success());
+    assert!(bin().args(["generate", "bent-strip", "-r", "24", "--out"]).arg(&b).status().unwrap().success());
+    let out = d.join("out");
+    assert!(bin().arg("match").arg(&a).arg(&b).arg("--out").arg(&out).args(["--fine", "20", "--quiet"]).status().unwrap().success());
+    let page = out.join("report.html");
+    let o = Command::new(browser)
+        .args(["--headless", "--no-sandbox", "--disable-gpu", "--virtual-time-budget=10000", "--enable-logging=stderr", "--v=0", "--dump-dom"])
+        .arg(format!("file://{}", page.display()))
+        .output()
+        .unwrap();
+    let dom = String::from_utf8_lossy(&o.stdout);
+    assert!(dom.contains("ready: A "), "the page did not finish: {}", &dom[dom.find("id=\"status\"").unwrap_or(0)..].chars().take(300).collect::<String>());
+    assert!(!dom.contains("data-error="), "the page's error handler fired");
+    let log = String::from_utf8_lossy(&o.stderr);
+    assert!(!log.contains("Uncaught"), "console errors: {log}");
+    // Both canvases report the faces they drew.
+    assert_eq!(dom.matches("data-faces=").count(), 2, "both shapes drawn");
+}

@@ -262,3 +262,49 @@ pub fn bumpy_sphere(level: usize, amplitude: f64) -> Mesh {
     }
     m
 }
+
+/// A flat L-shaped sheet in the plane z = 0: the union of `[0, 4] x [0, 1]` and
+/// `[0, 1] x [0, 2.5]`, triangulated on a lattice of spacing `1 / n`. Its arms differ in length,
+/// so it has no isometric self-map but the identity.
+pub fn l_sheet(n: usize) -> Mesh {
+    let n = n.max(2);
+    let h = 1.0 / n as f64;
+    let (nx, ny) = (4 * n, (5 * n).div_ceil(2));
+    let inside_cell = |i: usize, j: usize| j < n || i < n;
+    let mut index = vec![usize::MAX; (nx + 1) * (ny + 1)];
+    let mut positions = Vec::new();
+    let mut faces = Vec::new();
+    let mut id = |i: usize, j: usize, positions: &mut Vec<[f64; 3]>| {
+        let k = j * (nx + 1) + i;
+        if index[k] == usize::MAX {
+            index[k] = positions.len();
+            positions.push([i as f64 * h, (j as f64 * h).min(2.5), 0.0]);
+        }
+        index[k]
+    };
+    for j in 0..ny {
+        for i in 0..nx {
+            if inside_cell(i, j) {
+                let (a, b, c, d) = (id(i, j, &mut positions), id(i + 1, j, &mut positions), id(i + 1, j + 1, &mut positions), id(i, j + 1, &mut positions));
+                faces.push([a, b, c]);
+                faces.push([a, c, d]);
+            }
+        }
+    }
+    Mesh { positions, faces }
+}
+
+/// `mesh` bent isometrically around a cylinder: the coordinate along `axis` (0: x, 1: y) is
+/// wrapped onto a circle of `radius` (arc length kept), the other in-plane coordinate kept.
+/// For a flat mesh in z = 0 the bent mesh is an exact isometry of the smooth surfaces.
+pub fn bend(mesh: &Mesh, axis: usize, radius: f64) -> Mesh {
+    let mut m = mesh.clone();
+    for p in &mut m.positions {
+        let s = p[axis];
+        let a = s / radius;
+        let (u, z) = (radius * a.sin(), radius * (1.0 - a.cos()));
+        p[axis] = u;
+        p[2] = z;
+    }
+    m
+}

@@ -1,6 +1,11 @@
-//! Pictures without a window or GPU: an RGB canvas written as PNG, and error-curve plots.
+//! Pictures without a window or GPU: an RGB canvas written as PNG, a z-buffered mesh
+//! renderer, colour fields and their transfer through maps, and error-curve plots.
 
+pub mod colors;
+pub mod figures;
+pub mod html;
 pub mod plot;
+pub mod raster;
 
 use crate::error::{Error, Result};
 use std::path::Path;
