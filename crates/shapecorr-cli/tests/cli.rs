@@ -332,3 +332,41 @@ fn report_html_loads_in_headless_chromium() {
     // Both canvases report the faces they drew.
     assert_eq!(dom.matches("data-faces=").count(), 2, "both shapes drawn");
 }
+
+/// The corpus of hostile inputs of the reliability issue, through `match`: each gets exit code 2
+/// and a message naming the file, the inputs are left untouched, and no output is written.
+#[test]
+fn hostile_inputs_get_exit_code_2_naming_the_file() {
+    let d = tmpdir("hostile");
+    let good = d.join("good.off");
+    assert!(bin().args(["generate", "sphere", "-r", "3", "--out"]).arg(&good).status().unwrap().success());
+    let mut binply = b"ply\nformat binary_little_endian 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\nelement face 1\nproperty list uchar int vertex_indices\nend_header\n".to_vec();
+    binply.extend_from_slice(&[0u8; 30]); // 36 bytes of vertices needed, then a face
+    let cases: Vec<(&str, Vec<u8>, &str)> = vec![
+        ("empty.off", vec![], "empty"),
+        ("truncated.off", b"OFF\n3 1 0\n0 0 0\n1 0 0\n0 1".to_vec(), "truncated"),
+        ("magic.off", b"OFX\n3 1 0\n".to_vec(), "OFF"),
+        ("nan.off", b"OFF\n3 1 0\n0 0 0\nnan 0 0\n0 1 0\n3 0 1 2\n".to_vec(), "not finite"),
+        ("negative.off", b"OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 -1 2\n".to_vec(), "out of range"),
+        ("range.off", b"OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 9\n".to_vec(), "out of range"),
+        ("huge.off", b"OFF\n1000000000000 1000000000000 0\n0 0 0\n".to_vec(), "impossible"),
+        ("short.ply", binply, "more data"),
+        ("repeated.off", b"OFF\n4 2 0\n0 0 0\n1 0 0\n0 1 0\n1 1 0\n3 0 1 2\n3 1 1 3\n".to_vec(), "good.off"),
+        ("isolated.off", b"OFF\n4 1 0\n0 0 0\n1 0 0\n0 1 0\n5 5 5\n3 0 1 2\n".to_vec(), "isolated"),
+        ("flat.off", b"OFF\n3 1 0\n0 0 0\n1 0 0\n2 0 0\n3 0 1 2\n".to_vec(), "degenerate"),
+        ("triangle.off", b"OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n".to_vec(), "only 3 vertices"),
+    ];
+    for (name, bytes, needle) in &cases {
+        let p = d.join(name);
+        std::fs::write(&p, bytes).unwrap();
+        let out = d.join(format!("out-{name}"));
+        let o = bin().arg("match").arg(&p).arg(&good).arg("--out").arg(&out).arg("--quiet").output().unwrap();
+        let msg = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{name}: {msg}");
+        assert!(msg.contains(name.split('.').next().unwrap()) || msg.contains(needle), "{name}: {msg}");
+        assert!(msg.contains(needle) || *needle == "good.off", "{name}: expected '{needle}' in: {msg}");
+        assert!(!msg.contains("panicked"), "{name}: {msg}");
+        assert_eq!(&std::fs::read(&p).unwrap(), bytes, "{name} was modified");
+        assert!(!out.join("map.txt").exists());
+    }
+}

@@ -18,8 +18,13 @@ use std::path::Path;
 /// datasets' barycentric variants, are ignored). Returns 0-based indices, each checked to be
 /// below `num_vertices`.
 pub fn read_vts(path: &Path, num_vertices: usize) -> Result<Vec<usize>> {
-    let text = std::fs::read(path).map_err(|e| Error::io(path, e))?;
-    let text = std::str::from_utf8(&text).map_err(|_| Error::parse(path, "file", "not UTF-8 text"))?;
+    let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+    parse_vts(path, &bytes, num_vertices)
+}
+
+/// [`read_vts`] on bytes already read (`path` only names them in errors).
+pub fn parse_vts(path: &Path, bytes: &[u8], num_vertices: usize) -> Result<Vec<usize>> {
+    let text = std::str::from_utf8(bytes).map_err(|_| Error::parse(path, "file", "not UTF-8 text"))?;
     let mut out = Vec::new();
     for (ln, line) in text.lines().enumerate() {
         let Some(tok) = line.split_whitespace().next() else { continue };
@@ -50,7 +55,12 @@ pub enum MapFile {
 /// when given (for a dense map, its line count must then equal it).
 pub fn read_map(path: &Path, source_vertices: Option<usize>, target_vertices: usize) -> Result<MapFile> {
     let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
-    let text = std::str::from_utf8(&bytes).map_err(|_| Error::parse(path, "file", "not UTF-8 text"))?;
+    parse_map(path, &bytes, source_vertices, target_vertices)
+}
+
+/// [`read_map`] on bytes already read (`path` only names them in errors).
+pub fn parse_map(path: &Path, bytes: &[u8], source_vertices: Option<usize>, target_vertices: usize) -> Result<MapFile> {
+    let text = std::str::from_utf8(bytes).map_err(|_| Error::parse(path, "file", "not UTF-8 text"))?;
     let mut dense = Vec::new();
     let mut sparse = Vec::new();
     for (ln, line) in text.lines().enumerate() {

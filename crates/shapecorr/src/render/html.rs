@@ -171,10 +171,11 @@ va.onpick = function (i) {
 va.draw(); vb.draw();
 function table(rows, keys) {
   let h = "<table><tr>" + keys.map(k => "<th>" + k + "</th>").join("") + "</tr>";
-  for (const r of rows) h += "<tr>" + keys.map(k => "<td>" + (typeof r[k] === "number" ? r[k].toFixed(4) : (r[k] === undefined || r[k] === null ? "" : String(r[k]))) + "</td>").join("") + "</tr>";
+  for (const r of rows) h += "<tr>" + keys.map(k => "<td>" + (typeof r[k] === "number" ? (Number.isInteger(r[k]) ? String(r[k]) : r[k].toFixed(4)) : (r[k] === undefined || r[k] === null ? "" : String(r[k]))) + "</td>").join("") + "</tr>";
   return h + "</table>";
 }
-const ck = DATA.candidates.length ? Object.keys(DATA.candidates[0]) : [];
+const pref = ["rank", "cost", "orientation", "orientation_agreement", "points"];
+const ck = DATA.candidates.length ? pref.filter(k => k in DATA.candidates[0]).concat(Object.keys(DATA.candidates[0]).filter(k => !pref.includes(k))) : [];
 document.getElementById("cands").innerHTML = table(DATA.candidates, ck);
 document.getElementById("times").innerHTML = table(Object.entries(DATA.timings).map(([k, v]) => ({stage: k, seconds: v})), ["stage", "seconds"]);
 if (DATA.curves.length) {
