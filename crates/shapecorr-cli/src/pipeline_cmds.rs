@@ -3,7 +3,7 @@
 
 use anyhow::{bail, Context, Result};
 use serde_json::json;
-use shapecorr::correspond::{correspond, CorrespondOptions, Correspondence, Prepared};
+use shapecorr::correspond::{correspond, CorrespondOptions, Correspondence, Prepared, Start};
 use shapecorr::dense::{DenseOptions, ZoomOutOptions};
 use shapecorr::eval::{self, ErrorStats, Evaluation, GroundTruth, MapFile};
 use shapecorr::matching::pipeline::{DescriptorKind, Metric};
@@ -68,6 +68,10 @@ pub struct PipelineArgs {
     /// Weight of the landmark descriptors against the WKS ones.
     #[arg(long, default_value_t = DenseOptions::default().landmark_weight)]
     pub landmark_weight: f64,
+    /// Start of the dense map: auto (screen the landmark-free fit and each sparse candidate's),
+    /// free (landmark-free fit only) or sparse (the first sparse candidate's landmarks).
+    #[arg(long, default_value = "auto")]
+    pub start: String,
     /// Skip ZoomOut (use the pointwise map of the fitted functional map).
     #[arg(long)]
     pub no_zoomout: bool,
@@ -131,7 +135,13 @@ impl PipelineArgs {
             zoomout: (!self.no_zoomout).then(|| ZoomOutOptions { k_end: self.k, step: self.zoomout_step, subsample: self.zoomout_subsample }),
             ..Default::default()
         });
-        Ok(CorrespondOptions { sparse, k_sparse: self.k_sparse, dense, ..Default::default() })
+        let start = match self.start.as_str() {
+            "auto" => Start::Auto,
+            "free" => Start::LandmarkFree,
+            "sparse" => Start::Sparse,
+            o => bail!("unknown --start '{o}': auto, free or sparse"),
+        };
+        Ok(CorrespondOptions { sparse, k_sparse: self.k_sparse, dense, start, ..Default::default() })
     }
 
     fn fine(&self) -> usize {
@@ -148,7 +158,7 @@ impl PipelineArgs {
             "descriptor": self.descriptor, "metric": self.metric, "alpha": self.alpha, "coarse": self.coarse,
             "fine": self.fine(), "constraint": self.constraint, "candidates": self.candidates,
             "k_sparse": self.k_sparse, "k": self.k, "dense": !self.sparse, "k_fit": self.k_fit, "mu_lap": self.mu_lap, "mu_orient": self.mu_orient, "mu_dcomm": self.mu_dcomm,
-            "wks": self.wks, "landmark_times": self.landmark_times, "landmark_weight": self.landmark_weight, "zoomout": !self.no_zoomout, "zoomout_step": self.zoomout_step, "zoomout_subsample": self.zoomout_subsample,
+            "wks": self.wks, "landmark_times": self.landmark_times, "landmark_weight": self.landmark_weight, "zoomout": !self.no_zoomout, "zoomout_step": self.zoomout_step, "start": self.start, "zoomout_subsample": self.zoomout_subsample,
         })
     }
 }

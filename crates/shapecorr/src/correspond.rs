@@ -54,11 +54,26 @@ pub struct CorrespondOptions {
     pub screen_candidates: usize,
     /// Samples of A for the screening's metric distortion.
     pub screen_samples: usize,
+    /// Which start the dense map grows from.
+    pub start: Start,
+}
+
+/// The start of the dense map.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum Start {
+    /// Screen the landmark-free fit and every sparse candidate's, and choose (see
+    /// [`Correspondence::chosen`]).
+    #[default]
+    Auto,
+    /// The landmark-free fit (WKS, orientation and commutativity terms only).
+    LandmarkFree,
+    /// The fit with the first sparse candidate's matches as landmarks.
+    Sparse,
 }
 
 impl Default for CorrespondOptions {
     fn default() -> Self {
-        CorrespondOptions { sparse: MatchOptions::default(), k_sparse: 50, dense: Some(DenseOptions::default()), screen_candidates: 4, screen_samples: 32 }
+        CorrespondOptions { sparse: MatchOptions::default(), k_sparse: 50, dense: Some(DenseOptions::default()), screen_candidates: 4, screen_samples: 32, start: Start::Auto }
     }
 }
 
@@ -136,8 +151,11 @@ pub fn correspond(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progress
         let mut quick_maps: Vec<Mat<f64>> = Vec::new();
         let mut sample_rows: Vec<Vec<Vec<f64>>> = Vec::new();
         // Screened: the landmark-free fit, then each sparse candidate's.
-        let mut sources: Vec<Option<usize>> = vec![None];
-        sources.extend((0..sparse.candidates.len()).map(Some));
+        let sources: Vec<Option<usize>> = match opts.start {
+            Start::Auto => std::iter::once(None).chain((0..sparse.candidates.len()).map(Some)).collect(),
+            Start::LandmarkFree => vec![None],
+            Start::Sparse => vec![Some(0)],
+        };
         for src in &sources {
             progress(&match src {
                 None => "dense stage: screening the landmark-free map".to_string(),
