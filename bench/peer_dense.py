@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""pyFM's quickstart pipeline (see peer_fmap.py) over every benchmark pair, in one process (pyFM
+"""pyFM's quickstart pipeline (peer_fmap.pyfm_map) over every benchmark pair, in one process (pyFM
 imported once), each pair timed from loading the meshes to the final map, scored by
 `shapecorr eval` (the same protocol as `shapecorr bench`). Pairs: TOSCA_r test_pairs.txt, and
 every pair of the FAUST_r shapes present (as `shapecorr bench` picks them).
@@ -40,8 +40,7 @@ def main():
     a = ap.parse_args()
     numpy_or_reexec(peers_python(a.python), __file__)
     import numpy as np
-    from pyFM.functional import FunctionalMapping
-    from pyFM.mesh import TriMesh
+    from peer_fmap import pyfm_map
     exe = build()
     os.makedirs(a.out, exist_ok=True)
     sets = []
@@ -60,13 +59,7 @@ def main():
         rows = []
         for x, y in pairs:
             t = time.perf_counter()
-            mesh1 = TriMesh.load(os.path.join(vdir, f"{y}.off"), area_normalize=True, center=False) if hasattr(TriMesh, "load") else TriMesh(os.path.join(vdir, f"{y}.off"), area_normalize=True, center=False)
-            mesh2 = TriMesh.load(os.path.join(vdir, f"{x}.off"), area_normalize=True, center=False) if hasattr(TriMesh, "load") else TriMesh(os.path.join(vdir, f"{x}.off"), area_normalize=True, center=False)
-            model = FunctionalMapping(mesh1, mesh2)
-            model.preprocess(n_descr=100, descr_type="WKS", subsample_step=5, k_process=200)
-            model.fit(K=(30, 30), w_descr=1e0, w_lap=1e-2, w_dcomm=1e-1, w_orient=1, orient_reversing=False, optinit="zeros")
-            fm = model.zoomout_refine(nit=16, step=5)
-            p2p_21 = model.get_p2p(FM=fm, n_jobs=1)
+            p2p_21 = pyfm_map(os.path.join(vdir, f"{x}.off"), os.path.join(vdir, f"{y}.off"))
             secs = time.perf_counter() - t
             mp = os.path.join(a.out, f"pyfm-map-{x}-{y}.txt")
             np.savetxt(mp, p2p_21.astype(int), fmt="%d")

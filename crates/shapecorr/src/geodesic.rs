@@ -24,8 +24,9 @@ pub enum Source {
     Face { face: usize, bary: [f64; 3] },
 }
 
+/// A min-heap entry `(distance, vertex)`, ties broken by vertex index (deterministic).
 #[derive(Clone, Copy, PartialEq)]
-struct Item(f64, usize);
+pub(crate) struct Item(pub(crate) f64, pub(crate) usize);
 impl Eq for Item {}
 impl PartialOrd for Item {
     fn partial_cmp(&self, o: &Self) -> Option<Ordering> {

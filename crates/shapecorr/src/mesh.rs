@@ -205,6 +205,22 @@ impl Mesh {
         }
     }
 
+    /// Area-weighted vertex normals (not normalised: each is the sum of twice the areas times
+    /// the unit normals of the faces around the vertex), length `V`.
+    pub fn vertex_normals(&self) -> Vec<[f64; 3]> {
+        let mut n = vec![[0.0; 3]; self.positions.len()];
+        for t in &self.faces {
+            let p = &self.positions;
+            let c = cross(sub(p[t[1]], p[t[0]]), sub(p[t[2]], p[t[0]]));
+            for &v in t {
+                for k in 0..3 {
+                    n[v][k] += c[k];
+                }
+            }
+        }
+        n
+    }
+
     /// Axis-aligned bounding box `(min, max)`; `None` for a mesh without vertices.
     pub fn bounding_box(&self) -> Option<([f64; 3], [f64; 3])> {
         let first = *self.positions.first()?;

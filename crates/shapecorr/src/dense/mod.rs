@@ -320,15 +320,7 @@ pub fn dense_map(a: &DenseShape<'_>, b: &DenseShape<'_>, landmarks: &[(usize, us
 /// whose image is degenerate are left out. 1 for an orientation-preserving map, 0 for a
 /// reflection; 0.5 when nothing can be told.
 pub fn orientation_agreement(a: &Mesh, b: &Mesh, images: &[usize]) -> f64 {
-    let mut nb = vec![[0.0; 3]; b.num_vertices()];
-    for t in &b.faces {
-        let c = cross(sub(b.positions[t[1]], b.positions[t[0]]), sub(b.positions[t[2]], b.positions[t[0]]));
-        for &v in t {
-            for k in 0..3 {
-                nb[v][k] += c[k];
-            }
-        }
-    }
+    let nb = b.vertex_normals();
     let (mut agree, mut total) = (0.0, 0.0);
     for (f, t) in a.faces.iter().enumerate() {
         let [x, y, z] = [images[t[0]], images[t[1]], images[t[2]]];

@@ -136,19 +136,6 @@ pub struct MatchResult {
     pub bnb_proven_optimal: bool,
 }
 
-fn vertex_normals(m: &Mesh) -> Vec<[f64; 3]> {
-    let mut n = vec![[0.0; 3]; m.num_vertices()];
-    for t in &m.faces {
-        let c = cross(sub(m.positions[t[1]], m.positions[t[0]]), sub(m.positions[t[2]], m.positions[t[0]]));
-        for &v in t {
-            for k in 0..3 {
-                n[v][k] += c[k];
-            }
-        }
-    }
-    n
-}
-
 /// Shared per-shape data: samples, their distance rows and matrix (scaled by sqrt(area)).
 struct Side {
     samples: Vec<usize>,
@@ -357,7 +344,7 @@ pub fn match_shapes(
     timings.push(("hierarchical_refinement".to_string(), t_refine));
     results.sort_by(|x, y| x.0.total_cmp(&y.0));
     // Orientation from local triples.
-    let (nra, nrb) = (vertex_normals(a.mesh), vertex_normals(b.mesh));
+    let (nra, nrb) = (a.mesh.vertex_normals(), b.mesh.vertex_normals());
     let mut candidates = Vec::new();
     let mut ranked = Vec::new();
     for (cost, asg, signs) in results {

@@ -2,20 +2,13 @@
 
 use crate::dense::VertexMap;
 use crate::mesh::{sub, Mesh};
-use std::cmp::Ordering;
+use crate::geodesic::Item;
 use std::collections::BinaryHeap;
 
 /// A smooth colour field from the coordinates: each axis of the bounding box scaled to
 /// 40..255 in red, green and blue.
 pub fn coordinate_colors(mesh: &Mesh) -> Vec<[u8; 3]> {
-    let mut lo = [f64::INFINITY; 3];
-    let mut hi = [f64::NEG_INFINITY; 3];
-    for p in &mesh.positions {
-        for c in 0..3 {
-            lo[c] = lo[c].min(p[c]);
-            hi[c] = hi[c].max(p[c]);
-        }
-    }
+    let Some((lo, hi)) = mesh.bounding_box() else { return Vec::new() };
     mesh.positions.iter().map(|p| [0, 1, 2].map(|c| (40.0 + 215.0 * (p[c] - lo[c]) / (hi[c] - lo[c]).max(1e-300)).round() as u8)).collect()
 }
 
@@ -38,20 +31,6 @@ pub fn palette(count: usize) -> Vec<[u8; 3]> {
             [(r * 255.0) as u8, (g * 255.0) as u8, (b * 255.0) as u8]
         })
         .collect()
-}
-
-#[derive(PartialEq)]
-struct Item(f64, usize);
-impl Eq for Item {}
-impl PartialOrd for Item {
-    fn partial_cmp(&self, o: &Self) -> Option<Ordering> {
-        Some(self.cmp(o))
-    }
-}
-impl Ord for Item {
-    fn cmp(&self, o: &Self) -> Ordering {
-        o.0.total_cmp(&self.0).then(o.1.cmp(&self.1))
-    }
 }
 
 /// For every vertex, the index (into `seeds`) of the nearest seed along mesh edges

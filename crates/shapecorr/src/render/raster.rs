@@ -47,14 +47,7 @@ pub fn render_mesh(canvas: &mut Canvas, rect: (usize, usize, usize, usize), mesh
     if n == 0 || w == 0 || h == 0 {
         return (Projection { screen: Vec::new() }, zbuf);
     }
-    let mut lo = [f64::INFINITY; 3];
-    let mut hi = [f64::NEG_INFINITY; 3];
-    for p in &mesh.positions {
-        for c in 0..3 {
-            lo[c] = lo[c].min(p[c]);
-            hi[c] = hi[c].max(p[c]);
-        }
-    }
+    let Some((lo, hi)) = mesh.bounding_box() else { return (Projection { screen: Vec::new() }, zbuf) };
     let center = [0, 1, 2].map(|c| 0.5 * (lo[c] + hi[c]));
     let radius = mesh.positions.iter().map(|p| dot(sub(*p, center), sub(*p, center))).fold(0.0, f64::max).sqrt().max(1e-300);
     let scale = 0.48 * (w.min(h) as f64) / radius;
