@@ -239,8 +239,12 @@ pub enum Command {
         pipeline: crate::pipeline_cmds::PipelineArgs,
         #[arg(long)]
         force: bool,
+        /// No progress lines.
         #[arg(long)]
         quiet: bool,
+        /// Print the summary JSON on stdout instead of the table.
+        #[arg(long)]
+        json: bool,
     },
     /// The k smallest eigenpairs of L phi = lambda M phi (cotangent stiffness, lumped mass).
     Spectrum {
@@ -279,8 +283,8 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Eval { map, target, source, source_vts, target_vts, target_sym, json, plot } => {
             crate::pipeline_cmds::eval_cmd(map, target, source, source_vts, target_vts, target_sym, json, plot)
         }
-        Command::Bench { dataset, pairs, out, limit, pipeline, force, quiet } => {
-            crate::pipeline_cmds::bench_cmd(dataset, pairs, out, limit, pipeline, force, quiet)
+        Command::Bench { dataset, pairs, out, limit, pipeline, force, quiet, json } => {
+            crate::pipeline_cmds::bench_cmd(dataset, pairs, out, limit, pipeline, force, quiet, json)
         }
         Command::Descriptors { mesh, kind, k, times, count, no_scale, sources, samples, bins, dmax, diffusion_time, out } => {
             descriptors(DescriptorArgs { mesh, kind, k, times, count, scaled: !no_scale, sources, samples, bins, dmax, diffusion_time, out })

@@ -37,7 +37,8 @@ pub struct PipelineArgs {
     /// bijective (each point of B used at most once) | surjective (points of B may repeat)
     #[arg(long, default_value = "bijective")]
     pub constraint: String,
-    /// Ranked sparse correspondences (each gets a dense map; the best-oriented one is kept).
+    /// Ranked sparse correspondences written to candidates.json (the dense stage screens up to
+    /// 4 of them and the landmark-free start).
     #[arg(long, default_value_t = 2)]
     pub candidates: usize,
     /// Eigenpairs of the sparse stage's descriptors.
@@ -72,6 +73,10 @@ pub struct PipelineArgs {
     /// free (landmark-free fit only) or sparse (the first sparse candidate's landmarks).
     #[arg(long, default_value = "auto")]
     pub start: String,
+    /// With --start auto: a start with landmarks replaces the landmark-free one only when its
+    /// distortion is below this share of the landmark-free map's.
+    #[arg(long, default_value_t = shapecorr::correspond::LANDMARK_RATIO)]
+    pub landmark_ratio: f64,
     /// Skip ZoomOut (use the pointwise map of the fitted functional map).
     #[arg(long)]
     pub no_zoomout: bool,
@@ -141,7 +146,7 @@ impl PipelineArgs {
             "sparse" => Start::Sparse,
             o => bail!("unknown --start '{o}': auto, free or sparse"),
         };
-        Ok(CorrespondOptions { sparse, k_sparse: self.k_sparse, dense, start, ..Default::default() })
+        Ok(CorrespondOptions { sparse, k_sparse: self.k_sparse, dense, start, landmark_ratio: self.landmark_ratio, ..Default::default() })
     }
 
     fn fine(&self) -> usize {
@@ -158,7 +163,7 @@ impl PipelineArgs {
             "descriptor": self.descriptor, "metric": self.metric, "alpha": self.alpha, "coarse": self.coarse,
             "fine": self.fine(), "constraint": self.constraint, "candidates": self.candidates,
             "k_sparse": self.k_sparse, "k": self.k, "dense": !self.sparse, "k_fit": self.k_fit, "mu_lap": self.mu_lap, "mu_orient": self.mu_orient, "mu_dcomm": self.mu_dcomm,
-            "wks": self.wks, "landmark_times": self.landmark_times, "landmark_weight": self.landmark_weight, "zoomout": !self.no_zoomout, "zoomout_step": self.zoomout_step, "start": self.start, "zoomout_subsample": self.zoomout_subsample,
+            "wks": self.wks, "landmark_times": self.landmark_times, "landmark_weight": self.landmark_weight, "zoomout": !self.no_zoomout, "zoomout_step": self.zoomout_step, "start": self.start, "landmark_ratio": self.landmark_ratio, "zoomout_subsample": self.zoomout_subsample,
         })
     }
 }
@@ -513,8 +518,15 @@ fn class_of(name: &str) -> String {
     name.trim_end_matches(|c: char| c.is_ascii_digit()).to_string()
 }
 
+/// `[#####.....]`: `done` of `total` in `width` characters.
+pub fn progress_bar(done: usize, total: usize, width: usize) -> String {
+    let fill = if total == 0 { width } else { (done * width).div_ceil(total.max(1)).min(width) };
+    format!("[{}{}]", "#".repeat(fill), ".".repeat(width - fill))
+}
+
 /// `shapecorr bench`.
-pub fn bench_cmd(dataset: PathBuf, pairs: Option<String>, out: PathBuf, limit: usize, p: PipelineArgs, force: bool, quiet: bool) -> Result<()> {
+#[allow(clippy::too_many_arguments)]
+pub fn bench_cmd(dataset: PathBuf, pairs: Option<String>, out: PathBuf, limit: usize, p: PipelineArgs, force: bool, quiet: bool, as_json: bool) -> Result<()> {
     let opts = p.options()?;
     let ds = Dataset::open(&dataset)?;
     let present = |n: &str| ds.mesh(n).is_file();
@@ -638,15 +650,18 @@ pub fn bench_cmd(dataset: PathBuf, pairs: Option<String>, out: PathBuf, limit: u
         });
         write_text(&out.join("pairs").join(format!("{xa}-{xb}.json")), &serde_json::to_string_pretty(&pj)?)?;
         if !quiet {
+            let elapsed = t0.elapsed().as_secs_f64();
+            let eta = elapsed / (n + 1) as f64 * (list.len() - n - 1) as f64;
             eprintln!(
-                "[{:4}/{}] {xa} -> {xb}: mean x100 {:.2} (sym {:.2}, sparse {:.2}), {:.2} s  [{:.0} s elapsed]",
+                "{} {:4}/{} {xa} -> {xb}: mean x100 {:.2} (sym {:.2}, sparse {:.2}), {:.2} s  [{:.0} s elapsed, ~{eta:.0} s left]",
+                progress_bar(n + 1, list.len(), 24),
                 n + 1,
                 list.len(),
                 100.0 * row.direct,
                 100.0 * row.sym,
                 100.0 * row.sparse_direct,
                 secs,
-                t0.elapsed().as_secs_f64()
+                elapsed
             );
         }
         rows.push(row);
@@ -693,7 +708,11 @@ pub fn bench_cmd(dataset: PathBuf, pairs: Option<String>, out: PathBuf, limit: u
     });
     write_text(&out.join("summary.json"), &serde_json::to_string_pretty(&summary)?)?;
     plot(&out.join("curve.png"), &[&overall], &overall_sym.iter().collect::<Vec<_>>())?;
-    print!("{md}");
+    if as_json {
+        println!("{}", serde_json::to_string_pretty(&summary)?);
+    } else {
+        print!("{md}");
+    }
     Ok(())
 }
 

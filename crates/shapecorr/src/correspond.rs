@@ -56,7 +56,14 @@ pub struct CorrespondOptions {
     pub screen_samples: usize,
     /// Which start the dense map grows from.
     pub start: Start,
+    /// With [`Start::Auto`]: a start with landmarks replaces the landmark-free one only when
+    /// its distortion is below this share of the landmark-free map's (0: always the
+    /// landmark-free start when it keeps the orientation; large: the rank rule alone).
+    pub landmark_ratio: f64,
 }
+
+/// Default of [`CorrespondOptions::landmark_ratio`] (see the README for the measurements).
+pub const LANDMARK_RATIO: f64 = 0.6;
 
 /// The start of the dense map.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
@@ -73,7 +80,7 @@ pub enum Start {
 
 impl Default for CorrespondOptions {
     fn default() -> Self {
-        CorrespondOptions { sparse: MatchOptions::default(), k_sparse: 50, dense: Some(DenseOptions::default()), screen_candidates: 4, screen_samples: 32, start: Start::Auto }
+        CorrespondOptions { sparse: MatchOptions::default(), k_sparse: 50, dense: Some(DenseOptions::default()), screen_candidates: 4, screen_samples: 32, start: Start::Auto, landmark_ratio: LANDMARK_RATIO }
     }
 }
 
@@ -102,7 +109,9 @@ pub struct Correspondence {
     pub dense: Option<DenseMap>,
     /// Index into `screening` of the chosen start: among the quick maps that keep the
     /// orientation (agreement at least 0.5; all of them if none does), one with less than half
-    /// the distortion of every other, else the best sum of ranks by support and distortion.
+    /// the distortion of every other, else the best sum of ranks by support and distortion;
+    /// then the landmark-free start (index 0) unless the chosen one's distortion is below
+    /// `landmark_ratio` times its own.
     pub chosen: Option<usize>,
     /// `(stage, seconds)`.
     pub timings: Vec<(String, f64)>,
@@ -221,6 +230,15 @@ pub fn correspond(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progress
                 score(x).cmp(&score(y)).then(screening[x].distortion.total_cmp(&screening[y].distortion)).then(x.cmp(&y))
             })
         });
+        // The landmark-free start (index 0) is kept unless the chosen landmark start is much
+        // less distorted.
+        if opts.start == Start::Auto {
+            if let Some(ci) = chosen {
+                if ci != 0 && screening[0].orientation_agreement >= 0.5 && screening[ci].distortion >= opts.landmark_ratio * screening[0].distortion {
+                    chosen = Some(0);
+                }
+            }
+        }
         timings.push(("dense_screening".to_string(), t.elapsed().as_secs_f64()));
         if let Some(ci) = chosen {
             let t = Instant::now();
