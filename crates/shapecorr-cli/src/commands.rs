@@ -166,15 +166,8 @@ pub enum Command {
         pipeline: crate::pipeline_cmds::PipelineArgs,
         #[command(flatten)]
         truth: crate::pipeline_cmds::TruthArgs,
-        /// Replace the contents of an existing, non-empty output directory.
-        #[arg(long)]
-        force: bool,
-        /// No progress messages.
-        #[arg(long)]
-        quiet: bool,
-        /// Print the summary JSON on stdout.
-        #[arg(long)]
-        json: bool,
+        #[command(flatten)]
+        flags: crate::pipeline_cmds::RunFlags,
     },
     /// Render a mesh to PNG off-screen (z-buffer, Lambert shading, vertex colours; front, side
     /// and back views side by side, framed automatically).
@@ -237,14 +230,8 @@ pub enum Command {
         limit: usize,
         #[command(flatten)]
         pipeline: crate::pipeline_cmds::PipelineArgs,
-        #[arg(long)]
-        force: bool,
-        /// No progress lines.
-        #[arg(long)]
-        quiet: bool,
-        /// Print the summary JSON on stdout instead of the table.
-        #[arg(long)]
-        json: bool,
+        #[command(flatten)]
+        flags: crate::pipeline_cmds::RunFlags,
     },
     /// The k smallest eigenpairs of L phi = lambda M phi (cotangent stiffness, lumped mass).
     Spectrum {
@@ -278,14 +265,12 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Demo { out, force, quiet } => demo(out, force, quiet),
         Command::Generate { shape, resolution, out } => generate(&shape, resolution, out),
         Command::Info { mesh, json } => info(mesh, json),
-        Command::Match { a, b, out, pipeline, truth, force, quiet, json } => crate::pipeline_cmds::match_cmd(a, b, out, pipeline, truth, force, quiet, json),
+        Command::Match { a, b, out, pipeline, truth, flags } => crate::pipeline_cmds::match_cmd(a, b, out, pipeline, truth, flags),
         Command::Render { mesh, colors, out, size } => crate::pipeline_cmds::render_cmd(mesh, colors, out, size),
         Command::Eval { map, target, source, source_vts, target_vts, target_sym, json, plot } => {
             crate::pipeline_cmds::eval_cmd(map, target, source, source_vts, target_vts, target_sym, json, plot)
         }
-        Command::Bench { dataset, pairs, out, limit, pipeline, force, quiet, json } => {
-            crate::pipeline_cmds::bench_cmd(dataset, pairs, out, limit, pipeline, force, quiet, json)
-        }
+        Command::Bench { dataset, pairs, out, limit, pipeline, flags } => crate::pipeline_cmds::bench_cmd(dataset, pairs, out, limit, pipeline, flags),
         Command::Descriptors { mesh, kind, k, times, count, no_scale, sources, samples, bins, dmax, diffusion_time, out } => {
             descriptors(DescriptorArgs { mesh, kind, k, times, count, scaled: !no_scale, sources, samples, bins, dmax, diffusion_time, out })
         }

@@ -198,11 +198,6 @@ fn orientation_name(o: Orientation) -> &'static str {
     if o == Orientation::Preserving { "preserving" } else { "reversing" }
 }
 
-/// The map the pipeline returns: the chosen dense map, or None for sparse only.
-fn chosen_map(c: &Correspondence) -> Option<&shapecorr::dense::DenseMap> {
-    c.dense.as_ref()
-}
-
 /// Writes sparse.txt, candidates.json, map.txt and fmap.npy (when dense) into `dir`.
 fn write_outputs(dir: &Path, c: &Correspondence, shown: usize) -> Result<()> {
     let best = c.sparse.candidates.first().context("no correspondence found")?;
@@ -235,7 +230,7 @@ fn write_outputs(dir: &Path, c: &Correspondence, shown: usize) -> Result<()> {
         })
         .collect();
     write_text(&dir.join("candidates.json"), &serde_json::to_string_pretty(&cands)?)?;
-    if let Some(d) = chosen_map(c) {
+    if let Some(d) = c.dense.as_ref() {
         let mut s = String::with_capacity(8 * d.map.images.len());
         for j in &d.map.images {
             s.push_str(&format!("{j}\n"));
@@ -266,6 +261,20 @@ fn timings_json(spectra: f64, c: &Correspondence, total: f64) -> serde_json::Val
     }
     t.insert("total".into(), json!(total));
     serde_json::Value::Object(t)
+}
+
+/// Flags of the commands that write an output directory.
+#[derive(clap::Args, Debug, Clone, Copy)]
+pub struct RunFlags {
+    /// Replace the contents of an existing, non-empty output directory.
+    #[arg(long)]
+    pub force: bool,
+    /// No progress messages.
+    #[arg(long)]
+    pub quiet: bool,
+    /// Print the summary JSON on stdout (for bench: instead of the table).
+    #[arg(long)]
+    pub json: bool,
 }
 
 /// Ground truth given to `match` (or built by `demo`): rows of A and B, optional symmetry.
@@ -316,7 +325,7 @@ pub fn run_match(x: &Prepared, y: &Prepared, names: (&str, &str), out: &Path, p:
         Some(t) => {
             let gt = GroundTruth { source_vts: &t.source_vts, target_vts: &t.target_vts, target_sym: t.target_sym.as_deref() };
             let sparse = eval::evaluate_sparse(&y.fm, y.area(), &c.sparse.candidates[0].pairs, &gt, Some(&x.mesh))?;
-            let dense = chosen_map(&c).map(|d| eval::evaluate_map(&y.fm, y.area(), &d.map, &gt)).transpose()?;
+            let dense = c.dense.as_ref().map(|d| eval::evaluate_map(&y.fm, y.area(), &d.map, &gt)).transpose()?;
             Some((sparse, dense))
         }
         None => None,
@@ -324,7 +333,7 @@ pub fn run_match(x: &Prepared, y: &Prepared, names: (&str, &str), out: &Path, p:
     // Pictures: colour PLY of both shapes, match.png, candidates.png, report.html.
     progress("pictures");
     let best = &c.sparse.candidates[0];
-    let (ca, cb) = match chosen_map(&c) {
+    let (ca, cb) = match c.dense.as_ref() {
         Some(d) => {
             let ca = colors::coordinate_colors(&x.mesh);
             let cb = colors::transfer_colors(&d.map, &ca, &y.mesh);
@@ -367,7 +376,7 @@ pub fn run_match(x: &Prepared, y: &Prepared, names: (&str, &str), out: &Path, p:
         b: &y.mesh,
         colors_a: &ca,
         colors_b: &cb,
-        map: chosen_map(&c).map(|d| d.map.images.as_slice()),
+        map: c.dense.as_ref().map(|d| d.map.images.as_slice()),
         candidates_json: serde_json::to_string(&cand_rows)?,
         timings_json: serde_json::to_string(&timings)?,
         curves,
@@ -380,7 +389,7 @@ pub fn run_match(x: &Prepared, y: &Prepared, names: (&str, &str), out: &Path, p:
         "parameters": p.parameters(),
         "seconds": timings,
         "branch_and_bound": { "nodes": c.sparse.bnb_nodes, "proven_optimal": c.sparse.bnb_proven_optimal, "node_limit": opts.sparse.bnb.node_limit },
-        "dense": chosen_map(&c).map(|d| json!({
+        "dense": c.dense.as_ref().map(|d| json!({
             "screening": screening_json(&c),
             "orientation_agreement": d.orientation_agreement,
             "zoomout_iterations": d.zoomout_iterations,
@@ -394,8 +403,8 @@ pub fn run_match(x: &Prepared, y: &Prepared, names: (&str, &str), out: &Path, p:
 }
 
 /// `shapecorr match`.
-#[allow(clippy::too_many_arguments)]
-pub fn match_cmd(a: PathBuf, b: PathBuf, out: PathBuf, p: PipelineArgs, truth: TruthArgs, force: bool, quiet: bool, as_json: bool) -> Result<()> {
+pub fn match_cmd(a: PathBuf, b: PathBuf, out: PathBuf, p: PipelineArgs, truth: TruthArgs, flags: RunFlags) -> Result<()> {
+    let RunFlags { force, quiet, json: as_json } = flags;
     p.options()?;
     prepare_output_dir(&out, force)?;
     let t0 = Instant::now();
@@ -525,8 +534,8 @@ pub fn progress_bar(done: usize, total: usize, width: usize) -> String {
 }
 
 /// `shapecorr bench`.
-#[allow(clippy::too_many_arguments)]
-pub fn bench_cmd(dataset: PathBuf, pairs: Option<String>, out: PathBuf, limit: usize, p: PipelineArgs, force: bool, quiet: bool, as_json: bool) -> Result<()> {
+pub fn bench_cmd(dataset: PathBuf, pairs: Option<String>, out: PathBuf, limit: usize, p: PipelineArgs, flags: RunFlags) -> Result<()> {
+    let RunFlags { force, quiet, json: as_json } = flags;
     let opts = p.options()?;
     let ds = Dataset::open(&dataset)?;
     let present = |n: &str| ds.mesh(n).is_file();
@@ -621,7 +630,7 @@ pub fn bench_cmd(dataset: PathBuf, pairs: Option<String>, out: PathBuf, limit: u
         let gt = GroundTruth { source_vts: &sv, target_vts: &tv, target_sym: sym.as_deref() };
         let best = &c.sparse.candidates[0];
         let es = eval::evaluate_sparse(&b.fm, b.area(), &best.pairs, &gt, Some(&a.mesh))?;
-        let ed = match chosen_map(&c) {
+        let ed = match c.dense.as_ref() {
             Some(d) => Some(eval::evaluate_map(&b.fm, b.area(), &d.map, &gt)?),
             None => None,
         };

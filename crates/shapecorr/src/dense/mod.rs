@@ -106,12 +106,8 @@ pub struct DenseMap {
 /// area.
 fn normalized(s: &DenseShape<'_>) -> (Vec<f64>, Mat<f64>, Vec<f64>) {
     let area: f64 = s.mass.iter().sum();
-    let r = area.sqrt();
-    (
-        s.pairs.values.iter().map(|l| l * area).collect(),
-        Mat::from_fn(s.pairs.vectors.nrows(), s.pairs.vectors.ncols(), |i, j| s.pairs.vectors[(i, j)] * r),
-        s.mass.iter().map(|m| m / area).collect(),
-    )
+    let e = s.pairs.area_normalized(area);
+    (e.values, e.vectors, s.mass.iter().map(|m| m / area).collect())
 }
 
 /// The dense stage prepared once for a pair of shapes (normalised bases, WKS descriptors,

@@ -171,11 +171,7 @@ fn side(shape: &MatchShape<'_>, count: usize, metric: Metric) -> Result<Side> {
 
 /// Area-normalised eigenpairs (values times area, vectors times sqrt(area)).
 fn normalized(shape: &MatchShape<'_>) -> Eigenpairs {
-    let area: f64 = shape.lb.mass.iter().sum();
-    Eigenpairs {
-        values: shape.pairs.values.iter().map(|l| l * area).collect(),
-        vectors: Mat::from_fn(shape.pairs.vectors.nrows(), shape.pairs.vectors.ncols(), |i, j| shape.pairs.vectors[(i, j)] * area.sqrt()),
-    }
+    shape.pairs.area_normalized(shape.lb.mass.iter().sum())
 }
 
 fn rows_of(m: &Mat<f64>, rows: &[usize]) -> Mat<f64> {

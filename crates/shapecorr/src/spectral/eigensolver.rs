@@ -98,6 +98,18 @@ pub struct Eigenpairs {
     pub vectors: Mat<f64>,
 }
 
+impl Eigenpairs {
+    /// The eigenpairs of the same surface scaled to unit area: values times `area`, vectors
+    /// times `sqrt(area)` (orthonormal for `M / area`).
+    pub fn area_normalized(&self, area: f64) -> Eigenpairs {
+        let r = area.sqrt();
+        Eigenpairs {
+            values: self.values.iter().map(|l| l * area).collect(),
+            vectors: Mat::from_fn(self.vectors.nrows(), self.vectors.ncols(), |i, j| self.vectors[(i, j)] * r),
+        }
+    }
+}
+
 
 /// Component labels from the sparsity pattern of a symmetric matrix.
 fn pattern_components(a: &SparseColMat<usize, f64>) -> (Vec<usize>, usize) {
