@@ -182,6 +182,17 @@ pub enum Command {
         #[arg(long, default_value_t = 400)]
         size: usize,
     },
+    /// Intrinsic reflection symmetry of a shape (left onto right): an orientation-reversing
+    /// dense self-map (functional map with the orientation term reversed, then ZoomOut).
+    /// Writes OUT with one line per vertex i: the vertex (0-based) that the symmetry sends i to.
+    Symmetry {
+        mesh: PathBuf,
+        #[arg(long)]
+        out: PathBuf,
+        /// Eigenpairs (ZoomOut's final basis size).
+        #[arg(short, long, default_value_t = 100)]
+        k: usize,
+    },
     /// Error of a map with the standard protocol: for each ground-truth row k, the fast-marching
     /// geodesic distance on B between map(A.vts[k]) and B.vts[k], divided by sqrt(area of B).
     /// Accepts a dense map.txt (line i: vertex of B for vertex i of A) or a sparse "i j" file.
@@ -266,6 +277,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Generate { shape, resolution, out } => generate(&shape, resolution, out),
         Command::Info { mesh, json } => info(mesh, json),
         Command::Match { a, b, out, pipeline, truth, flags } => crate::pipeline_cmds::match_cmd(a, b, out, pipeline, truth, flags),
+        Command::Symmetry { mesh, out, k } => crate::pipeline_cmds::symmetry_cmd(mesh, out, k),
         Command::Render { mesh, colors, out, size } => crate::pipeline_cmds::render_cmd(mesh, colors, out, size),
         Command::Eval { map, target, source, source_vts, target_vts, target_sym, json, plot } => {
             crate::pipeline_cmds::eval_cmd(map, target, source, source_vts, target_vts, target_sym, json, plot)

@@ -80,6 +80,21 @@ pub struct PipelineArgs {
     /// Skip ZoomOut (use the pointwise map of the fitted functional map).
     #[arg(long)]
     pub no_zoomout: bool,
+    /// Rounds of the repair of inconsistent parts after ZoomOut (0: off): samples whose
+    /// geodesic distances disagree are dropped, the rest become landmarks of a new map.
+    #[arg(long, default_value_t = shapecorr::dense::repair::RepairOptions::default().rounds)]
+    pub repair_rounds: usize,
+    /// Repair: a sample is inconsistent above this many times the median distortion.
+    #[arg(long, default_value_t = shapecorr::dense::repair::RepairOptions::default().outlier_factor)]
+    pub repair_factor: f64,
+    /// Repair: basis size where ZoomOut starts from the landmark map.
+    #[arg(long, default_value_t = shapecorr::dense::repair::RepairOptions::default().k_start)]
+    pub repair_k_start: usize,
+    /// Screened starts taken to the full dense map; the least distorted result is kept
+    /// (measured on 35 TOSCA_r pairs: 2 starts 5.40 against 1 start 5.70, mean error x100,
+    /// at twice the cost, and worse on 5 pairs; see the README).
+    #[arg(long, default_value_t = 1)]
+    pub final_candidates: usize,
     /// ZoomOut basis growth per iteration.
     #[arg(long, default_value_t = 5)]
     pub zoomout_step: usize,
@@ -146,7 +161,8 @@ impl PipelineArgs {
             "sparse" => Start::Sparse,
             o => bail!("unknown --start '{o}': auto, free or sparse"),
         };
-        Ok(CorrespondOptions { sparse, k_sparse: self.k_sparse, dense, start, landmark_ratio: self.landmark_ratio, ..Default::default() })
+        let repair = Some(shapecorr::dense::repair::RepairOptions { rounds: self.repair_rounds, outlier_factor: self.repair_factor, k_start: self.repair_k_start, ..Default::default() });
+        Ok(CorrespondOptions { sparse, k_sparse: self.k_sparse, dense, start, landmark_ratio: self.landmark_ratio, repair, final_candidates: self.final_candidates, ..Default::default() })
     }
 
     fn fine(&self) -> usize {
@@ -162,7 +178,7 @@ impl PipelineArgs {
         json!({
             "descriptor": self.descriptor, "metric": self.metric, "alpha": self.alpha, "coarse": self.coarse,
             "fine": self.fine(), "constraint": self.constraint, "candidates": self.candidates,
-            "k_sparse": self.k_sparse, "k": self.k, "dense": !self.sparse, "k_fit": self.k_fit, "mu_lap": self.mu_lap, "mu_orient": self.mu_orient, "mu_dcomm": self.mu_dcomm,
+            "k_sparse": self.k_sparse, "k": self.k, "dense": !self.sparse, "k_fit": self.k_fit, "mu_lap": self.mu_lap, "mu_orient": self.mu_orient, "mu_dcomm": self.mu_dcomm, "repair_rounds": self.repair_rounds, "final_candidates": self.final_candidates, "repair_factor": self.repair_factor, "repair_k_start": self.repair_k_start,
             "wks": self.wks, "landmark_times": self.landmark_times, "landmark_weight": self.landmark_weight, "zoomout": !self.no_zoomout, "zoomout_step": self.zoomout_step, "start": self.start, "landmark_ratio": self.landmark_ratio, "zoomout_subsample": self.zoomout_subsample,
         })
     }
@@ -187,6 +203,25 @@ pub fn prepare_output_dir(dir: &Path, force: bool) -> Result<()> {
 fn prepare(path: &Path, k: usize) -> Result<Prepared> {
     let mesh = shapecorr::io::read_mesh(path)?;
     Prepared::new(mesh, k).with_context(|| path.display().to_string())
+}
+
+/// `shapecorr symmetry`: the reflection self-map of a shape.
+pub fn symmetry_cmd(mesh: PathBuf, out: PathBuf, k: usize) -> Result<()> {
+    let t = std::time::Instant::now();
+    let p = prepare(&mesh, k)?;
+    let s = shapecorr::dense::DenseShape { mesh: &p.mesh, mass: &p.lb.mass, pairs: &p.pairs };
+    let o = DenseOptions { zoomout: Some(ZoomOutOptions { k_end: k, ..Default::default() }), ..Default::default() };
+    let d = shapecorr::dense::symmetry::reflection_symmetry(&s, &o).with_context(|| mesh.display().to_string())?;
+    let txt: String = d.map.images.iter().map(|v| format!("{v}\n")).collect();
+    write_text(&out, &txt)?;
+    eprintln!(
+        "symmetry of {}: orientation agreement {:.3} (0 for a reflection), involution {:.1}% of vertices, {:.2} s",
+        mesh.display(),
+        d.orientation_agreement,
+        100.0 * shapecorr::dense::symmetry::involution_share(&d.map.images),
+        t.elapsed().as_secs_f64()
+    );
+    Ok(())
 }
 
 fn write_text(path: &Path, text: &str) -> Result<()> {
@@ -250,6 +285,14 @@ fn screening_json(c: &Correspondence) -> serde_json::Value {
         "distortion": s.distortion,
         "support": s.support,
         "chosen": c.chosen == Some(k),
+    })).collect::<Vec<_>>())
+}
+
+fn repair_json(c: &Correspondence) -> serde_json::Value {
+    json!(c.repair.iter().map(|r| json!({
+        "outliers": r.outliers, "turned": r.turned, "distortion_before": r.distortion_before,
+        "distortion_after": r.distortion_after, "orientation_before": r.orientation_before,
+        "orientation_after": r.orientation_after, "accepted": r.accepted,
     })).collect::<Vec<_>>())
 }
 
@@ -391,6 +434,7 @@ pub fn run_match(x: &Prepared, y: &Prepared, names: (&str, &str), out: &Path, p:
         "branch_and_bound": { "nodes": c.sparse.bnb_nodes, "proven_optimal": c.sparse.bnb_proven_optimal, "node_limit": opts.sparse.bnb.node_limit },
         "dense": c.dense.as_ref().map(|d| json!({
             "screening": screening_json(&c),
+            "repair": repair_json(&c),
             "orientation_agreement": d.orientation_agreement,
             "zoomout_iterations": d.zoomout_iterations,
             "basis": [d.c_ab.nrows(), d.c_ab.ncols()],
@@ -656,6 +700,7 @@ pub fn bench_cmd(dataset: PathBuf, pairs: Option<String>, out: PathBuf, limit: u
                 "orientation": orientation_name(k.orientation), "cost": k.cost,
             })).collect::<Vec<_>>(),
             "screening": screening_json(&c),
+            "repair": repair_json(&c),
         });
         write_text(&out.join("pairs").join(format!("{xa}-{xb}.json")), &serde_json::to_string_pretty(&pj)?)?;
         if !quiet {

@@ -3,6 +3,7 @@
 //!
 //! Map direction: A to B throughout (see [`crate::dense`]).
 
+use crate::dense::repair::{repair, RepairOptions, RepairRound, SampleMetric};
 use crate::dense::{orientation_agreement, DenseMap, DenseOptions, DenseShape, DenseSolver, ZoomOutOptions};
 use crate::sampling::{farthest_point_sampling, FpsOptions};
 use crate::error::{Error, Result};
@@ -60,6 +61,13 @@ pub struct CorrespondOptions {
     /// its distortion is below this share of the landmark-free map's (0: always the
     /// landmark-free start when it keeps the orientation; large: the rank rule alone).
     pub landmark_ratio: f64,
+    /// Repair of partial flips after the dense map (None: off).
+    pub repair: Option<RepairOptions>,
+    /// Samples of A (farthest points) for the repair's metric consistency and the final choice.
+    pub repair_samples: usize,
+    /// Screened starts taken to the full dense map (with repair); the one with the least
+    /// distortion at the samples, over its orientation agreement squared, is kept.
+    pub final_candidates: usize,
 }
 
 /// Default of [`CorrespondOptions::landmark_ratio`] (see the README for the measurements).
@@ -80,7 +88,7 @@ pub enum Start {
 
 impl Default for CorrespondOptions {
     fn default() -> Self {
-        CorrespondOptions { sparse: MatchOptions::default(), k_sparse: 50, dense: Some(DenseOptions::default()), screen_candidates: 4, screen_samples: 32, start: Start::Auto, landmark_ratio: LANDMARK_RATIO }
+        CorrespondOptions { sparse: MatchOptions::default(), k_sparse: 50, dense: Some(DenseOptions::default()), screen_candidates: 4, screen_samples: 32, start: Start::Auto, landmark_ratio: LANDMARK_RATIO, repair: Some(RepairOptions::default()), repair_samples: 64, final_candidates: 1 }
     }
 }
 
@@ -107,12 +115,16 @@ pub struct Correspondence {
     pub screening: Vec<Screening>,
     /// The dense map (ZoomOut to the full basis) from the chosen candidate.
     pub dense: Option<DenseMap>,
-    /// Index into `screening` of the chosen start: among the quick maps that keep the
-    /// orientation (agreement at least 0.5; all of them if none does), one with less than half
-    /// the distortion of every other, else the best sum of ranks by support and distortion;
-    /// then the landmark-free start (index 0) unless the chosen one's distortion is below
-    /// `landmark_ratio` times its own.
+    /// Index into `screening` of the chosen start. The first start: among the quick maps that
+    /// keep the orientation (agreement at least 0.5; all of them if none does), one with less
+    /// than half the distortion of every other, else the best sum of ranks by support and
+    /// distortion; then the landmark-free start (index 0) unless the chosen one's distortion is
+    /// below `landmark_ratio` times its own. Runners-up by the same ranks, up to
+    /// `final_candidates` starts, are taken to the full map (and repaired); the final map
+    /// with the least sample distortion over orientation agreement squared is kept.
     pub chosen: Option<usize>,
+    /// What each round of the repair did (empty when off).
+    pub repair: Vec<RepairRound>,
     /// `(stage, seconds)`.
     pub timings: Vec<(String, f64)>,
 }
@@ -143,6 +155,7 @@ pub fn correspond(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progress
     let mut screening = Vec::new();
     let mut dense = None;
     let mut chosen = None;
+    let mut repair_rounds = Vec::new();
     if let Some(d) = &opts.dense {
         let t = Instant::now();
         progress("dense stage: set-up");
@@ -240,12 +253,53 @@ pub fn correspond(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progress
             }
         }
         timings.push(("dense_screening".to_string(), t.elapsed().as_secs_f64()));
-        if let Some(ci) = chosen {
+        // Runners-up: the same rule among the rest, skipping starts that landed where an
+        // earlier one did (mean disagreement below 0.02).
+        let mut starts: Vec<usize> = chosen.into_iter().collect();
+        let mut rest: Vec<usize> = pool.clone();
+        while starts.len() < opts.final_candidates.max(1) {
+            rest.retain(|&i| starts.iter().all(|&s| i != s && dis[i][s] >= 0.02));
+            if rest.is_empty() {
+                break;
+            }
+            let rank = |key: &dyn Fn(usize) -> f64, i: usize| rest.iter().filter(|&&j| key(j) < key(i)).count();
+            let next = rest.iter().copied().min_by(|&x, &y| {
+                let score = |i: usize| rank(&|j| screening[j].support, i) + rank(&|j| screening[j].distortion, i);
+                score(x).cmp(&score(y)).then(screening[x].distortion.total_cmp(&screening[y].distortion)).then(x.cmp(&y))
+            });
+            starts.extend(next);
+        }
+        let repair_opts = opts.repair.clone().unwrap_or(RepairOptions { rounds: 0, ..Default::default() });
+        let metric = if repair_opts.rounds > 0 || starts.len() > 1 {
+            let ns = opts.repair_samples.clamp(2, a.mesh.num_vertices());
+            let samples = farthest_point_sampling(&a.fm, ns, &FpsOptions::default())?.samples;
+            Some(SampleMetric::new(&a.fm, a.area(), samples)?)
+        } else {
+            None
+        };
+        let mut best: Option<(f64, usize, DenseMap, Vec<RepairRound>)> = None;
+        for (n, &ci) in starts.iter().enumerate() {
             let t = Instant::now();
-            progress("dense stage: full map from the chosen start");
-            dense = Some(solver.dense_map_from(quick_maps.swap_remove(ci)));
-            timings.push(("dense".to_string(), t.elapsed().as_secs_f64()));
+            progress(&format!("dense stage: full map from start {} of {}", n + 1, starts.len()));
+            let mut dm = solver.dense_map_from(quick_maps[ci].clone());
+            let mut rounds = Vec::new();
+            let mut distortion = 0.0;
+            if let Some(metric) = &metric {
+                let (m, rr, dist) = repair(&solver, &b.fm, b.area(), metric, dm, &repair_opts)?;
+                (dm, rounds, distortion) = (m, rr, dist);
+            }
+            timings.push((format!("dense_final_{}", n + 1), t.elapsed().as_secs_f64()));
+            // Less distortion wins; a map that turns faces over pays for it.
+            let score = crate::dense::repair::score(distortion, dm.orientation_agreement);
+            if best.as_ref().is_none_or(|b| score < b.0) {
+                best = Some((score, ci, dm, rounds));
+            }
+        }
+        if let Some((_, ci, dm, rounds)) = best {
+            chosen = Some(ci);
+            dense = Some(dm);
+            repair_rounds = rounds;
         }
     }
-    Ok(Correspondence { sparse, screening, dense, chosen, timings })
+    Ok(Correspondence { sparse, screening, dense, chosen, repair: repair_rounds, timings })
 }

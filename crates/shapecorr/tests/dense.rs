@@ -161,3 +161,137 @@ fn map_files_and_vts_are_checked() {
     std::fs::remove_dir_all(&dir).ok();
 }
 
+
+#[test]
+fn consistent_samples_drops_exactly_the_inconsistent_ones() {
+    // 20 samples with small distortion among themselves; samples 3 and 11 disagree with all.
+    let n = 20;
+    let mut rng = Rng::new(5);
+    let mut d = vec![vec![0.0; n]; n];
+    for i in 0..n {
+        for j in i + 1..n {
+            let bad = [3, 11].contains(&i) || [3, 11].contains(&j);
+            let v = if bad { 0.2 + 0.05 * rng.uniform() } else { 0.01 * rng.uniform() };
+            d[i][j] = v;
+            d[j][i] = v;
+        }
+    }
+    let keep = shapecorr::dense::repair::consistent_samples(&d, 2.0, 0.01);
+    let dropped: Vec<usize> = (0..n).filter(|&i| !keep[i]).collect();
+    assert_eq!(dropped, vec![3, 11]);
+    // A consistent set loses nothing.
+    let ok: Vec<Vec<f64>> = (0..n).map(|i| (0..n).map(|j| if i == j { 0.0 } else { 0.005 }).collect()).collect();
+    assert!(shapecorr::dense::repair::consistent_samples(&ok, 2.0, 0.01).iter().all(|k| *k));
+}
+
+/// The L-shaped sheet (no self-isometry) flat and bent: exact isometry, truth = identity.
+fn l_pair() -> (Prepared, Prepared) {
+    let flat = shapes::l_sheet(10);
+    let a = shapes::bend(&flat, 0, 1.1);
+    let b = shapes::bend(&flat, 1, 0.8);
+    (Prepared::new(a, 40).unwrap(), Prepared::new(b, 40).unwrap())
+}
+
+#[test]
+fn repair_restores_a_map_with_a_part_sent_elsewhere() {
+    use shapecorr::dense::repair::{repair, RepairOptions, SampleMetric};
+    use shapecorr::dense::{DenseMap, DenseSolver, ZoomOutOptions};
+    use shapecorr::sampling::{farthest_point_sampling, FpsOptions};
+    let (a, b) = l_pair();
+    let n = a.mesh.num_vertices();
+    let truth: Vec<usize> = (0..n).collect();
+    // The tip of the long arm (x > 3 in the flat sheet, 4 long) is sent onto the tip of the
+    // short arm: the identity elsewhere.
+    let flat = shapes::l_sheet(10);
+    let tip: Vec<usize> = (0..n).filter(|&v| flat.positions[v][0] > 3.0).collect();
+    let short_tip: Vec<usize> = (0..n).filter(|&v| flat.positions[v][1] > 1.5).collect();
+    assert!(!tip.is_empty() && !short_tip.is_empty());
+    let mut images = truth.clone();
+    for (k, &v) in tip.iter().enumerate() {
+        images[v] = short_tip[k % short_tip.len()];
+    }
+    let before = errors(&b.mesh, &images, &truth).mean;
+    assert!(before > 0.05, "corruption too small: {before}");
+    let (da, db) = (
+        DenseShape { mesh: &a.mesh, mass: &a.lb.mass, pairs: &a.pairs },
+        DenseShape { mesh: &b.mesh, mass: &b.lb.mass, pairs: &b.pairs },
+    );
+    let opts = DenseOptions { zoomout: Some(ZoomOutOptions { k_end: 40, step: 5, subsample: 0 }), ..Default::default() };
+    let solver = DenseSolver::new(&da, &db, &opts).unwrap();
+    let samples = farthest_point_sampling(&a.fm, 32, &FpsOptions::default()).unwrap().samples;
+    let metric = SampleMetric::new(&a.fm, a.area(), samples).unwrap();
+    let start = DenseMap {
+        orientation_agreement: orientation_agreement(&a.mesh, &b.mesh, &images),
+        map: VertexMap { images },
+        c_ba: faer::Mat::zeros(1, 1),
+        c_ab: faer::Mat::zeros(1, 1),
+        zoomout_iterations: 0,
+        timings: Vec::new(),
+    };
+    let (fixed, rounds, distortion) = repair(&solver, &b.fm, b.area(), &metric, start, &RepairOptions::default()).unwrap();
+    assert!(rounds[0].outliers > 0 && rounds[0].accepted, "{rounds:?}");
+    assert!(distortion < rounds[0].distortion_before);
+    let after = errors(&b.mesh, &fixed.map.images, &truth).mean;
+    assert!(after < 0.02, "repaired map error {after} (before {before})");
+}
+
+#[test]
+fn repair_leaves_an_exact_map_alone() {
+    use shapecorr::dense::repair::{repair, RepairOptions, SampleMetric};
+    use shapecorr::dense::{DenseMap, DenseSolver};
+    use shapecorr::sampling::{farthest_point_sampling, FpsOptions};
+    let (a, b) = l_pair();
+    let n = a.mesh.num_vertices();
+    let (da, db) = (
+        DenseShape { mesh: &a.mesh, mass: &a.lb.mass, pairs: &a.pairs },
+        DenseShape { mesh: &b.mesh, mass: &b.lb.mass, pairs: &b.pairs },
+    );
+    let solver = DenseSolver::new(&da, &db, &DenseOptions::default()).unwrap();
+    let samples = farthest_point_sampling(&a.fm, 32, &FpsOptions::default()).unwrap().samples;
+    let metric = SampleMetric::new(&a.fm, a.area(), samples).unwrap();
+    let ids: Vec<usize> = (0..n).collect();
+    let start = DenseMap {
+        orientation_agreement: 1.0,
+        map: VertexMap { images: ids.clone() },
+        c_ba: faer::Mat::zeros(1, 1),
+        c_ab: faer::Mat::zeros(1, 1),
+        zoomout_iterations: 0,
+        timings: Vec::new(),
+    };
+    let (kept, rounds, distortion) = repair(&solver, &b.fm, b.area(), &metric, start, &RepairOptions::default()).unwrap();
+    assert_eq!(kept.map.images, ids);
+    assert!(rounds.iter().all(|r| !r.accepted), "{rounds:?}");
+    assert!(distortion < 0.01, "distortion of an exact isometry {distortion}");
+}
+
+#[test]
+fn reflection_symmetry_of_a_mirror_symmetric_shape() {
+    use shapecorr::dense::symmetry::{involution_share, reflection_symmetry};
+    // An L-sheet mirrored about x = 0 (welded): a T-like sheet whose one intrinsic reflection
+    // is x -> -x; bent out of plane so the sheet is not flat.
+    let half = shapes::l_sheet(8);
+    let mut m = half.clone();
+    let off = m.positions.len();
+    m.positions.extend(half.positions.iter().map(|p| [-p[0], p[1], p[2]]));
+    m.faces.extend(half.faces.iter().map(|f| [f[0] + off, f[2] + off, f[1] + off]));
+    let m = shapes::weld(&m);
+    assert_eq!(m.num_vertices(), 2 * half.num_vertices() - half.positions.iter().filter(|p| p[0] == 0.0).count(), "welded along x = 0");
+    let m = shapes::bend(&m, 1, 1.5);
+    let p = Prepared::new(m, 40).unwrap();
+    let n = p.mesh.num_vertices();
+    // The true reflection: the vertex at (-x, y, z).
+    let pos = &p.mesh.positions;
+    let truth: Vec<usize> = (0..n)
+        .map(|v| (0..n).min_by(|&i, &j| {
+            let d = |w: usize| (pos[w][0] + pos[v][0]).powi(2) + (pos[w][1] - pos[v][1]).powi(2) + (pos[w][2] - pos[v][2]).powi(2);
+            d(i).total_cmp(&d(j))
+        }).unwrap())
+        .collect();
+    let s = DenseShape { mesh: &p.mesh, mass: &p.lb.mass, pairs: &p.pairs };
+    let opts = DenseOptions { zoomout: Some(shapecorr::dense::ZoomOutOptions { k_end: 40, step: 5, subsample: 0 }), ..Default::default() };
+    let d = reflection_symmetry(&s, &opts).unwrap();
+    assert!(d.orientation_agreement < 0.2, "a reflection turns faces over: {}", d.orientation_agreement);
+    let e = errors(&p.mesh, &d.map.images, &truth).mean;
+    assert!(e < 0.02, "symmetry error {e}");
+    assert!(involution_share(&d.map.images) > 0.8);
+}

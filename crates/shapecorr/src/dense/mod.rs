@@ -15,6 +15,8 @@
 pub mod fmap;
 pub mod nn;
 pub mod operators;
+pub mod repair;
+pub mod symmetry;
 pub mod zoomout;
 
 use crate::descriptors as desc;
@@ -66,6 +68,9 @@ pub struct DenseOptions {
     pub mu_dcomm: f64,
     /// WKS descriptors (evenly chosen among `wks_count`) whose operators enter those terms.
     pub operator_descriptors: usize,
+    /// Ask for an orientation-*reversing* map instead (B's orientation operators negated):
+    /// the reflected correspondence, or with B = A an intrinsic reflection symmetry.
+    pub reversing: bool,
     /// ZoomOut upsampling (None: the pointwise map of the fitted map).
     pub zoomout: Option<ZoomOutOptions>,
 }
@@ -83,6 +88,7 @@ impl Default for DenseOptions {
             mu_orient: 1.0,
             mu_dcomm: 0.1,
             operator_descriptors: 20,
+            reversing: false,
             zoomout: Some(ZoomOutOptions::default()),
         }
     }
@@ -180,7 +186,11 @@ impl<'a> DenseSolver<'a> {
                     let va: Vec<f64> = va.iter().map(|x| x / na2).collect();
                     let vb: Vec<f64> = vb.iter().map(|x| x / nb2).collect();
                     if opts.mu_orient > 0.0 {
-                        ops.push((true, fba.orientation_operator(a.mesh, sa, &va), fbb.orientation_operator(b.mesh, sb, &vb)));
+                        let mut ob = fbb.orientation_operator(b.mesh, sb, &vb);
+                        if opts.reversing {
+                            ob = -ob;
+                        }
+                        ops.push((true, fba.orientation_operator(a.mesh, sa, &va), ob));
                     }
                     if opts.mu_dcomm > 0.0 {
                         ops.push((false, operators::multiplication_operator(sa, &ma, &va), operators::multiplication_operator(sb, &mb, &vb)));
@@ -316,23 +326,35 @@ pub fn dense_map(a: &DenseShape<'_>, b: &DenseShape<'_>, landmarks: &[(usize, us
 /// whose image is degenerate are left out. 1 for an orientation-preserving map, 0 for a
 /// reflection; 0.5 when nothing can be told.
 pub fn orientation_agreement(a: &Mesh, b: &Mesh, images: &[usize]) -> f64 {
-    let nb = b.vertex_normals();
     let (mut agree, mut total) = (0.0, 0.0);
-    for (f, t) in a.faces.iter().enumerate() {
-        let [x, y, z] = [images[t[0]], images[t[1]], images[t[2]]];
-        if x == y || y == z || x == z {
-            continue;
-        }
-        let c = cross(sub(b.positions[y], b.positions[x]), sub(b.positions[z], b.positions[x]));
-        let n = [0, 1, 2].map(|k| nb[x][k] + nb[y][k] + nb[z][k]);
-        let s = dot(c, n);
-        let w = a.face_area(f);
-        total += w;
-        if s > 0.0 {
-            agree += w;
+    for (f, s) in face_orientation(a, b, images).into_iter().enumerate() {
+        if let Some(s) = s {
+            let w = a.face_area(f);
+            total += w;
+            if s {
+                agree += w;
+            }
         }
     }
     if total > 0.0 { agree / total } else { 0.5 }
+}
+
+/// For each face of A, whether its image triangle on B (through `images`, A to B) turns the
+/// same way as B's surface there; None where the image is degenerate (length `F_A`).
+pub fn face_orientation(a: &Mesh, b: &Mesh, images: &[usize]) -> Vec<Option<bool>> {
+    let nb = b.vertex_normals();
+    a.faces
+        .iter()
+        .map(|t| {
+            let [x, y, z] = [images[t[0]], images[t[1]], images[t[2]]];
+            if x == y || y == z || x == z {
+                return None;
+            }
+            let c = cross(sub(b.positions[y], b.positions[x]), sub(b.positions[z], b.positions[x]));
+            let n = [0, 1, 2].map(|k| nb[x][k] + nb[y][k] + nb[z][k]);
+            Some(dot(c, n) > 0.0)
+        })
+        .collect()
 }
 
 /// `count` vertices by farthest point sampling in space (Euclidean), from vertex 0;

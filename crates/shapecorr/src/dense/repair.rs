@@ -1,0 +1,230 @@
+//! Repair of partial flips in a dense map by metric consistency.
+//!
+//! ZoomOut converges to maps that are right almost everywhere but send one part to its
+//! symmetric twin (a left arm onto the right arm, a front leg onto the other). Such a map
+//! keeps the orientation of most faces, so orientation terms do not see it, but it breaks the
+//! metric: geodesic distances from points of the swapped part to the rest change. This step
+//! finds the samples whose distances disagree (outliers of the metric distortion), takes the
+//! consistent ones as landmarks, builds a map by nearest neighbours in the embedding by
+//! geodesic distances to those landmarks (global, so it tells the left arm from the right),
+//! runs ZoomOut from it and keeps the result when its distortion is lower.
+//!
+//! Map direction: A to B (`images[i]` is the vertex of B matched to vertex `i` of A).
+//! Distances are in units of sqrt(area) of each shape.
+
+use super::nn::nearest_rows;
+use super::{face_orientation, DenseMap, DenseSolver};
+use crate::error::Result;
+use crate::geodesic::FastMarching;
+use faer::Mat;
+
+/// Options of [`repair`].
+#[derive(Clone, Debug)]
+pub struct RepairOptions {
+    /// Rounds of repair (0: off). Each round that does not lower the distortion ends it.
+    pub rounds: usize,
+    /// A sample is an outlier when its mean distortion against the consistent samples is above
+    /// `outlier_factor` times their median (and above `min_outlier`).
+    pub outlier_factor: f64,
+    /// Absolute floor of the outlier threshold (units of sqrt(area)).
+    pub min_outlier: f64,
+    /// Basis size of the functional map of the landmark map, where ZoomOut starts.
+    pub k_start: usize,
+    /// Samples whose neighbourhood (faces within this geodesic radius, units of sqrt(area))
+    /// mostly turns over are inconsistent too (0: orientation not used).
+    pub orientation_radius: f64,
+}
+
+impl Default for RepairOptions {
+    fn default() -> Self {
+        RepairOptions { rounds: 2, outlier_factor: 2.0, min_outlier: 0.01, k_start: 20, orientation_radius: 0.08 }
+    }
+}
+
+/// One round of [`repair`].
+#[derive(Clone, Debug)]
+pub struct RepairRound {
+    /// Samples found inconsistent.
+    pub outliers: usize,
+    /// Of which found inconsistent by their orientation.
+    pub turned: usize,
+    /// Mean distortion of the map before and of the candidate.
+    pub distortion_before: f64,
+    pub distortion_after: f64,
+    /// Orientation agreement (see [`super::orientation_agreement`]) before and after.
+    pub orientation_before: f64,
+    pub orientation_after: f64,
+    /// Whether the candidate replaced the map.
+    pub accepted: bool,
+}
+
+/// Samples of A and their distances, computed once for all rounds.
+pub struct SampleMetric {
+    pub samples: Vec<usize>,
+    /// `rows[s][v]`: distance on A from sample `s` to vertex `v`, over sqrt(area of A).
+    pub rows: Vec<Vec<f64>>,
+}
+
+impl SampleMetric {
+    pub fn new(fm_a: &FastMarching, area_a: f64, samples: Vec<usize>) -> Result<SampleMetric> {
+        let s = 1.0 / area_a.sqrt();
+        let rows = fm_a.distances_each(&samples)?.into_iter().map(|r| r.into_iter().map(|d| d * s).collect()).collect();
+        Ok(SampleMetric { samples, rows })
+    }
+
+    /// Distances on B (over sqrt(area of B)) from the images of the samples, and the matrix
+    /// `D[i][j] = |d_A(s_i, s_j) - d_B(T s_i, T s_j)|` (symmetrised; unreachable pairs 0).
+    pub fn distortion(&self, fm_b: &FastMarching, area_b: f64, images: &[usize]) -> Result<(Vec<Vec<f64>>, Vec<Vec<f64>>)> {
+        let s = 1.0 / area_b.sqrt();
+        let img: Vec<usize> = self.samples.iter().map(|&v| images[v]).collect();
+        let rows_b: Vec<Vec<f64>> = fm_b.distances_each(&img)?.into_iter().map(|r| r.into_iter().map(|d| d * s).collect()).collect();
+        let n = self.samples.len();
+        let mut d = vec![vec![0.0; n]; n];
+        for i in 0..n {
+            for j in 0..n {
+                if i != j {
+                    let (x, y) = (0.5 * (self.rows[i][self.samples[j]] + self.rows[j][self.samples[i]]), 0.5 * (rows_b[i][img[j]] + rows_b[j][img[i]]));
+                    if x.is_finite() && y.is_finite() {
+                        d[i][j] = (x - y).abs();
+                    }
+                }
+            }
+        }
+        Ok((rows_b, d))
+    }
+}
+
+/// The quality score of a map (lower is better): its mean sample distortion over its
+/// orientation agreement squared.
+pub fn score(distortion: f64, orientation_agreement: f64) -> f64 {
+    distortion / orientation_agreement.max(1e-3).powi(2)
+}
+
+fn mean_distortion(d: &[Vec<f64>]) -> f64 {
+    let n = d.len();
+    if n < 2 {
+        return 0.0;
+    }
+    d.iter().flatten().sum::<f64>() / (n * (n - 1)) as f64
+}
+
+/// Consistent samples: repeatedly drop the sample whose mean distortion against the kept ones
+/// is largest while it is above the threshold (`factor` times the kept ones' median, at least
+/// `floor`), keeping at least half.
+pub fn consistent_samples(d: &[Vec<f64>], factor: f64, floor: f64) -> Vec<bool> {
+    let n = d.len();
+    let mut keep = vec![true; n];
+    let mut kept = n;
+    while kept > n / 2 + 1 {
+        let score = |i: usize, keep: &[bool]| (0..n).filter(|&j| j != i && keep[j]).map(|j| d[i][j]).sum::<f64>() / (kept - 1) as f64;
+        let mut scores: Vec<(f64, usize)> = (0..n).filter(|&i| keep[i]).map(|i| (score(i, &keep), i)).collect();
+        scores.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let median = scores[scores.len() / 2].0;
+        let (worst, wi) = *scores.last().unwrap();
+        if worst <= (factor * median).max(floor) {
+            break;
+        }
+        keep[wi] = false;
+        kept -= 1;
+    }
+    keep
+}
+
+/// For each sample, the area-weighted share of the faces of A within `radius` of it (by their
+/// first vertex) whose image keeps its orientation (0.5 where none can be told).
+pub fn local_orientation(a: &crate::mesh::Mesh, b: &crate::mesh::Mesh, metric: &SampleMetric, images: &[usize], radius: f64) -> Vec<f64> {
+    let fo = face_orientation(a, b, images);
+    let area: Vec<f64> = (0..a.faces.len()).map(|f| a.face_area(f)).collect();
+    metric
+        .rows
+        .iter()
+        .map(|row| {
+            let (mut agree, mut total) = (0.0, 0.0);
+            for (f, t) in a.faces.iter().enumerate() {
+                if let (Some(o), true) = (fo[f], row[t[0]] < radius) {
+                    total += area[f];
+                    if o {
+                        agree += area[f];
+                    }
+                }
+            }
+            if total > 0.0 { agree / total } else { 0.5 }
+        })
+        .collect()
+}
+
+/// The map by nearest neighbours in the embedding by distances to landmarks: vertex `v` of A
+/// as `(d_A(v, a_l))_l`, vertex `w` of B as `(d_B(w, b_l))_l` (both over sqrt(area)).
+pub fn landmark_distance_map(rows_a: &[&[f64]], rows_b: &[&[f64]]) -> Vec<usize> {
+    let l = rows_a.len();
+    let (na, nb) = (rows_a.first().map_or(0, |r| r.len()), rows_b.first().map_or(0, |r| r.len()));
+    let fin = |x: f64| if x.is_finite() { x } else { 10.0 };
+    let ea = Mat::from_fn(na, l, |v, c| fin(rows_a[c][v]));
+    let eb = Mat::from_fn(nb, l, |w, c| fin(rows_b[c][w]));
+    nearest_rows(eb.as_ref(), ea.as_ref())
+}
+
+/// Repairs `dense` (A to B) in up to `opts.rounds` rounds (see the module docs); returns the
+/// map kept, what each round did and the kept map's mean distortion at the samples.
+pub fn repair(
+    solver: &DenseSolver<'_>,
+    fm_b: &FastMarching,
+    area_b: f64,
+    metric: &SampleMetric,
+    mut dense: DenseMap,
+    opts: &RepairOptions,
+) -> Result<(DenseMap, Vec<RepairRound>, f64)> {
+    let mut report = Vec::new();
+    let (am, bm) = (solver.a.mesh, solver.b.mesh);
+    let (mut rows_b, mut d) = metric.distortion(fm_b, area_b, &dense.map.images)?;
+    let mut current = mean_distortion(&d);
+    for _ in 0..opts.rounds {
+        let mut keep = consistent_samples(&d, opts.outlier_factor, opts.min_outlier);
+        let mut turned = 0;
+        if opts.orientation_radius > 0.0 {
+            let local = local_orientation(am, bm, metric, &dense.map.images, opts.orientation_radius);
+            let k2: Vec<bool> = keep.iter().zip(&local).map(|(k, o)| *k && *o >= 0.5).collect();
+            // Turned samples are dropped unless too few would be left to place the rest.
+            if k2.iter().filter(|k| **k).count() * 4 >= keep.len() {
+                turned = keep.iter().zip(&k2).filter(|(a, b)| **a && !**b).count();
+                keep = k2;
+            }
+        }
+        let outliers = keep.iter().filter(|k| !**k).count();
+        let before = mean_distortion(&d);
+        let o_before = dense.orientation_agreement;
+        if outliers == 0 {
+            report.push(RepairRound { outliers, turned, distortion_before: before, distortion_after: before, orientation_before: o_before, orientation_after: o_before, accepted: false });
+            break;
+        }
+        let ra: Vec<&[f64]> = (0..keep.len()).filter(|&i| keep[i]).map(|i| metric.rows[i].as_slice()).collect();
+        let rb: Vec<&[f64]> = (0..keep.len()).filter(|&i| keep[i]).map(|i| rows_b[i].as_slice()).collect();
+        let t1 = landmark_distance_map(&ra, &rb);
+        let cand = solver.dense_map_from_pointwise(&t1, opts.k_start);
+        let (rows_b2, d2) = metric.distortion(fm_b, area_b, &cand.map.images)?;
+        let after = mean_distortion(&d2);
+        let o_after = cand.orientation_agreement;
+        // Better: less distortion over orientation agreement squared (a part turned over, or a
+        // whole reflection, pays for it).
+        let accepted = score(after, o_after) < score(before, o_before);
+        report.push(RepairRound { outliers, turned, distortion_before: before, distortion_after: after, orientation_before: o_before, orientation_after: o_after, accepted });
+        if !accepted {
+            break;
+        }
+        dense = cand;
+        rows_b = rows_b2;
+        d = d2;
+        current = after;
+    }
+    Ok((dense, report, current))
+}
+
+impl DenseSolver<'_> {
+    /// ZoomOut (if enabled) from the pointwise map `images` (A to B), through its functional
+    /// map in `k0` functions.
+    pub fn dense_map_from_pointwise(&self, images: &[usize], k0: usize) -> DenseMap {
+        let k0 = k0.clamp(1, self.pa.ncols().min(self.pb.ncols()));
+        let c0 = super::zoomout::fmap_from_pointwise(self.pa.as_ref(), &self.ma, self.pb.as_ref(), images, k0, k0);
+        self.dense_map_from(c0)
+    }
+}
