@@ -22,8 +22,9 @@ pub fn nearest_rows(points: MatRef<'_, f64>, queries: MatRef<'_, f64>) -> Vec<us
         return Vec::new();
     }
     let norms: Vec<f64> = (0..np).map(|j| (0..points.ncols()).map(|c| points[(j, c)].powi(2)).sum()).collect();
-    // Blocks of queries small enough that a block of products stays around 4M entries.
-    let block = (4_000_000 / np).clamp(16, 1024);
+    // Blocks of queries small enough that a block of products stays around 256K entries
+    // (2 MB: reused by the allocator; 32 MB blocks went to mmap and page faults every time).
+    let block = (262_144 / np).clamp(16, 1024);
     let starts: Vec<usize> = (0..nq).step_by(block).collect();
     let parts: Vec<Vec<usize>> = starts
         .par_iter()
