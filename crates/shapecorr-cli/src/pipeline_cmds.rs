@@ -87,6 +87,9 @@ pub struct PipelineArgs {
     /// Repair: a sample is inconsistent above this many times the median distortion.
     #[arg(long, default_value_t = shapecorr::dense::repair::RepairOptions::default().outlier_factor)]
     pub repair_factor: f64,
+    /// Do not also finish the landmark-free start when a start with landmarks is chosen.
+    #[arg(long)]
+    pub no_free_final: bool,
     /// Repair: basis size where ZoomOut starts from the landmark map.
     #[arg(long, default_value_t = shapecorr::dense::repair::RepairOptions::default().k_start)]
     pub repair_k_start: usize,
@@ -162,7 +165,7 @@ impl PipelineArgs {
             o => bail!("unknown --start '{o}': auto, free or sparse"),
         };
         let repair = Some(shapecorr::dense::repair::RepairOptions { rounds: self.repair_rounds, outlier_factor: self.repair_factor, k_start: self.repair_k_start, ..Default::default() });
-        Ok(CorrespondOptions { sparse, k_sparse: self.k_sparse, dense, start, landmark_ratio: self.landmark_ratio, repair, final_candidates: self.final_candidates, ..Default::default() })
+        Ok(CorrespondOptions { sparse, k_sparse: self.k_sparse, dense, start, landmark_ratio: self.landmark_ratio, repair, final_candidates: self.final_candidates, free_final: !self.no_free_final, ..Default::default() })
     }
 
     fn fine(&self) -> usize {
@@ -178,7 +181,7 @@ impl PipelineArgs {
         json!({
             "descriptor": self.descriptor, "metric": self.metric, "alpha": self.alpha, "coarse": self.coarse,
             "fine": self.fine(), "constraint": self.constraint, "candidates": self.candidates,
-            "k_sparse": self.k_sparse, "k": self.k, "dense": !self.sparse, "k_fit": self.k_fit, "mu_lap": self.mu_lap, "mu_orient": self.mu_orient, "mu_dcomm": self.mu_dcomm, "repair_rounds": self.repair_rounds, "final_candidates": self.final_candidates, "repair_factor": self.repair_factor, "repair_k_start": self.repair_k_start,
+            "k_sparse": self.k_sparse, "k": self.k, "dense": !self.sparse, "k_fit": self.k_fit, "mu_lap": self.mu_lap, "mu_orient": self.mu_orient, "mu_dcomm": self.mu_dcomm, "repair_rounds": self.repair_rounds, "final_candidates": self.final_candidates, "free_final": !self.no_free_final, "repair_factor": self.repair_factor, "repair_k_start": self.repair_k_start,
             "wks": self.wks, "landmark_times": self.landmark_times, "landmark_weight": self.landmark_weight, "zoomout": !self.no_zoomout, "zoomout_step": self.zoomout_step, "start": self.start, "landmark_ratio": self.landmark_ratio, "zoomout_subsample": self.zoomout_subsample,
         })
     }

@@ -1,5 +1,7 @@
-//! The whole correspondence pipeline: sparse matching (Dubrovina & Kimmel) on a small basis,
-//! then the dense map (functional map + ZoomOut) from each ranked sparse candidate.
+//! The whole correspondence pipeline: sparse matching (Dubrovina & Kimmel) on a small basis;
+//! quick dense maps (functional map + short ZoomOut) from no landmarks and from each ranked
+//! sparse candidate, screened; ZoomOut to the full basis from the chosen start; then the
+//! metric-consistency repair of [`crate::dense::repair`].
 //!
 //! Map direction: A to B throughout (see [`crate::dense`]).
 
@@ -68,6 +70,9 @@ pub struct CorrespondOptions {
     /// Screened starts taken to the full dense map (with repair); the one with the least
     /// distortion at the samples, over its orientation agreement squared, is kept.
     pub final_candidates: usize,
+    /// When a start with landmarks is chosen, also take the landmark-free start to the full map
+    /// and keep the better score.
+    pub free_final: bool,
 }
 
 /// Default of [`CorrespondOptions::landmark_ratio`] (see the README for the measurements).
@@ -88,7 +93,7 @@ pub enum Start {
 
 impl Default for CorrespondOptions {
     fn default() -> Self {
-        CorrespondOptions { sparse: MatchOptions::default(), k_sparse: 50, dense: Some(DenseOptions::default()), screen_candidates: 4, screen_samples: 32, start: Start::Auto, landmark_ratio: LANDMARK_RATIO, repair: Some(RepairOptions::default()), repair_samples: 64, final_candidates: 1 }
+        CorrespondOptions { sparse: MatchOptions::default(), k_sparse: 50, dense: Some(DenseOptions::default()), screen_candidates: 4, screen_samples: 32, start: Start::Auto, landmark_ratio: LANDMARK_RATIO, repair: Some(RepairOptions::default()), repair_samples: 64, final_candidates: 1, free_final: true }
     }
 }
 
@@ -256,6 +261,9 @@ pub fn correspond(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progress
         // Runners-up: the same rule among the rest, skipping starts that landed where an
         // earlier one did (mean disagreement below 0.02).
         let mut starts: Vec<usize> = chosen.into_iter().collect();
+        if opts.free_final && opts.start == Start::Auto && chosen.is_some_and(|c| c != 0) && screening[0].orientation_agreement >= 0.5 {
+            starts.push(0);
+        }
         let mut rest: Vec<usize> = pool.clone();
         while starts.len() < opts.final_candidates.max(1) {
             rest.retain(|&i| starts.iter().all(|&s| i != s && dis[i][s] >= 0.02));

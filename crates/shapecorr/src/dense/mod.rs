@@ -1,6 +1,7 @@
 //! Dense vertex-to-vertex correspondence from sparse matches: a functional map fitted in
-//! reduced Laplace-Beltrami bases with the sparse matches as landmarks, its pointwise map, and
-//! ZoomOut upsampling.
+//! reduced Laplace-Beltrami bases with the sparse matches as landmarks, its pointwise map,
+//! ZoomOut upsampling ([`zoomout`]), the repair of parts sent to their symmetric twins
+//! ([`repair`]) and reflection self-maps ([`symmetry`]).
 //!
 //! Map direction: everything here maps **A to B**. A [`VertexMap`] from A to B has
 //! `images[i]` = the vertex of B (0-based) matched to vertex `i` of A. Functional maps are
