@@ -139,6 +139,14 @@ fn leading(p: &Eigenpairs, k: usize) -> Eigenpairs {
     Eigenpairs { values: p.values[..k].to_vec(), vectors: Mat::from_fn(p.vectors.nrows(), k, |i, j| p.vectors[(i, j)]) }
 }
 
+/// Among `pool` (indices into `screening`), the best sum of the ranks by support and by
+/// distortion; ties go to the lower distortion, then the lower index.
+fn best_by_ranks(pool: &[usize], screening: &[Screening]) -> Option<usize> {
+    let rank = |key: &dyn Fn(usize) -> f64, i: usize| pool.iter().filter(|&&j| key(j) < key(i)).count();
+    let score = |i: usize| rank(&|j| screening[j].support, i) + rank(&|j| screening[j].distortion, i);
+    pool.iter().copied().min_by(|&x, &y| score(x).cmp(&score(y)).then(screening[x].distortion.total_cmp(&screening[y].distortion)).then(x.cmp(&y)))
+}
+
 /// Sparse candidates from A to B, then (with `opts.dense`) a dense map from the best one.
 pub fn correspond(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progress: &mut dyn FnMut(&str)) -> Result<Correspondence> {
     if opts.k_sparse < 2 {
@@ -240,14 +248,8 @@ pub fn correspond(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progress
         // otherwise the best sum of the ranks by support and by distortion (measured on 30
         // TOSCA_r pairs: mean error x100 of the quick maps 6.6 against 8.2 by support alone
         // and 11.6 by distortion alone; see the README).
-        let rank = |key: &dyn Fn(usize) -> f64, i: usize| pool.iter().filter(|&&j| key(j) < key(i)).count();
         let dominant = pool.iter().copied().find(|&i| pool.iter().all(|&j| j == i || screening[i].distortion < 0.5 * screening[j].distortion));
-        chosen = dominant.or_else(|| {
-            pool.iter().copied().min_by(|&x, &y| {
-                let score = |i: usize| rank(&|j| screening[j].support, i) + rank(&|j| screening[j].distortion, i);
-                score(x).cmp(&score(y)).then(screening[x].distortion.total_cmp(&screening[y].distortion)).then(x.cmp(&y))
-            })
-        });
+        chosen = dominant.or_else(|| best_by_ranks(&pool, &screening));
         // The landmark-free start (index 0) is kept unless the chosen landmark start is much
         // less distorted.
         if opts.start == Start::Auto {
@@ -270,12 +272,7 @@ pub fn correspond(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progress
             if rest.is_empty() {
                 break;
             }
-            let rank = |key: &dyn Fn(usize) -> f64, i: usize| rest.iter().filter(|&&j| key(j) < key(i)).count();
-            let next = rest.iter().copied().min_by(|&x, &y| {
-                let score = |i: usize| rank(&|j| screening[j].support, i) + rank(&|j| screening[j].distortion, i);
-                score(x).cmp(&score(y)).then(screening[x].distortion.total_cmp(&screening[y].distortion)).then(x.cmp(&y))
-            });
-            starts.extend(next);
+            starts.extend(best_by_ranks(&rest, &screening));
         }
         let repair_opts = opts.repair.clone().unwrap_or(RepairOptions { rounds: 0, ..Default::default() });
         let metric = if repair_opts.rounds > 0 || starts.len() > 1 {
