@@ -370,3 +370,39 @@ fn hostile_inputs_get_exit_code_2_naming_the_file() {
         assert!(!out.join("map.txt").exists());
     }
 }
+
+#[test]
+fn symmetry_writes_a_reflection_of_the_strip() {
+    let d = tmpdir("sym");
+    let mesh = d.join("strip.off");
+    assert!(bin().args(["generate", "strip", "-r", "24", "--out"]).arg(&mesh).status().unwrap().success());
+    let out_map = d.join("sym.txt");
+    let out = bin().arg("symmetry").arg(&mesh).arg("--out").arg(&out_map).args(["-k", "30"]).output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{err}");
+    let m = shapecorr::io::read_mesh(&mesh).unwrap();
+    let images: Vec<usize> = std::fs::read_to_string(&out_map).unwrap().lines().map(|l| l.trim().parse().unwrap()).collect();
+    assert_eq!(images.len(), m.num_vertices());
+    assert!(images.iter().all(|&v| v < m.num_vertices()));
+    // The flat strip's reflections are x -> -x and y -> -y about its centre; the map must be
+    // close to one of them (in units of the strip's width 1).
+    let (lo, hi) = m.bounding_box().unwrap();
+    let c = [0.5 * (lo[0] + hi[0]), 0.5 * (lo[1] + hi[1])];
+    let p = &m.positions;
+    let off = |flip_x: bool| -> f64 {
+        (0..images.len())
+            .map(|v| {
+                let want = if flip_x { [2.0 * c[0] - p[v][0], p[v][1]] } else { [p[v][0], 2.0 * c[1] - p[v][1]] };
+                ((p[images[v]][0] - want[0]).powi(2) + (p[images[v]][1] - want[1]).powi(2)).sqrt()
+            })
+            .sum::<f64>()
+            / images.len() as f64
+    };
+    let best = off(true).min(off(false));
+    assert!(best < 0.1, "mean distance to the nearest reflection {best}; {err}");
+    assert!(err.contains("orientation agreement"), "{err}");
+    // A missing mesh is an error naming the file.
+    let out = bin().arg("symmetry").arg(d.join("absent.off")).arg("--out").arg(d.join("x.txt")).output().unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("absent.off"));
+}
