@@ -7,7 +7,12 @@
 //! finds the samples whose distances disagree (outliers of the metric distortion), takes the
 //! consistent ones as landmarks, builds a map by nearest neighbours in the embedding by
 //! geodesic distances to those landmarks (global, so it tells the left arm from the right),
-//! runs ZoomOut from it and keeps the result when its distortion is lower.
+//! runs ZoomOut from it and keeps the result when its [`score`] (distortion over orientation
+//! agreement squared) is lower. Samples in parts that turn over (a local reflection) count as
+//! inconsistent too.
+//!
+//! Cost per round: one fast march per sample on B and one ZoomOut; memory `O(S V)` for `S`
+//! samples.
 //!
 //! Map direction: A to B (`images[i]` is the vertex of B matched to vertex `i` of A).
 //! Distances are in units of sqrt(area) of each shape.
@@ -21,7 +26,7 @@ use faer::Mat;
 /// Options of [`repair`].
 #[derive(Clone, Debug)]
 pub struct RepairOptions {
-    /// Rounds of repair (0: off). Each round that does not lower the distortion ends it.
+    /// Rounds of repair (0: off). A round whose candidate does not lower the score ends it.
     pub rounds: usize,
     /// A sample is an outlier when its mean distortion against the consistent samples is above
     /// `outlier_factor` times their median (and above `min_outlier`).
