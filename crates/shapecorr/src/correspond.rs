@@ -177,10 +177,13 @@ pub fn correspond(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progress
             DenseShape { mesh: &b.mesh, mass: &b.lb.mass, pairs: &b.pairs },
         );
         let solver = DenseSolver::new(&da, &db, d)?;
-        let ns = opts.screen_samples.clamp(2, a.mesh.num_vertices());
-        let samples = farthest_point_sampling(&a.fm, ns, &FpsOptions::default())?.samples;
-        let rows_a = a.fm.distances_each(&samples)?;
-        let (sa, sb) = (1.0 / a.area().sqrt(), 1.0 / b.area().sqrt());
+        // One farthest point sampling of A serves the screening (its first `ns` points) and the
+        // repair (its first `nr`): the sampling is greedy, so a shorter one is a prefix.
+        let nv = a.mesh.num_vertices();
+        let (ns, nr) = (opts.screen_samples.clamp(2, nv), opts.repair_samples.clamp(2, nv));
+        let all = SampleMetric::new(&a.fm, a.area(), farthest_point_sampling(&a.fm, ns.max(nr), &FpsOptions::default())?.samples)?;
+        let (samples, rows_a) = (&all.samples[..ns], &all.rows[..ns]);
+        let sb = 1.0 / b.area().sqrt();
         let quick = ZoomOutOptions { k_end: 50.min(d.zoomout.as_ref().map_or(d.k_fit, |z| z.k_end)), step: 5, subsample: d.zoomout.as_ref().map_or(0, |z| z.subsample) };
         let mut sample_images: Vec<Vec<usize>> = Vec::new();
         let mut quick_maps: Vec<Mat<f64>> = Vec::new();
@@ -209,7 +212,7 @@ pub fn correspond(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progress
             let (mut sum, mut cnt) = (0.0, 0usize);
             for i in 0..ns {
                 for j in i + 1..ns {
-                    let (x, y) = (rows_a[i][samples[j]] * sa, rows_b[i][images[j]] * sb);
+                    let (x, y) = (rows_a[i][samples[j]], rows_b[i][images[j]] * sb);
                     if x.is_finite() && y.is_finite() {
                         sum += (x - y).abs();
                         cnt += 1;
@@ -275,13 +278,7 @@ pub fn correspond(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progress
             starts.extend(best_by_ranks(&rest, &screening));
         }
         let repair_opts = opts.repair.clone().unwrap_or(RepairOptions { rounds: 0, ..Default::default() });
-        let metric = if repair_opts.rounds > 0 || starts.len() > 1 {
-            let ns = opts.repair_samples.clamp(2, a.mesh.num_vertices());
-            let samples = farthest_point_sampling(&a.fm, ns, &FpsOptions::default())?.samples;
-            Some(SampleMetric::new(&a.fm, a.area(), samples)?)
-        } else {
-            None
-        };
+        let metric = (repair_opts.rounds > 0 || starts.len() > 1).then(|| SampleMetric { samples: all.samples[..nr].to_vec(), rows: all.rows[..nr].to_vec() });
         let mut best: Option<(f64, usize, DenseMap, Vec<RepairRound>)> = None;
         for (n, &ci) in starts.iter().enumerate() {
             let t = Instant::now();
