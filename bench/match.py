@@ -37,6 +37,7 @@ def main():
     ap.add_argument("--python", default=None)
     ap.add_argument("--dataset", default="both")
     ap.add_argument("--limit", type=int, default=0, help="at most N pairs per dataset, evenly spread (0: all)")
+    ap.add_argument("--json", default=None, help="write every candidate's scores per pair to this file")
     ap.add_argument("extra", nargs="*")
     a = ap.parse_args()
     py = peers_python(a.python)
@@ -56,6 +57,7 @@ def main():
         names = [f"tr_reg_{i:03d}" for i in range(80, 100)]
         sets.append(("FAUST_r", faust, [list(p) for p in itertools.combinations(names, 2)]))
     tmp = tempfile.mkdtemp(prefix="shapecorr-match-")
+    records = []
     print("| dataset | class | pairs | candidate | mean x100 | <=0.05 | <=0.25 | mean x100 (sym) | <=0.05 (sym) | <=0.25 (sym) | s/pair |")
     print("|---|---|---|---|---|---|---|---|---|---|---|")
     for name, root, pairs in sets:
@@ -79,9 +81,10 @@ def main():
             info = json.loads(subprocess.run([exe, "info", os.path.join(vdir, f"{y}.off"), "--json"], check=True,
                                              capture_output=True, text=True).stdout)
             sq = np.sqrt(info["area"])
-            pres = [c for c in cands if c["orientation"] == "preserving"]
-            chosen = {"top": cands[0], "preserving": pres[0] if pres else cands[0]}
-            for label, c in chosen.items():
+            pres = [r for r, c in enumerate(cands) if c["orientation"] == "preserving"]
+            chosen = {"top": 0, "preserving": pres[0] if pres else 0}
+            scored = []
+            for r, c in enumerate(cands):
                 pts = np.array(c["pairs"])
                 # Ground-truth row of each A vertex: exact, or that of the nearest A vertex in a row.
                 rows = []
@@ -91,12 +94,20 @@ def main():
                         k = [int(np.argmin(np.sum((va[gta] - va[i]) ** 2, axis=1)))]
                     rows.append(k[0])
                 src = ",".join(str(j) for j in pts[:, 1])
-                dpath = os.path.join(out, f"d_{label}.npy")
+                dpath = os.path.join(out, f"d_{r}.npy")
                 subprocess.run([exe, "geodesic", os.path.join(vdir, f"{y}.off"), "--source", src, "--each", "--out",
                                 dpath], check=True)
                 D = np.load(dpath)
-                direct = np.array([D[s, gtb[r]] for s, r in enumerate(rows)]) / sq
-                sym = np.minimum(direct, np.array([D[s, symb[r]] for s, r in enumerate(rows)]) / sq)
+                direct = np.array([D[s, gtb[q]] for s, q in enumerate(rows)]) / sq
+                reflected = np.array([D[s, symb[q]] for s, q in enumerate(rows)]) / sq
+                scored.append((direct, np.minimum(direct, reflected), reflected))
+            records.append({"dataset": name, "a": x, "b": y, "seconds": secs, "candidates": [
+                {"rank": r + 1, "orientation": c["orientation"], "orientation_agreement": c.get("orientation_agreement"),
+                 "spectral_start": c.get("spectral_start"), "cost": c.get("cost"), "res": c.get("descriptor_residual"),
+                 "direct": float(100 * scored[r][0].mean()), "sym": float(100 * scored[r][1].mean()),
+                 "reflected": float(100 * scored[r][2].mean())} for r, c in enumerate(cands)]})
+            for label, r in chosen.items():
+                direct, sym, _ = scored[r]
                 cls = x.rstrip("0123456789") if name == "TOSCA_r" else "human"
                 for key in [(cls, label), ("all", label)]:
                     e = stats.setdefault(key, {"d": [], "s": [], "t": []})
@@ -108,6 +119,9 @@ def main():
             print(f"| {name} | {cls} | {len(e['t'])} | {label} | {100 * d.mean():.2f} | {100 * np.mean(d <= 0.05):.0f}% | "
                   f"{100 * np.mean(d <= 0.25):.0f}% | {100 * s.mean():.2f} | {100 * np.mean(s <= 0.05):.0f}% | "
                   f"{100 * np.mean(s <= 0.25):.0f}% | {np.mean(e['t']):.2f} |")
+    if a.json:
+        with open(a.json, "w") as f:
+            json.dump(records, f, indent=1)
 
 
 if __name__ == "__main__":

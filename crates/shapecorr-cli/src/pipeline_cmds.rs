@@ -7,7 +7,7 @@ use shapecorr::correspond::{correspond, CorrespondOptions, Correspondence, Prepa
 use shapecorr::dense::{DenseOptions, ZoomOutOptions};
 use shapecorr::eval::{self, ErrorStats, Evaluation, GroundTruth, MapFile};
 use shapecorr::matching::pipeline::{DescriptorKind, Metric};
-use shapecorr::matching::{Constraint, MatchOptions, Orientation};
+use shapecorr::matching::{Constraint, MatchOptions, Orientation, OrientationTest, RelaxedOptions};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -41,6 +41,28 @@ pub struct PipelineArgs {
     /// 4 of them and the landmark-free start).
     #[arg(long, default_value_t = 2)]
     pub candidates: usize,
+    /// Sparse stage: do not refine the spectral start (the samples' images under the
+    /// landmark-free, orientation-aware functional map) beside the branch-and-bound solutions.
+    #[arg(long)]
+    pub no_spectral_start: bool,
+    /// Sparse stage: how candidates are labelled orientation-preserving or -reversing:
+    /// spectral (a functional map fitted to the matches commutes with the orientation
+    /// operators, or anti-commutes) | triples (local triples of matched points)
+    #[arg(long, default_value = "spectral")]
+    pub orientation_test: String,
+    /// Sparse stage: distinct coarse branch-and-bound solutions refined (at least --candidates).
+    #[arg(long, default_value_t = MatchOptions::default().coarse_starts)]
+    pub coarse_starts: usize,
+    /// Sparse stage: relax-and-project rounds per level of the hierarchy.
+    #[arg(long, default_value_t = MatchOptions::default().relaxed.rounds)]
+    pub relaxed_rounds: usize,
+    /// Sparse stage: L-BFGS iterations per relax-and-project round.
+    #[arg(long, default_value_t = MatchOptions::default().relaxed.iterations)]
+    pub relaxed_iterations: usize,
+    /// Sparse stage: a preserving candidate whose dense descriptor residual is below this share
+    /// of the cheapest preserving candidate's is ranked first (0: by cost alone).
+    #[arg(long, default_value_t = MatchOptions::default().residual_switch)]
+    pub residual_switch: f64,
     /// Eigenpairs of the sparse stage's descriptors.
     #[arg(long, default_value_t = 50)]
     pub k_sparse: usize,
@@ -146,7 +168,26 @@ impl PipelineArgs {
                 .collect::<Option<Vec<_>>>()
                 .with_context(|| format!("--landmark-times '{}': expected positive numbers separated by commas, or none", self.landmark_times))?
         };
-        let sparse = MatchOptions { descriptor, metric, alpha: self.alpha, constraint, coarse: self.coarse, fine: self.fine(), candidates: self.candidates, ..Default::default() };
+        let orientation_test = match self.orientation_test.as_str() {
+            "spectral" => OrientationTest::Spectral,
+            "triples" => OrientationTest::Triples,
+            o => bail!("unknown --orientation-test '{o}': spectral or triples"),
+        };
+        let sparse = MatchOptions {
+            descriptor,
+            metric,
+            alpha: self.alpha,
+            constraint,
+            coarse: self.coarse,
+            fine: self.fine(),
+            candidates: self.candidates,
+            spectral_start: !self.no_spectral_start,
+            orientation_test,
+            coarse_starts: self.coarse_starts,
+            residual_switch: self.residual_switch,
+            relaxed: RelaxedOptions { rounds: self.relaxed_rounds, iterations: self.relaxed_iterations, ..Default::default() },
+            ..Default::default()
+        };
         let dense = (!self.sparse).then(|| DenseOptions {
             k_fit: self.k_fit,
             wks_count: self.wks,
@@ -256,6 +297,8 @@ fn write_outputs(dir: &Path, c: &Correspondence, shown: usize) -> Result<()> {
                 "cost": cand.cost,
                 "orientation": orientation_name(cand.orientation),
                 "orientation_agreement": cand.orientation_agreement,
+                "spectral_start": cand.spectral_start,
+                "descriptor_residual": cand.descriptor_residual,
                 "sign_sequence": cand.sign_sequence,
                 "pairs": cand.pairs.iter().map(|(i, j)| [*i, *j]).collect::<Vec<_>>(),
             });

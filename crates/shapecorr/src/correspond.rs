@@ -157,6 +157,13 @@ pub fn correspond(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progress
     if opts.dense.is_some() {
         sopts.candidates = sopts.candidates.max(opts.screen_candidates);
         sopts.coarse_starts = sopts.coarse_starts.max(sopts.candidates);
+        // The dense stage screens its own landmark-free start and fits every candidate's
+        // functional map, so the sparse stage's spectral start, spectral polish and residual
+        // ranking would repeat that work: the candidates here are the seed's (metric polish).
+        sopts.spectral_start = false;
+        sopts.polish = crate::matching::Polish::Metric;
+        sopts.orientation_test = crate::matching::OrientationTest::Triples;
+        sopts.residual_switch = 0.0;
     }
     let sparse = match_shapes(
         &MatchShape { mesh: &a.mesh, fm: &a.fm, lb: &a.lb, pairs: &pa },

@@ -171,7 +171,8 @@ fn finds_direct_and_reflected_maps_of_a_mirror_symmetric_shape() {
     // The symmetry-aware descriptor: one coarse problem per sign sequence (with a lighter
     // metric term, so that the sequence's descriptor can pull the coarse solution to the
     // reflected map despite the sampling mismatch).
-    let r = run(&a, &b, &MatchOptions { fine: 32, descriptor: DescriptorKind::EigSign, alpha: 0.2, ..Default::default() });
+    // The spectral start (which has no sign sequence) is left out here; the next test covers it.
+    let r = run(&a, &b, &MatchOptions { fine: 32, descriptor: DescriptorKind::EigSign, alpha: 0.2, spectral_start: false, ..Default::default() });
     assert_eq!(r.candidates.len(), 2);
     assert!(r.candidates.iter().all(|c| c.sign_sequence.is_some()));
     let pres = r.candidates.iter().find(|c| c.orientation == Orientation::Preserving).expect("a preserving candidate");
@@ -179,4 +180,28 @@ fn finds_direct_and_reflected_maps_of_a_mirror_symmetric_shape() {
     let e_pres = error(&b, &pres.pairs, &|i| sym[i]);
     let e_rev = error(&b, &rev.pairs, &|i| i);
     assert!(e_pres < 0.05 && e_rev < 0.05, "preserving {e_pres}, reversing {e_rev}");
+}
+
+/// The default pipeline (WKS, spectral start, spectral polish and orientation test) on the
+/// mirrored pair: the direct map comes first and is labelled preserving, the reflected one
+/// second, labelled reversing; the triple test must agree on these exact maps.
+#[test]
+fn default_pipeline_ranks_the_direct_map_first_on_a_mirrored_pair() {
+    let x = bumpy(true);
+    let key = |p: &[f64; 3]| ((p[0] * 1e9).round() as i64, (p[1] * 1e9).round() as i64, (p[2] * 1e9).round() as i64);
+    let index: std::collections::HashMap<_, usize> = x.positions.iter().enumerate().map(|(i, p)| (key(p), i)).collect();
+    let sym: Vec<usize> = x.positions.iter().map(|p| index[&key(&[p[0], -p[1], p[2]])]).collect();
+    let mut y = x.clone();
+    y.positions.iter_mut().for_each(|p| p[0] = -p[0]);
+    y.faces.iter_mut().for_each(|t| t.swap(1, 2));
+    let (a, b) = (prepare(x), prepare(y));
+    let r = run(&a, &b, &MatchOptions { fine: 32, ..Default::default() });
+    assert!(r.candidates.len() >= 2);
+    let (first, second) = (&r.candidates[0], &r.candidates[1]);
+    assert_eq!(first.orientation, Orientation::Preserving, "agreement {}", first.orientation_agreement);
+    assert_eq!(second.orientation, Orientation::Reversing, "agreement {}", second.orientation_agreement);
+    let (e_first, e_second) = (error(&b, &first.pairs, &|i| sym[i]), error(&b, &second.pairs, &|i| i));
+    assert!(e_first < 0.03 && e_second < 0.03, "direct {e_first}, reflected {e_second}");
+    assert!(first.orientation_agreement > 0.75 && second.orientation_agreement < 0.25);
+    assert!(first.descriptor_residual.is_some());
 }

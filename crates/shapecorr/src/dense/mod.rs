@@ -135,6 +135,8 @@ pub struct DenseSolver<'a> {
     /// their normalising sums (`k (|op_a|^2 + |op_b|^2)`, minus `2 tr tr` for the latter).
     h_orient: Option<(Mat<f64>, f64)>,
     h_dcomm: Option<(Mat<f64>, f64)>,
+    /// The orientation operators `(O_A, O_B)` (`k x k`; `O_B` negated when `reversing`).
+    orient_ops: Vec<(Mat<f64>, Mat<f64>)>,
     /// Seconds spent in `new`.
     pub setup_seconds: f64,
 }
@@ -176,7 +178,9 @@ impl<'a> DenseSolver<'a> {
             if nops > 0 && (opts.mu_orient > 0.0 || opts.mu_dcomm > 0.0) {
                 let (sa, sb) = (pa.subcols(0, k), pb.subcols(0, k));
                 let (fba, fbb) = (operators::FaceBasis::new(a.mesh, sa), operators::FaceBasis::new(b.mesh, sb));
-                for o in 0..nops {
+                use rayon::prelude::*;
+                let per: Vec<Vec<(bool, Mat<f64>, Mat<f64>)>> = (0..nops).into_par_iter().map(|o| {
+                    let mut ops = Vec::new();
                     let c = if nops == 1 { fa.ncols() / 2 } else { o * (fa.ncols() - 1) / (nops - 1) };
                     let (va, vb): (Vec<f64>, Vec<f64>) = ((0..na).map(|v| fa[(v, c)]).collect(), (0..nb).map(|v| fb[(v, c)]).collect());
                     // Unit M-norm descriptors, as in the fit.
@@ -196,7 +200,9 @@ impl<'a> DenseSolver<'a> {
                     if opts.mu_dcomm > 0.0 {
                         ops.push((false, operators::multiplication_operator(sa, &ma, &va), operators::multiplication_operator(sb, &mb, &vb)));
                     }
-                }
+                    ops
+                }).collect();
+                ops = per.into_iter().flatten().collect();
             }
         }
         let hess = |orient: bool| -> Result<Option<(Mat<f64>, f64)>> {
@@ -215,13 +221,52 @@ impl<'a> DenseSolver<'a> {
                 .sum();
             Ok(Some((fmap::operator_hessian(k, k, &sel)?, t)))
         };
-        let (h_orient, h_dcomm) = (hess(true)?, hess(false)?);
-        Ok(DenseSolver { a, b, opts: opts.clone(), k, la, lb, pa, pb, ma, wks, h_orient, h_dcomm, setup_seconds: t.elapsed().as_secs_f64() })
+        let (h_orient, h_dcomm) = rayon::join(|| hess(true), || hess(false));
+        let (h_orient, h_dcomm) = (h_orient?, h_dcomm?);
+        let orient_ops = ops.into_iter().filter(|o| o.0).map(|o| (o.1, o.2)).collect();
+        Ok(DenseSolver { a, b, opts: opts.clone(), k, la, lb, pa, pb, ma, wks, h_orient, h_dcomm, orient_ops, setup_seconds: t.elapsed().as_secs_f64() })
     }
 
     /// The initial functional map (`k_fit x k_fit`, B to A coefficients) from `landmarks`
     /// `(vertex of A, vertex of B)` plus the landmark-free terms.
     pub fn fit(&self, landmarks: &[(usize, usize)]) -> Result<Mat<f64>> {
+        self.fit_weighted(landmarks, self.opts.mu_orient)
+    }
+
+    /// As [`DenseSolver::fit`] without the orientation term: the map that the descriptors and
+    /// landmarks alone ask for, direct or reflected (for [`DenseSolver::orientation_score`]).
+    pub fn fit_unoriented(&self, landmarks: &[(usize, usize)]) -> Result<Mat<f64>> {
+        self.fit_weighted(landmarks, 0.0)
+    }
+
+    /// How a functional map `c_ba` (`kA x kB`, B to A; its leading `k_fit x k_fit` block is
+    /// used) treats the orientation operators `O` of the WKS descriptors:
+    /// `s = sum <C O_B, O_A C>_F / sum (|C O_B|^2 + |O_A C|^2) / 2`, in `[-1, 1]`. A direct
+    /// (orientation-preserving) map commutes with them (`s` near 1), a reflection
+    /// anti-commutes (`s` near -1). None when the solver has no orientation operators
+    /// (`mu_orient = 0` or no WKS).
+    pub fn orientation_score(&self, c_ba: &Mat<f64>) -> Option<f64> {
+        let k = self.k.min(c_ba.nrows()).min(c_ba.ncols());
+        if self.orient_ops.is_empty() || k < 2 {
+            return None;
+        }
+        let c = c_ba.submatrix(0, 0, k, k).to_owned();
+        let (mut cross_sum, mut norm_sum) = (0.0, 0.0);
+        for (oa, ob) in &self.orient_ops {
+            let (oa, ob) = (oa.submatrix(0, 0, k, k), ob.submatrix(0, 0, k, k));
+            let left = &c * ob;
+            let right = oa * &c;
+            for j in 0..k {
+                for i in 0..k {
+                    cross_sum += left[(i, j)] * right[(i, j)];
+                    norm_sum += 0.5 * (left[(i, j)].powi(2) + right[(i, j)].powi(2));
+                }
+            }
+        }
+        (norm_sum > 0.0).then(|| cross_sum / norm_sum)
+    }
+
+    fn fit_weighted(&self, landmarks: &[(usize, usize)], mu_orient: f64) -> Result<Mat<f64>> {
         let (na, nb, k) = (self.pa.nrows(), self.pb.nrows(), self.k);
         if let Some(&(i, j)) = landmarks.iter().find(|&&(i, j)| i >= na || j >= nb) {
             return Err(Error::InvalidArgument(format!("landmark ({i}, {j}) out of range ({na} and {nb} vertices)")));
@@ -246,7 +291,7 @@ impl<'a> DenseSolver<'a> {
         let da = Mat::from_fn(k, d, |i, c| cols[c].0[i]);
         let db = Mat::from_fn(k, d, |i, c| cols[c].1[i]);
         let o = &self.opts;
-        if self.h_orient.is_none() && self.h_dcomm.is_none() && !o.resolvent {
+        if (self.h_orient.is_none() || mu_orient == 0.0) && self.h_dcomm.is_none() && !o.resolvent {
             return fmap::fit_fmap(&da, &db, &self.la[..k], &self.lb[..k], o.mu_lap);
         }
         // Term normalisers as pyFM's `canonical_taus`: each term is scaled to be comparable
@@ -264,8 +309,8 @@ impl<'a> DenseSolver<'a> {
         let tau_l = (kf * mask.iter().sum::<f64>() / (kf * kf)).max(1e-300);
         let mask: Vec<f64> = mask.into_iter().map(|x| o.mu_lap * x / tau_l).collect();
         let mut hs: Vec<(f64, &Mat<f64>)> = Vec::new();
-        for (h, w) in [(&self.h_orient, o.mu_orient), (&self.h_dcomm, o.mu_dcomm)] {
-            if let Some((h, t)) = h {
+        for (h, w) in [(&self.h_orient, mu_orient), (&self.h_dcomm, o.mu_dcomm)] {
+            if let Some((h, t)) = h.as_ref().filter(|_| w > 0.0) {
                 let tau = (t * kf / (kf * kf) / p_eff).max(1e-300);
                 hs.push((w / tau, h));
             }
@@ -282,6 +327,19 @@ impl<'a> DenseSolver<'a> {
     pub fn zoomout(&self, c0: &Mat<f64>, z: &ZoomOutOptions) -> zoomout::ZoomOut {
         let sample = (z.subsample > 0 && z.subsample < self.pa.nrows()).then(|| euclidean_fps(&self.a.mesh.positions, z.subsample));
         zoomout::zoomout(self.pa.as_ref(), &self.ma, self.pb.as_ref(), c0, z, sample.as_deref())
+    }
+
+    /// ZoomOut from `c0` with `z`, the final pointwise map only at the vertices `rows` of A
+    /// (see [`zoomout::zoomout_at`]); `subsample` is the Euclidean farthest-point subsample of
+    /// A that estimates the intermediate maps ([`DenseSolver::subsample`]).
+    pub fn zoomout_at(&self, c0: &Mat<f64>, z: &ZoomOutOptions, subsample: Option<&[usize]>, rows: &[usize]) -> (Mat<f64>, Vec<usize>) {
+        zoomout::zoomout_at(self.pa.as_ref(), &self.ma, self.pb.as_ref(), c0, z, subsample, rows)
+    }
+
+    /// The `count` farthest vertices of A in space (None when `count` is 0 or not below the
+    /// vertex count): ZoomOut's subsample.
+    pub fn subsample(&self, count: usize) -> Option<Vec<usize>> {
+        (count > 0 && count < self.pa.nrows()).then(|| euclidean_fps(&self.a.mesh.positions, count))
     }
 
     /// The whole dense stage from `landmarks`: fit, then ZoomOut (if enabled).

@@ -10,13 +10,15 @@ use faer::{Accum, Mat, MatRef, Par};
 
 /// Per-face data shared by every orientation operator of one shape.
 pub struct FaceBasis {
-    /// `F x k`: the sum of the three vertex values of each basis function on each face.
-    sums: Mat<f64>,
+    /// `F x k`: the sum of the three vertex values of each basis function on each face, times
+    /// the face's area over 3 (the barycentric lumping).
+    weights: Mat<f64>,
+    /// `F x k` each: the basis functions at each face's corner 0, 1 and 2.
+    corners: [Mat<f64>; 3],
     /// Unit face normals (outward for a consistently oriented mesh).
     normals: Vec<[f64; 3]>,
     /// `n x e_i / (2 area)`: the gradient of the hat function of the face's corner `i`.
     hat_grads: Vec<[[f64; 3]; 3]>,
-    areas: Vec<f64>,
 }
 
 impl FaceBasis {
@@ -42,8 +44,9 @@ impl FaceBasis {
             hat_grads.push(g);
             areas.push(a);
         }
-        let sums = Mat::from_fn(nf, k, |f, j| mesh.faces[f].iter().map(|&v| phi[(v, j)]).sum());
-        FaceBasis { sums, normals, hat_grads, areas }
+        let weights = Mat::from_fn(nf, k, |f, j| mesh.faces[f].iter().map(|&v| phi[(v, j)]).sum::<f64>() * areas[f] / 3.0);
+        let corners = [0, 1, 2].map(|c| Mat::from_fn(nf, k, |f, j| phi[(mesh.faces[f][c], j)]));
+        FaceBasis { weights, corners, normals, hat_grads }
     }
 
     /// The reduced orientation operator of the vertex function `f` (length `V`):
@@ -52,10 +55,9 @@ impl FaceBasis {
     /// reflection anti-commutes.
     pub fn orientation_operator(&self, mesh: &Mesh, phi: MatRef<'_, f64>, f: &[f64]) -> Mat<f64> {
         let nf = mesh.num_faces();
-        let k = phi.ncols();
-        // T[f, j] = <n x grad f, grad phi_j> on face f.
-        let mut t = Mat::<f64>::zeros(nf, k);
-        let mut w = Mat::<f64>::zeros(nf, k);
+        let k = phi.ncols().min(self.weights.ncols());
+        // T[f, j] = <n x grad f, grad phi_j> on face f = sum_c coef_c(f) phi_j(corner c of f).
+        let mut coef = [vec![0.0; nf], vec![0.0; nf], vec![0.0; nf]];
         for (fi, tri) in mesh.faces.iter().enumerate() {
             let g = &self.hat_grads[fi];
             let mut grad = [0.0; 3];
@@ -65,12 +67,19 @@ impl FaceBasis {
                 }
             }
             let u = cross(self.normals[fi], grad);
-            let coef = [0, 1, 2].map(|i| dot(u, g[i]));
-            for j in 0..k {
-                t[(fi, j)] = coef[0] * phi[(tri[0], j)] + coef[1] * phi[(tri[1], j)] + coef[2] * phi[(tri[2], j)];
-                w[(fi, j)] = self.sums[(fi, j)] * self.areas[fi] / 3.0;
+            for i in 0..3 {
+                coef[i][fi] = dot(u, g[i]);
             }
         }
+        let mut t = Mat::<f64>::zeros(nf, k);
+        for j in 0..k {
+            let (c0, c1, c2) = (self.corners[0].col_as_slice(j), self.corners[1].col_as_slice(j), self.corners[2].col_as_slice(j));
+            let col = t.col_as_slice_mut(j);
+            for fi in 0..nf {
+                col[fi] = coef[0][fi] * c0[fi] + coef[1][fi] * c1[fi] + coef[2][fi] * c2[fi];
+            }
+        }
+        let w = self.weights.subcols(0, k);
         let mut o = Mat::<f64>::zeros(k, k);
         matmul(o.as_mut(), Accum::Replace, w.transpose(), t.as_ref(), 1.0, Par::Seq);
         o

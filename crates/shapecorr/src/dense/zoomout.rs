@@ -67,6 +67,22 @@ pub struct ZoomOut {
 /// and the functional map of that pointwise map in a basis `step` larger, up to `k_end`. With
 /// `sample` (vertices of A), the intermediate maps are computed for those vertices only.
 pub fn zoomout(phi_a: MatRef<'_, f64>, mass_a: &[f64], phi_b: MatRef<'_, f64>, c0: &Mat<f64>, opts: &ZoomOutOptions, sample: Option<&[usize]>) -> ZoomOut {
+    let (c, iterations) = zoomout_fmap(phi_a, mass_a, phi_b, c0, opts, sample);
+    let images = pointwise_from_fmap(phi_a, phi_b, &c);
+    ZoomOut { c_ba: c, images, iterations }
+}
+
+/// As [`zoomout`], but the final pointwise map only for the vertices `rows` of A: returns the
+/// final functional map and `images[r]` = the vertex of B matched to `rows[r]`.
+pub fn zoomout_at(phi_a: MatRef<'_, f64>, mass_a: &[f64], phi_b: MatRef<'_, f64>, c0: &Mat<f64>, opts: &ZoomOutOptions, sample: Option<&[usize]>, rows: &[usize]) -> (Mat<f64>, Vec<usize>) {
+    let (c, _) = zoomout_fmap(phi_a, mass_a, phi_b, c0, opts, sample);
+    let sub = Mat::from_fn(rows.len(), phi_a.ncols(), |i, j| phi_a[(rows[i], j)]);
+    let images = pointwise_from_fmap(sub.as_ref(), phi_b, &c);
+    (c, images)
+}
+
+/// The functional-map iterations of ZoomOut; returns the final map and the iteration count.
+fn zoomout_fmap(phi_a: MatRef<'_, f64>, mass_a: &[f64], phi_b: MatRef<'_, f64>, c0: &Mat<f64>, opts: &ZoomOutOptions, sample: Option<&[usize]>) -> (Mat<f64>, usize) {
     let k_end = opts.k_end.min(phi_a.ncols()).min(phi_b.ncols());
     let mut c = c0.clone();
     let mut k = c.nrows().min(c.ncols());
@@ -93,8 +109,7 @@ pub fn zoomout(phi_a: MatRef<'_, f64>, mass_a: &[f64], phi_b: MatRef<'_, f64>, c
         k = knext;
         iterations += 1;
     }
-    let images = pointwise_from_fmap(phi_a, phi_b, &c);
-    ZoomOut { c_ba: c, images, iterations }
+    (c, iterations)
 }
 
 /// `C = argmin ||phi_s[:, :ka] C - phi_b[images, :kb]||_F` (`ka x kb`) by the normal equations;

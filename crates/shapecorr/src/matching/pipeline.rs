@@ -8,6 +8,7 @@ use super::bnb::{branch_and_bound, BnbOptions};
 use super::qap::{Constraint, Qap};
 use super::relaxed::{relaxed_refine, RelaxedOptions};
 use crate::descriptors::signs::{sign_sequences, SignInput, SignOptions};
+use crate::dense::{DenseOptions, DenseShape, DenseSolver, ZoomOutOptions};
 use crate::descriptors::{self as desc, DescriptorNorm};
 use crate::error::{Error, Result};
 use crate::geodesic::FastMarching;
@@ -78,6 +79,50 @@ pub struct MatchOptions {
     pub distinct: f64,
     pub bnb: BnbOptions,
     pub relaxed: RelaxedOptions,
+    /// Also refine a start that needs no coarse level: the samples' images under the
+    /// orientation-aware functional map without landmarks (WKS, orientation and
+    /// commutativity terms, see [`crate::dense`]) after a quick ZoomOut to 50 functions.
+    pub spectral_start: bool,
+    /// How candidates are labelled orientation-preserving or -reversing.
+    pub orientation_test: OrientationTest,
+    /// The final, vertex-level step of every candidate.
+    pub polish: Polish,
+    /// Run the hierarchical refinement on the spectral start too (otherwise it goes straight
+    /// to the polish).
+    pub refine_spectral: bool,
+    /// Ranking: a preserving candidate whose dense descriptor residual is below this share of
+    /// the cheapest preserving candidate's goes first (0: rank by cost alone); see
+    /// [`MatchResult::candidates`].
+    pub residual_switch: f64,
+    /// ... provided it costs at most this many times as much.
+    pub residual_cost_slack: f64,
+}
+
+/// The last step of each candidate, from sample points of B to vertices of B.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum Polish {
+    /// A functional map is fitted with the candidate's matches as landmarks (heat kernel maps
+    /// and WKS, no orientation term) and taken by a quick ZoomOut to 50 functions; the
+    /// samples' images under its pointwise map are the final matches. Their `dis` is then
+    /// evaluated with exact distance rows.
+    #[default]
+    Spectral,
+    /// Each point moves to the vertex of B near its image that minimises its share of `dis`,
+    /// `polish_rounds` passes with exact distance rows (the seed's criterion to the end).
+    Metric,
+}
+
+/// The test behind [`MatchCandidate::orientation`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum OrientationTest {
+    /// A functional map is fitted with the candidate's matches as landmarks and no
+    /// orientation term; it is direct when it commutes with the orientation operators of the
+    /// WKS descriptors, reversing when it anti-commutes ([`crate::dense::DenseSolver::orientation_score`]).
+    #[default]
+    Spectral,
+    /// Local triples of matched points: their turning sense on A (against the vertex normal)
+    /// against that of their images on B.
+    Triples,
 }
 
 impl Default for MatchOptions {
@@ -94,10 +139,16 @@ impl Default for MatchOptions {
             candidates_per_point: 12,
             polish_rounds: 4,
             candidates: 2,
-            coarse_starts: 4,
+            coarse_starts: 2,
             distinct: 0.1,
             bnb: BnbOptions::default(),
             relaxed: RelaxedOptions::default(),
+            spectral_start: true,
+            orientation_test: OrientationTest::Spectral,
+            polish: Polish::Spectral,
+            refine_spectral: false,
+            residual_switch: 0.8,
+            residual_cost_slack: 1.5,
         }
     }
 }
@@ -115,8 +166,18 @@ pub struct MatchCandidate {
     /// `dis(p)` at the finest level (lower is better).
     pub cost: f64,
     pub orientation: Orientation,
-    /// Weighted share of local triples whose orientation the map keeps.
+    /// Evidence for the orientation in `[0, 1]` (1: direct, 0: reflected, 0.5: undecided):
+    /// `(s + 1) / 2` of the commutation score `s` for [`OrientationTest::Spectral`], the
+    /// weighted share of local triples that keep their orientation for
+    /// [`OrientationTest::Triples`].
     pub orientation_agreement: f64,
+    /// Whether the correspondence grew from the spectral start (see
+    /// [`MatchOptions::spectral_start`]) rather than from a coarse branch-and-bound solution.
+    pub spectral_start: bool,
+    /// Mass-weighted mean L2 distance between the WKS (32 energies) of each vertex of A and
+    /// that of its image under the candidate's quick dense map (see [`Polish::Spectral`]);
+    /// lower is better. None with [`Polish::Metric`].
+    pub descriptor_residual: Option<f64>,
     /// The sign sequence used (eigsign descriptor), indexed like the eigenpairs.
     pub sign_sequence: Option<Vec<i8>>,
     /// `(vertex of A, vertex of B)`.
@@ -126,8 +187,8 @@ pub struct MatchCandidate {
 /// Result of [`match_shapes`].
 #[derive(Clone, Debug)]
 pub struct MatchResult {
-    /// Ranked: the lowest cost first, then the best candidate of the other orientation (if
-    /// any), then the rest by cost.
+    /// Ranked: the direct (orientation-preserving) map first, then the reflected one, then the
+    /// rest by cost (see [`MatchOptions::residual_switch`] for how the direct map is chosen).
     pub candidates: Vec<MatchCandidate>,
     /// `(stage, seconds)`.
     pub timings: Vec<(String, f64)>,
@@ -283,12 +344,70 @@ pub fn match_shapes(
     let sets = descriptor_sets(a, b, &sa, &sb, opts.descriptor)?;
     timings.push(("descriptors".to_string(), t.elapsed().as_secs_f64()));
 
-    let mut results: Vec<(f64, Vec<usize>, Option<Vec<i8>>)> = Vec::new();
+    // The spectral start and the spectral orientation test share one dense solver.
+    let (da, db) = (
+        DenseShape { mesh: a.mesh, mass: &a.lb.mass, pairs: a.pairs },
+        DenseShape { mesh: b.mesh, mass: &b.lb.mass, pairs: b.pairs },
+    );
+    let t = Instant::now();
+    let solver = if opts.spectral_start || opts.orientation_test == OrientationTest::Spectral || opts.polish == Polish::Spectral {
+        progress("spectral set-up");
+        Some(DenseSolver::new(&da, &db, &DenseOptions { zoomout: None, ..DenseOptions::default() })?)
+    } else {
+        None
+    };
+    let kmax = a.pairs.values.len().min(b.pairs.values.len());
+    let quick = ZoomOutOptions { k_end: 50.min(kmax), step: 5, subsample: 1000 };
+    // Each sample's image under the landmark-free map, moved to the nearest sample of B.
+    let spectral: Option<Vec<usize>> = match (&solver, opts.spectral_start) {
+        (Some(s), true) => {
+            let c0 = s.fit(&[])?;
+            let sub = s.subsample(quick.subsample);
+            let (_, images) = s.zoomout_at(&c0, &quick, sub.as_deref(), &sa.samples);
+            Some(images.iter().map(|&v| (0..ny).min_by(|&p, &q| sb.rows[p][v].total_cmp(&sb.rows[q][v])).unwrap_or(0)).collect())
+        }
+        _ => None,
+    };
+    if let Some(s) = &solver {
+        timings.push(("spectral_setup".to_string(), s.setup_seconds));
+    }
+    timings.push(("spectral".to_string(), t.elapsed().as_secs_f64()));
+
+    // Dense WKS of both shapes, to judge the quick dense map behind each candidate.
+    let (wa, wb) = {
+        let (na_, nb_) = (normalized(a), normalized(b));
+        let (e, sigma) = desc::default_wks_energies(&na_.values, 32)?;
+        (desc::wks(&na_, &e, sigma, true)?, desc::wks(&nb_, &e, sigma, true)?)
+    };
+    // The residual is taken over ZoomOut's subsample of A (farthest points in space), mass
+    // weighted; the polish maps those vertices and the samples.
+    let sub: Vec<usize> = solver.as_ref().and_then(|s| s.subsample(quick.subsample)).unwrap_or_else(|| (0..na).collect());
+    let rows: Vec<usize> = sa.samples.iter().chain(&sub).copied().collect();
+    let sub_mass: f64 = sub.iter().map(|&v| a.lb.mass[v]).sum::<f64>().max(1e-300);
+    let residual = |images: &[usize]| -> f64 {
+        sub.iter()
+            .zip(images)
+            .map(|(&v, &w)| a.lb.mass[v] * (0..wa.ncols()).map(|j| (wa[(v, j)] - wb[(w, j)]).powi(2)).sum::<f64>().sqrt())
+            .sum::<f64>()
+            / sub_mass
+    };
+    struct Found {
+        descriptor_residual: f64,
+        cost: f64,
+        /// Commutation score with the orientation operators, when the polish measured it.
+        orientation_score: Option<f64>,
+        images: Vec<usize>,
+        signs: Option<Vec<i8>>,
+        /// Indices into B's samples before the vertex polish.
+        assignment: Vec<usize>,
+        spectral: bool,
+    }
+    let mut results: Vec<Found> = Vec::new();
     let (mut nodes, mut proven) = (0, true);
     let (mut t_bnb, mut t_refine) = (0.0, 0.0);
     let nf = opts.fine;
     let mut found: Vec<Vec<usize>> = Vec::new();
-    for set in &sets {
+    for (set_index, set) in sets.iter().enumerate() {
         let signs = &set.signs;
         let bmat = desc::descriptor_distance_matrix(&set.fa, &set.fb, set.norm)?; // nf x ny
         let mean = (bmat.iter().sum::<f64>() / bmat.len() as f64).max(1e-300);
@@ -328,78 +447,179 @@ pub fn match_shapes(
         t_bnb += t.elapsed().as_secs_f64();
         found.extend(starts.iter().cloned());
         let t = Instant::now();
-        for (si, start) in starts.into_iter().enumerate() {
+        let mut starts: Vec<(Vec<usize>, bool)> = starts.into_iter().map(|s| (s, false)).collect();
+        if set_index == 0 {
+            if let Some(s) = &spectral {
+                starts.push((s.clone(), true));
+            }
+        }
+        for (si, (start, is_spectral)) in starts.into_iter().enumerate() {
             progress(&format!("refining candidate {}", si + 1));
-            let (cost, assignment) = refine(&sa, &sb, ny, &bcost, start, opts);
-            let images = polish(b.fm, &sa, &sb, ny, &assignment, opts, set, mean)?;
-            results.push((cost, images, signs.clone()));
+            let mut dres = f64::NAN;
+            let assignment = if is_spectral && !opts.refine_spectral { start } else { refine(&sa, &sb, ny, &bcost, start, opts).1 };
+            let (images, orientation_score) = match (opts.polish, &solver) {
+                (Polish::Spectral, Some(s)) => {
+                    let landmarks: Vec<(usize, usize)> = (0..nf).map(|i| (sa.samples[i], sb.samples[assignment[i]])).collect();
+                    let c = s.fit_unoriented(&landmarks)?;
+                    let (_, images) = s.zoomout_at(&c, &quick, Some(&sub), &rows);
+                    dres = residual(&images[nf..]);
+                    (images[..nf].to_vec(), s.orientation_score(&c))
+                }
+                _ => (polish(b.fm, &sa, &sb, ny, &assignment, opts, set, mean)?, None),
+            };
+            let cost = final_cost(b.fm, &sa, &sb, &images, opts.alpha, &|i, v| vertex_linear(set, &sb, &bcost, mean, i, v))?;
+            results.push(Found { descriptor_residual: dres, cost, orientation_score, images, signs: if is_spectral { None } else { signs.clone() }, assignment, spectral: is_spectral });
         }
         t_refine += t.elapsed().as_secs_f64();
     }
     timings.push(("branch_and_bound".to_string(), t_bnb));
     timings.push(("hierarchical_refinement".to_string(), t_refine));
-    results.sort_by(|x, y| x.0.total_cmp(&y.0));
-    // Orientation from local triples.
-    let (nra, nrb) = (a.mesh.vertex_normals(), b.mesh.vertex_normals());
-    let mut candidates = Vec::new();
-    let mut ranked = Vec::new();
-    for (cost, asg, signs) in results {
-        let pairs: Vec<(usize, usize)> = (0..nf).map(|i| (sa.samples[i], asg[i])).collect();
-        // For each point, the best-conditioned triple among its 4 nearest matched neighbours,
-        // its orientation on A (against the vertex normal) compared with that of the images on B.
-        let orient = |m: &Mesh, n: &[[f64; 3]], x: usize, y: usize, z: usize| {
-            let c = cross(sub(m.positions[y], m.positions[x]), sub(m.positions[z], m.positions[x]));
-            let e1 = sub(m.positions[y], m.positions[x]);
-            let e2 = sub(m.positions[z], m.positions[x]);
-            let scale = (dot(e1, e1) * dot(e2, e2)).sqrt() * dot(n[x], n[x]).sqrt();
-            if scale > 0.0 { dot(n[x], c) / scale } else { 0.0 }
-        };
-        let (mut agree, mut total) = (0.0, 0.0);
-        for i in 0..nf {
-            let mut near: Vec<usize> = (0..nf).filter(|&m| m != i).collect();
-            near.sort_by(|&p, &q| sa.dist[i * nf + p].total_cmp(&sa.dist[i * nf + q]));
-            near.truncate(4);
-            let mut best = (0.0, 0, 0);
-            for (u, &j) in near.iter().enumerate() {
-                for &k in &near[u + 1..] {
-                    let o = orient(a.mesh, &nra, pairs[i].0, pairs[j].0, pairs[k].0);
-                    if o.abs() > best.0 {
-                        best = (o.abs(), j, k);
-                    }
-                }
-            }
-            let (_, j, k) = best;
-            if j == k {
-                continue;
-            }
-            let oa = orient(a.mesh, &nra, pairs[i].0, pairs[j].0, pairs[k].0);
-            let ob = orient(b.mesh, &nrb, pairs[i].1, pairs[j].1, pairs[k].1);
-            let w = oa.abs().min(ob.abs());
-            total += w;
-            if oa.signum() == ob.signum() {
-                agree += w;
-            }
+    results.sort_by(|x, y| x.cost.total_cmp(&y.cost));
+    // Starts that converged to the same correspondence (images `distinct` apart or less on
+    // average) count once, at their lowest cost.
+    let mut unique: Vec<Found> = Vec::new();
+    for r in results {
+        match unique.iter_mut().find(|u| (0..nf).map(|i| sb.dist[u.assignment[i] * ny + r.assignment[i]]).sum::<f64>() / (nf as f64) < opts.distinct) {
+            Some(u) => u.spectral |= r.spectral,
+            None => unique.push(r),
         }
-        let share = if total > 0.0 { agree / total } else { 0.5 };
+    }
+    let t = Instant::now();
+    let (nra, nrb) = (a.mesh.vertex_normals(), b.mesh.vertex_normals());
+    let mut ranked = Vec::new();
+    for r in unique {
+        let pairs: Vec<(usize, usize)> = (0..nf).map(|i| (sa.samples[i], r.images[i])).collect();
+        let share = match (opts.orientation_test, &solver) {
+            (OrientationTest::Spectral, Some(_)) if r.orientation_score.is_some() => 0.5 * (r.orientation_score.unwrap_or(0.0) + 1.0),
+            (OrientationTest::Spectral, Some(s)) => {
+                let c = s.fit_unoriented(&pairs)?;
+                s.orientation_score(&c).map_or(0.5, |x| 0.5 * (x + 1.0))
+            }
+            _ => triple_orientation(a.mesh, b.mesh, &nra, &nrb, &sa, &pairs),
+        };
         ranked.push(MatchCandidate {
-            cost,
+            cost: r.cost,
             orientation: if share >= 0.5 { Orientation::Preserving } else { Orientation::Reversing },
             orientation_agreement: share,
-            sign_sequence: signs,
+            spectral_start: r.spectral,
+            descriptor_residual: r.descriptor_residual.is_finite().then_some(r.descriptor_residual),
+            sign_sequence: r.signs,
             pairs,
         });
     }
-    // Best first; then the best of the other orientation (direct and reflected maps of a
-    // symmetric shape); then the rest by cost.
-    if let Some(first) = ranked.first().map(|c| c.orientation) {
-        if let Some(pos) = ranked.iter().position(|c| c.orientation != first) {
-            let other = ranked.remove(pos);
-            ranked.insert(1, other);
+    timings.push(("orientation".to_string(), t.elapsed().as_secs_f64()));
+    rank_candidates(&mut ranked, opts.residual_switch, opts.residual_cost_slack);
+    ranked.truncate(opts.candidates.max(1));
+    Ok(MatchResult { candidates: ranked, timings, bnb_nodes: nodes, bnb_proven_optimal: proven })
+}
+
+/// Orders candidates (given sorted by cost): the direct map first, then the reflected one,
+/// then the rest by cost.
+///
+/// The direct map is the cheapest orientation-preserving candidate (the cheapest of all when
+/// none preserves the orientation), unless another preserving candidate costs at most
+/// `slack` times as much and its dense descriptor residual is below `switch` times the
+/// cheapest one's: then the cheapest such candidate. (On human shapes, a half turn about the
+/// body's axis, front to back and left to right, keeps the orientation and can cost less
+/// than the true map; its dense map sends chest onto back, which the residual sees.) The
+/// reflected map is the cheapest candidate of the other orientation.
+pub(crate) fn rank_candidates(c: &mut Vec<MatchCandidate>, switch: f64, slack: f64) {
+    if c.is_empty() {
+        return;
+    }
+    let pool: Vec<usize> = {
+        let p: Vec<usize> = (0..c.len()).filter(|&i| c[i].orientation == Orientation::Preserving).collect();
+        if p.is_empty() { (0..c.len()).collect() } else { p }
+    };
+    let cheapest = pool[0];
+    let mut first = cheapest;
+    if let Some(r0) = c[cheapest].descriptor_residual {
+        if let Some(&q) = pool.iter().find(|&&q| q != cheapest && c[q].cost <= slack * c[cheapest].cost && c[q].descriptor_residual.is_some_and(|r| r < switch * r0)) {
+            first = q;
         }
     }
-    ranked.truncate(opts.candidates.max(1));
-    candidates.extend(ranked);
-    Ok(MatchResult { candidates, timings, bnb_nodes: nodes, bnb_proven_optimal: proven })
+    let head = c.remove(first);
+    let orientation = head.orientation;
+    c.insert(0, head);
+    if let Some(pos) = c.iter().skip(1).position(|x| x.orientation != orientation) {
+        let other = c.remove(pos + 1);
+        c.insert(1, other);
+    }
+}
+
+/// Linear (descriptor) term of matching sample `i` of A to vertex `v` of B: at the vertex
+/// itself where the descriptor is defined at every vertex, else at the sample of B nearest to
+/// `v`.
+fn vertex_linear(set: &DescriptorSet, sb: &Side, bcost: &dyn Fn(usize, usize) -> f64, mean: f64, i: usize, v: usize) -> f64 {
+    match &set.fb_all {
+        Some(fb) => {
+            let ra: Vec<f64> = (0..set.fa.ncols()).map(|j| set.fa[(i, j)]).collect();
+            let rb: Vec<f64> = (0..fb.ncols()).map(|j| fb[(v, j)]).collect();
+            set.norm.distance(&ra, &rb) / mean
+        }
+        None => {
+            let y = (0..sb.samples.len()).min_by(|&p, &q| sb.rows[p][v].total_cmp(&sb.rows[q][v])).unwrap_or(0);
+            bcost(i, y)
+        }
+    }
+}
+
+/// `dis` of final matches `images` (vertices of B for A's samples), with exact geodesic rows
+/// from the images: `sum_i linear(i, images[i]) + alpha sum_{i != m} |d_A(i, m) - d_B(images[i], images[m])|`.
+fn final_cost(fm: &FastMarching, sa: &Side, sb: &Side, images: &[usize], alpha: f64, linear: &dyn Fn(usize, usize) -> f64) -> Result<f64> {
+    let n = images.len();
+    let rows = fm.distances_each(images)?;
+    let mut cost: f64 = (0..n).map(|i| linear(i, images[i])).sum();
+    for i in 0..n {
+        for m in 0..n {
+            if m != i {
+                cost += alpha * (sa.dist[i * n + m] - rows[i][images[m]] * sb.scale).abs();
+            }
+        }
+    }
+    Ok(cost)
+}
+
+/// Orientation evidence of a sparse correspondence from local triples: for each point, the
+/// best-conditioned triple among its 4 nearest matched neighbours, its turning sense on A
+/// (against the vertex normal) compared with that of the images on B. Returns the weighted
+/// share of triples that agree (0.5 when none is usable).
+fn triple_orientation(ma: &Mesh, mb: &Mesh, nra: &[[f64; 3]], nrb: &[[f64; 3]], sa: &Side, pairs: &[(usize, usize)]) -> f64 {
+    let nf = pairs.len();
+    let orient = |m: &Mesh, n: &[[f64; 3]], x: usize, y: usize, z: usize| {
+        let c = cross(sub(m.positions[y], m.positions[x]), sub(m.positions[z], m.positions[x]));
+        let e1 = sub(m.positions[y], m.positions[x]);
+        let e2 = sub(m.positions[z], m.positions[x]);
+        let scale = (dot(e1, e1) * dot(e2, e2)).sqrt() * dot(n[x], n[x]).sqrt();
+        if scale > 0.0 { dot(n[x], c) / scale } else { 0.0 }
+    };
+    let (mut agree, mut total) = (0.0, 0.0);
+    for i in 0..nf {
+        let mut near: Vec<usize> = (0..nf).filter(|&m| m != i).collect();
+        near.sort_by(|&p, &q| sa.dist[i * nf + p].total_cmp(&sa.dist[i * nf + q]));
+        near.truncate(4);
+        let mut best = (0.0, 0, 0);
+        for (u, &j) in near.iter().enumerate() {
+            for &k in &near[u + 1..] {
+                let o = orient(ma, nra, pairs[i].0, pairs[j].0, pairs[k].0);
+                if o.abs() > best.0 {
+                    best = (o.abs(), j, k);
+                }
+            }
+        }
+        let (_, j, k) = best;
+        if j == k {
+            continue;
+        }
+        let oa = orient(ma, nra, pairs[i].0, pairs[j].0, pairs[k].0);
+        let ob = orient(mb, nrb, pairs[i].1, pairs[j].1, pairs[k].1);
+        let w = oa.abs().min(ob.abs());
+        total += w;
+        if oa.signum() == ob.signum() {
+            agree += w;
+        }
+    }
+    if total > 0.0 { agree / total } else { 0.5 }
 }
 
 /// Vertex-level polish of the final level. First each point of A moves to the vertex of B,
@@ -534,4 +754,42 @@ fn refine(sa: &Side, sb: &Side, ny: usize, bcost: &dyn Fn(usize, usize) -> f64, 
         }
     }
     (last_cost, a)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn cand(cost: f64, orientation: Orientation, residual: f64) -> MatchCandidate {
+        MatchCandidate { cost, orientation, orientation_agreement: 0.5, spectral_start: false, descriptor_residual: Some(residual), sign_sequence: None, pairs: vec![(cost as usize, 0)] }
+    }
+
+    /// Given by cost: a cheap reflection, a cheap preserving half turn with a high residual,
+    /// the true map (costlier, low residual), another preserving map.
+    fn fixture() -> Vec<MatchCandidate> {
+        vec![cand(100.0, Orientation::Reversing, 0.3), cand(110.0, Orientation::Preserving, 0.4), cand(130.0, Orientation::Preserving, 0.28), cand(140.0, Orientation::Preserving, 0.5)]
+    }
+
+    #[test]
+    fn the_direct_map_goes_first_and_the_reflection_second() {
+        let mut c = fixture();
+        rank_candidates(&mut c, 0.0, 1.5);
+        let costs: Vec<f64> = c.iter().map(|x| x.cost).collect();
+        assert_eq!(costs, vec![110.0, 100.0, 130.0, 140.0]);
+    }
+
+    #[test]
+    fn a_much_lower_residual_within_the_cost_slack_wins() {
+        let mut c = fixture();
+        rank_candidates(&mut c, 0.8, 1.5);
+        let costs: Vec<f64> = c.iter().map(|x| x.cost).collect();
+        assert_eq!(costs, vec![130.0, 100.0, 110.0, 140.0]);
+        // Outside the cost slack, or not low enough, the cheapest stays first.
+        let mut c = fixture();
+        rank_candidates(&mut c, 0.8, 1.1);
+        assert_eq!(c[0].cost, 110.0);
+        let mut c = fixture();
+        rank_candidates(&mut c, 0.6, 1.5);
+        assert_eq!(c[0].cost, 110.0);
+    }
 }

@@ -88,7 +88,7 @@ fn eval(q: &Qap, f: &Flat, z: &[f64], mu: f64, grad: &mut [f64]) -> f64 {
     let mut val = 0.0;
     for k in 0..nv {
         let i = f.owner[k];
-        let acc: f64 = f.q[k * nv..(k + 1) * nv].iter().zip(&p).map(|(a, b)| a * b).sum();
+        let acc = dotp(&f.q[k * nv..(k + 1) * nv], &p);
         let bk = q.b[i][k - f.start[i]];
         val += bk * p[k] + q.alpha * acc * p[k];
         g[k] = bk + 2.0 * q.alpha * acc;
@@ -189,8 +189,20 @@ fn lbfgs(q: &Qap, f: &Flat, mut z: Vec<f64>, mu: f64, opts: &RelaxedOptions) -> 
     (z, hist)
 }
 
+/// Dot product with 8 independent partial sums (so that it vectorises).
 fn dotp(a: &[f64], b: &[f64]) -> f64 {
-    a.iter().zip(b).map(|(x, y)| x * y).sum()
+    let n = a.len().min(b.len());
+    let (a, b) = (&a[..n], &b[..n]);
+    let mut acc = [0.0f64; 8];
+    let (ca, cb) = (a.chunks_exact(8), b.chunks_exact(8));
+    let (ra, rb) = (ca.remainder(), cb.remainder());
+    for (x, y) in ca.zip(cb) {
+        for j in 0..8 {
+            acc[j] += x[j] * y[j];
+        }
+    }
+    let tail: f64 = ra.iter().zip(rb).map(|(x, y)| x * y).sum();
+    acc.iter().sum::<f64>() + tail
 }
 
 /// Integer correspondence closest to the relaxed `p` (given by `z`).
