@@ -25,6 +25,12 @@ def numpy_or_reexec(py, script):
 
 
 def build():
-    """Builds the release binary and returns its path."""
+    """Builds the release binary and returns its path; with SHAPECORR_EXE set, that binary
+    instead (e.g. a copy, so that rebuilding during a long benchmark does not change it)."""
+    exe = os.environ.get("SHAPECORR_EXE")
+    if exe:
+        if not os.path.isfile(exe):
+            sys.exit(f"SHAPECORR_EXE={exe}: no such file")
+        return exe
     subprocess.run(["cargo", "build", "--release", "-q"], cwd=ROOT, check=True)
     return os.path.join(ROOT, "target", "release", "shapecorr")

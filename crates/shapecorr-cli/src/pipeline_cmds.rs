@@ -7,7 +7,7 @@ use shapecorr::correspond::{correspond, CorrespondOptions, Correspondence, Prepa
 use shapecorr::dense::{DenseOptions, ZoomOutOptions};
 use shapecorr::eval::{self, ErrorStats, Evaluation, GroundTruth, MapFile};
 use shapecorr::matching::pipeline::{DescriptorKind, Metric};
-use shapecorr::matching::{Constraint, MatchOptions, Orientation, OrientationTest, RelaxedOptions};
+use shapecorr::matching::{Constraint, MatchOptions, Orientation, OrientationTest, Polish, RelaxedOptions};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -50,6 +50,15 @@ pub struct PipelineArgs {
     /// operators, or anti-commutes) | triples (local triples of matched points)
     #[arg(long, default_value = "spectral")]
     pub orientation_test: String,
+    /// Sparse stage: how candidates reach vertices: spectral (a functional map fitted to the
+    /// matches, quick ZoomOut) | metric (each point to the vertex that minimises its share of
+    /// dis, as in the seed)
+    #[arg(long, default_value = "spectral")]
+    pub polish: String,
+    /// Sparse stage: repair rounds after the spectral polish (inconsistent matches dropped, the
+    /// map refitted to the rest, kept when dis decreases; 0: off).
+    #[arg(long, default_value_t = MatchOptions::default().repair_rounds)]
+    pub sparse_repair_rounds: usize,
     /// Sparse stage: distinct coarse branch-and-bound solutions refined (at least --candidates).
     #[arg(long, default_value_t = MatchOptions::default().coarse_starts)]
     pub coarse_starts: usize,
@@ -173,7 +182,13 @@ impl PipelineArgs {
             "triples" => OrientationTest::Triples,
             o => bail!("unknown --orientation-test '{o}': spectral or triples"),
         };
+        let polish = match self.polish.as_str() {
+            "spectral" => Polish::Spectral,
+            "metric" => Polish::Metric,
+            o => bail!("unknown --polish '{o}': spectral or metric"),
+        };
         let sparse = MatchOptions {
+            polish,
             descriptor,
             metric,
             alpha: self.alpha,
@@ -185,6 +200,7 @@ impl PipelineArgs {
             orientation_test,
             coarse_starts: self.coarse_starts,
             residual_switch: self.residual_switch,
+            repair_rounds: self.sparse_repair_rounds,
             relaxed: RelaxedOptions { rounds: self.relaxed_rounds, iterations: self.relaxed_iterations, ..Default::default() },
             ..Default::default()
         };

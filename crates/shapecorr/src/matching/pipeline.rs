@@ -96,6 +96,12 @@ pub struct MatchOptions {
     pub residual_switch: f64,
     /// ... provided it costs at most this many times as much.
     pub residual_cost_slack: f64,
+    /// Repair rounds after the spectral polish: matches whose geodesic distances to the
+    /// others disagree (mean `|d_A - d_B|` above `repair_factor` times the median, see
+    /// [`crate::dense::repair::consistent_samples`]) are dropped, the functional map is refitted
+    /// to the rest and the round is kept when `dis` decreases. 0: off.
+    pub repair_rounds: usize,
+    pub repair_factor: f64,
 }
 
 /// The last step of each candidate, from sample points of B to vertices of B.
@@ -149,6 +155,8 @@ impl Default for MatchOptions {
             refine_spectral: false,
             residual_switch: 0.8,
             residual_cost_slack: 1.5,
+            repair_rounds: 2,
+            repair_factor: 2.0,
         }
     }
 }
@@ -456,18 +464,45 @@ pub fn match_shapes(
         for (si, (start, is_spectral)) in starts.into_iter().enumerate() {
             progress(&format!("refining candidate {}", si + 1));
             let mut dres = f64::NAN;
+            let mut repaired = 0usize;
             let assignment = if is_spectral && !opts.refine_spectral { start } else { refine(&sa, &sb, ny, &bcost, start, opts).1 };
-            let (images, orientation_score) = match (opts.polish, &solver) {
-                (Polish::Spectral, Some(s)) => {
+            let spectral_fit = |landmarks: &[(usize, usize)]| -> Result<(Vec<usize>, Option<f64>, f64)> {
+                let s = solver.as_ref().expect("the spectral polish has a solver");
+                let c = s.fit_unoriented(landmarks)?;
+                let (_, images) = s.zoomout_at(&c, &quick, Some(&sub), &rows);
+                Ok((images[..nf].to_vec(), s.orientation_score(&c), residual(&images[nf..])))
+            };
+            let linear = |i: usize, v: usize| vertex_linear(set, &sb, &bcost, mean, i, v);
+            let (mut images, mut orientation_score) = match (opts.polish, &solver) {
+                (Polish::Spectral, Some(_)) => {
                     let landmarks: Vec<(usize, usize)> = (0..nf).map(|i| (sa.samples[i], sb.samples[assignment[i]])).collect();
-                    let c = s.fit_unoriented(&landmarks)?;
-                    let (_, images) = s.zoomout_at(&c, &quick, Some(&sub), &rows);
-                    dres = residual(&images[nf..]);
-                    (images[..nf].to_vec(), s.orientation_score(&c))
+                    let (im, sc, r) = spectral_fit(&landmarks)?;
+                    dres = r;
+                    (im, sc)
                 }
                 _ => (polish(b.fm, &sa, &sb, ny, &assignment, opts, set, mean)?, None),
             };
-            let cost = final_cost(b.fm, &sa, &sb, &images, opts.alpha, &|i, v| vertex_linear(set, &sb, &bcost, mean, i, v))?;
+            let (mut cost, mut rows_b) = final_cost(b.fm, &sa, &sb, &images, opts.alpha, &linear)?;
+            // Repair (spectral polish): matches whose distances disagree with the rest are
+            // dropped, the map is refitted to the others, and kept when `dis` decreases.
+            if opts.polish == Polish::Spectral && solver.is_some() {
+                for _ in 0..opts.repair_rounds {
+                    let d: Vec<Vec<f64>> = (0..nf).map(|i| (0..nf).map(|m| if m == i { 0.0 } else { (sa.dist[i * nf + m] - rows_b[i][images[m]] * sb.scale).abs() }).collect()).collect();
+                    let keep = crate::dense::repair::consistent_samples(&d, opts.repair_factor, 0.01);
+                    if keep.iter().all(|&k| k) {
+                        break;
+                    }
+                    let landmarks: Vec<(usize, usize)> = (0..nf).filter(|&i| keep[i]).map(|i| (sa.samples[i], images[i])).collect();
+                    let (im, sc, r) = spectral_fit(&landmarks)?;
+                    let (c2, rows2) = final_cost(b.fm, &sa, &sb, &im, opts.alpha, &linear)?;
+                    if c2 >= cost {
+                        break;
+                    }
+                    (images, orientation_score, dres, cost, rows_b) = (im, sc, r, c2, rows2);
+                    repaired += 1;
+                }
+            }
+            let _ = repaired;
             results.push(Found { descriptor_residual: dres, cost, orientation_score, images, signs: if is_spectral { None } else { signs.clone() }, assignment, spectral: is_spectral });
         }
         t_refine += t.elapsed().as_secs_f64();
@@ -566,7 +601,7 @@ fn vertex_linear(set: &DescriptorSet, sb: &Side, bcost: &dyn Fn(usize, usize) ->
 
 /// `dis` of final matches `images` (vertices of B for A's samples), with exact geodesic rows
 /// from the images: `sum_i linear(i, images[i]) + alpha sum_{i != m} |d_A(i, m) - d_B(images[i], images[m])|`.
-fn final_cost(fm: &FastMarching, sa: &Side, sb: &Side, images: &[usize], alpha: f64, linear: &dyn Fn(usize, usize) -> f64) -> Result<f64> {
+fn final_cost(fm: &FastMarching, sa: &Side, sb: &Side, images: &[usize], alpha: f64, linear: &dyn Fn(usize, usize) -> f64) -> Result<(f64, Vec<Vec<f64>>)> {
     let n = images.len();
     let rows = fm.distances_each(images)?;
     let mut cost: f64 = (0..n).map(|i| linear(i, images[i])).sum();
@@ -577,7 +612,7 @@ fn final_cost(fm: &FastMarching, sa: &Side, sb: &Side, images: &[usize], alpha: 
             }
         }
     }
-    Ok(cost)
+    Ok((cost, rows))
 }
 
 /// Orientation evidence of a sparse correspondence from local triples: for each point, the
