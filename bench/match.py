@@ -38,6 +38,7 @@ def main():
     ap.add_argument("--dataset", default="both")
     ap.add_argument("--limit", type=int, default=0, help="at most N pairs per dataset, evenly spread (0: all)")
     ap.add_argument("--json", default=None, help="write every candidate's scores per pair to this file")
+    ap.add_argument("--only", default=None, help="comma-separated A-B pairs to run (others skipped)")
     ap.add_argument("extra", nargs="*")
     a = ap.parse_args()
     py = peers_python(a.python)
@@ -67,6 +68,9 @@ def main():
         vdir = os.path.join(root, "vtx_5k") if os.path.isdir(os.path.join(root, "vtx_5k")) else root
         cdir = os.path.join(vdir, "corres")
         stats = {}
+        if a.only:
+            wanted = set(a.only.split(","))
+            pairs = [p for p in pairs if f"{p[0]}-{p[1]}" in wanted]
         for x, y in pairs:
             out = os.path.join(tmp, f"{x}-{y}")
             t = time.perf_counter()

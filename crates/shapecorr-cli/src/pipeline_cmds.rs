@@ -59,6 +59,10 @@ pub struct PipelineArgs {
     /// map refitted to the rest, kept when dis decreases; 0: off).
     #[arg(long, default_value_t = MatchOptions::default().repair_rounds)]
     pub sparse_repair_rounds: usize,
+    /// Dense pipeline: let its sparse stage use the spectral start, polish and repair (otherwise
+    /// the seed's candidates seed the dense stage).
+    #[arg(long)]
+    pub spectral_sparse: bool,
     /// Sparse stage: distinct coarse branch-and-bound solutions refined (at least --candidates).
     #[arg(long, default_value_t = MatchOptions::default().coarse_starts)]
     pub coarse_starts: usize,
@@ -222,7 +226,7 @@ impl PipelineArgs {
             o => bail!("unknown --start '{o}': auto, free or sparse"),
         };
         let repair = Some(shapecorr::dense::repair::RepairOptions { rounds: self.repair_rounds, outlier_factor: self.repair_factor, k_start: self.repair_k_start, ..Default::default() });
-        Ok(CorrespondOptions { sparse, k_sparse: self.k_sparse, dense, start, landmark_ratio: self.landmark_ratio, repair, final_candidates: self.final_candidates, free_final: !self.no_free_final, ..Default::default() })
+        Ok(CorrespondOptions { sparse, k_sparse: self.k_sparse, dense, start, landmark_ratio: self.landmark_ratio, repair, final_candidates: self.final_candidates, free_final: !self.no_free_final, spectral_sparse: self.spectral_sparse, ..Default::default() })
     }
 
     fn fine(&self) -> usize {

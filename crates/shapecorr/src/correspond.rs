@@ -73,6 +73,9 @@ pub struct CorrespondOptions {
     /// When a start with landmarks is chosen, also take the landmark-free start to the full map
     /// and keep the better score.
     pub free_final: bool,
+    /// Let the sparse stage use its spectral start, spectral polish, repair and residual
+    /// ranking (`sparse` as given); otherwise its candidates are the seed's (metric polish).
+    pub spectral_sparse: bool,
 }
 
 /// Default of [`CorrespondOptions::landmark_ratio`] (see the README for the measurements).
@@ -93,7 +96,7 @@ pub enum Start {
 
 impl Default for CorrespondOptions {
     fn default() -> Self {
-        CorrespondOptions { sparse: MatchOptions::default(), k_sparse: 50, dense: Some(DenseOptions::default()), screen_candidates: 4, screen_samples: 32, start: Start::Auto, landmark_ratio: LANDMARK_RATIO, repair: Some(RepairOptions::default()), repair_samples: 64, final_candidates: 1, free_final: true }
+        CorrespondOptions { sparse: MatchOptions::default(), k_sparse: 50, dense: Some(DenseOptions::default()), screen_candidates: 4, screen_samples: 32, start: Start::Auto, landmark_ratio: LANDMARK_RATIO, repair: Some(RepairOptions::default()), repair_samples: 64, final_candidates: 1, free_final: true, spectral_sparse: false }
     }
 }
 
@@ -160,10 +163,12 @@ pub fn correspond(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progress
         // The dense stage screens its own landmark-free start and fits every candidate's
         // functional map, so the sparse stage's spectral start, spectral polish and residual
         // ranking would repeat that work: the candidates here are the seed's (metric polish).
-        sopts.spectral_start = false;
-        sopts.polish = crate::matching::Polish::Metric;
-        sopts.orientation_test = crate::matching::OrientationTest::Triples;
-        sopts.residual_switch = 0.0;
+        if !opts.spectral_sparse {
+            sopts.spectral_start = false;
+            sopts.polish = crate::matching::Polish::Metric;
+            sopts.orientation_test = crate::matching::OrientationTest::Triples;
+            sopts.residual_switch = 0.0;
+        }
     }
     let sparse = match_shapes(
         &MatchShape { mesh: &a.mesh, fm: &a.fm, lb: &a.lb, pairs: &pa },

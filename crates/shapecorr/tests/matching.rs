@@ -205,3 +205,25 @@ fn default_pipeline_ranks_the_direct_map_first_on_a_mirrored_pair() {
     assert!(first.orientation_agreement > 0.75 && second.orientation_agreement < 0.25);
     assert!(first.descriptor_residual.is_some());
 }
+
+/// The repair after the spectral polish only accepts a refit that lowers `dis`, and repeated
+/// starts count once at their lowest cost: so with the repair on, no candidate's cost rises
+/// and the cheapest cost is at most that without it. Checked on a stretched (not isometric)
+/// copy, where matches disagree with the distances and the repair has work to do.
+#[test]
+fn the_sparse_repair_never_raises_the_cost() {
+    let x = bumpy(false);
+    let mut y = x.clone();
+    y.positions.iter_mut().for_each(|p| p[0] *= 1.25);
+    let (a, b) = (prepare(x), prepare(y));
+    let base = MatchOptions { fine: 32, ..Default::default() };
+    let off = run(&a, &b, &MatchOptions { repair_rounds: 0, ..base.clone() });
+    let on = run(&a, &b, &MatchOptions { repair_rounds: 2, repair_factor: 1.2, ..base });
+    let min = |r: &MatchResult| r.candidates.iter().map(|c| c.cost).fold(f64::INFINITY, f64::min);
+    assert!(min(&on) <= min(&off) + 1e-9, "with repair {} > without {}", min(&on), min(&off));
+    // Each start's cost either stays or falls: the spectral start's candidate included.
+    let spectral = |r: &MatchResult| r.candidates.iter().find(|c| c.spectral_start).map(|c| c.cost);
+    if let (Some(x), Some(y)) = (spectral(&on), spectral(&off)) {
+        assert!(x <= y + 1e-9, "spectral start: with repair {x} > without {y}");
+    }
+}

@@ -153,8 +153,8 @@ impl Default for MatchOptions {
             orientation_test: OrientationTest::Spectral,
             polish: Polish::Spectral,
             refine_spectral: false,
-            residual_switch: 0.8,
-            residual_cost_slack: 1.5,
+            residual_switch: 0.9,
+            residual_cost_slack: 2.0,
             repair_rounds: 2,
             repair_factor: 2.0,
         }
@@ -552,9 +552,9 @@ pub fn match_shapes(
 /// then the rest by cost.
 ///
 /// The direct map is the cheapest orientation-preserving candidate (the cheapest of all when
-/// none preserves the orientation), unless another preserving candidate costs at most
-/// `slack` times as much and its dense descriptor residual is below `switch` times the
-/// cheapest one's: then the cheapest such candidate. (On human shapes, a half turn about the
+/// none preserves the orientation), unless other preserving candidates cost at most `slack`
+/// times as much and have a dense descriptor residual below `switch` times the cheapest
+/// one's: then the one of those with the lowest residual. (On human shapes, a half turn about the
 /// body's axis, front to back and left to right, keeps the orientation and can cost less
 /// than the true map; its dense map sends chest onto back, which the residual sees.) The
 /// reflected map is the cheapest candidate of the other orientation.
@@ -569,7 +569,8 @@ pub(crate) fn rank_candidates(c: &mut Vec<MatchCandidate>, switch: f64, slack: f
     let cheapest = pool[0];
     let mut first = cheapest;
     if let Some(r0) = c[cheapest].descriptor_residual {
-        if let Some(&q) = pool.iter().find(|&&q| q != cheapest && c[q].cost <= slack * c[cheapest].cost && c[q].descriptor_residual.is_some_and(|r| r < switch * r0)) {
+        let better = pool.iter().copied().filter(|&q| q != cheapest && c[q].cost <= slack * c[cheapest].cost && c[q].descriptor_residual.is_some_and(|r| r < switch * r0));
+        if let Some(q) = better.min_by(|&x, &y| c[x].descriptor_residual.unwrap_or(f64::INFINITY).total_cmp(&c[y].descriptor_residual.unwrap_or(f64::INFINITY))) {
             first = q;
         }
     }
@@ -826,5 +827,10 @@ mod tests {
         let mut c = fixture();
         rank_candidates(&mut c, 0.6, 1.5);
         assert_eq!(c[0].cost, 110.0);
+        // Among several qualifying candidates the lowest residual wins, not the cheapest.
+        let mut c = fixture();
+        c.push(cand(150.0, Orientation::Preserving, 0.2));
+        rank_candidates(&mut c, 0.8, 1.5);
+        assert_eq!(c[0].cost, 150.0);
     }
 }
