@@ -63,6 +63,10 @@ pub struct PipelineArgs {
     /// the seed's candidates seed the dense stage).
     #[arg(long)]
     pub spectral_sparse: bool,
+    /// Sparse stage: vertices of A that estimate the quick ZoomOut of the spectral start and
+    /// polish (and carry the descriptor residual).
+    #[arg(long, default_value_t = MatchOptions::default().quick_subsample)]
+    pub sparse_subsample: usize,
     /// Sparse stage: distinct coarse branch-and-bound solutions refined (at least --candidates).
     #[arg(long, default_value_t = MatchOptions::default().coarse_starts)]
     pub coarse_starts: usize,
@@ -205,6 +209,7 @@ impl PipelineArgs {
             coarse_starts: self.coarse_starts,
             residual_switch: self.residual_switch,
             repair_rounds: self.sparse_repair_rounds,
+            quick_subsample: self.sparse_subsample,
             relaxed: RelaxedOptions { rounds: self.relaxed_rounds, iterations: self.relaxed_iterations, ..Default::default() },
             ..Default::default()
         };

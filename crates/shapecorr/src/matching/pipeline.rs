@@ -102,6 +102,9 @@ pub struct MatchOptions {
     /// to the rest and the round is kept when `dis` decreases. 0: off.
     pub repair_rounds: usize,
     pub repair_factor: f64,
+    /// Vertices of A (farthest points in space) that estimate the quick ZoomOut's
+    /// intermediate maps in the spectral start and polish, and carry the descriptor residual.
+    pub quick_subsample: usize,
 }
 
 /// The last step of each candidate, from sample points of B to vertices of B.
@@ -157,6 +160,7 @@ impl Default for MatchOptions {
             residual_cost_slack: 2.0,
             repair_rounds: 2,
             repair_factor: 2.0,
+            quick_subsample: 1000,
         }
     }
 }
@@ -365,7 +369,7 @@ pub fn match_shapes(
         None
     };
     let kmax = a.pairs.values.len().min(b.pairs.values.len());
-    let quick = ZoomOutOptions { k_end: 50.min(kmax), step: 5, subsample: 1000 };
+    let quick = ZoomOutOptions { k_end: 50.min(kmax), step: 5, subsample: opts.quick_subsample };
     // Each sample's image under the landmark-free map, moved to the nearest sample of B.
     let spectral: Option<Vec<usize>> = match (&solver, opts.spectral_start) {
         (Some(s), true) => {
