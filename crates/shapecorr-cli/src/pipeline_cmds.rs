@@ -324,6 +324,7 @@ fn write_outputs(dir: &Path, c: &Correspondence, shown: usize) -> Result<()> {
                 "orientation_agreement": cand.orientation_agreement,
                 "spectral_start": cand.spectral_start,
                 "descriptor_residual": cand.descriptor_residual,
+                "repair_rounds": cand.repair_rounds,
                 "sign_sequence": cand.sign_sequence,
                 "pairs": cand.pairs.iter().map(|(i, j)| [*i, *j]).collect::<Vec<_>>(),
             });

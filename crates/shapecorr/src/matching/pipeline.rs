@@ -190,6 +190,8 @@ pub struct MatchCandidate {
     /// that of its image under the candidate's quick dense map (see [`Polish::Spectral`]);
     /// lower is better. None with [`Polish::Metric`].
     pub descriptor_residual: Option<f64>,
+    /// Repair rounds that were accepted (see [`MatchOptions::repair_rounds`]).
+    pub repair_rounds: usize,
     /// The sign sequence used (eigsign descriptor), indexed like the eigenpairs.
     pub sign_sequence: Option<Vec<i8>>,
     /// `(vertex of A, vertex of B)`.
@@ -370,12 +372,12 @@ pub fn match_shapes(
     };
     let kmax = a.pairs.values.len().min(b.pairs.values.len());
     let quick = ZoomOutOptions { k_end: 50.min(kmax), step: 5, subsample: opts.quick_subsample };
+    let quick_sub: Option<Vec<usize>> = solver.as_ref().and_then(|s| s.subsample(quick.subsample));
     // Each sample's image under the landmark-free map, moved to the nearest sample of B.
     let spectral: Option<Vec<usize>> = match (&solver, opts.spectral_start) {
         (Some(s), true) => {
             let c0 = s.fit(&[])?;
-            let sub = s.subsample(quick.subsample);
-            let (_, images) = s.zoomout_at(&c0, &quick, sub.as_deref(), &sa.samples);
+            let (_, images) = s.zoomout_at(&c0, &quick, quick_sub.as_deref(), &sa.samples);
             Some(images.iter().map(|&v| (0..ny).min_by(|&p, &q| sb.rows[p][v].total_cmp(&sb.rows[q][v])).unwrap_or(0)).collect())
         }
         _ => None,
@@ -393,7 +395,7 @@ pub fn match_shapes(
     };
     // The residual is taken over ZoomOut's subsample of A (farthest points in space), mass
     // weighted; the polish maps those vertices and the samples.
-    let sub: Vec<usize> = solver.as_ref().and_then(|s| s.subsample(quick.subsample)).unwrap_or_else(|| (0..na).collect());
+    let sub: Vec<usize> = quick_sub.unwrap_or_else(|| (0..na).collect());
     let rows: Vec<usize> = sa.samples.iter().chain(&sub).copied().collect();
     let sub_mass: f64 = sub.iter().map(|&v| a.lb.mass[v]).sum::<f64>().max(1e-300);
     let residual = |images: &[usize]| -> f64 {
@@ -404,6 +406,7 @@ pub fn match_shapes(
             / sub_mass
     };
     struct Found {
+        repaired: usize,
         descriptor_residual: f64,
         cost: f64,
         /// Commutation score with the orientation operators, when the polish measured it.
@@ -506,8 +509,7 @@ pub fn match_shapes(
                     repaired += 1;
                 }
             }
-            let _ = repaired;
-            results.push(Found { descriptor_residual: dres, cost, orientation_score, images, signs: if is_spectral { None } else { signs.clone() }, assignment, spectral: is_spectral });
+            results.push(Found { repaired, descriptor_residual: dres, cost, orientation_score, images, signs: if is_spectral { None } else { signs.clone() }, assignment, spectral: is_spectral });
         }
         t_refine += t.elapsed().as_secs_f64();
     }
@@ -542,6 +544,7 @@ pub fn match_shapes(
             orientation_agreement: share,
             spectral_start: r.spectral,
             descriptor_residual: r.descriptor_residual.is_finite().then_some(r.descriptor_residual),
+            repair_rounds: r.repaired,
             sign_sequence: r.signs,
             pairs,
         });
@@ -801,7 +804,7 @@ mod tests {
     use super::*;
 
     fn cand(cost: f64, orientation: Orientation, residual: f64) -> MatchCandidate {
-        MatchCandidate { cost, orientation, orientation_agreement: 0.5, spectral_start: false, descriptor_residual: Some(residual), sign_sequence: None, pairs: vec![(cost as usize, 0)] }
+        MatchCandidate { cost, orientation, orientation_agreement: 0.5, spectral_start: false, descriptor_residual: Some(residual), repair_rounds: 0, sign_sequence: None, pairs: vec![(cost as usize, 0)] }
     }
 
     /// Given by cost: a cheap reflection, a cheap preserving half turn with a high residual,
