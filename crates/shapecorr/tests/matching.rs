@@ -156,18 +156,23 @@ fn recovers_the_bent_strip_up_to_the_strip_symmetries() {
     assert!(e < 0.05, "mean error {e}");
 }
 
-#[test]
-fn finds_direct_and_reflected_maps_of_a_mirror_symmetric_shape() {
+/// A mirror-symmetric bumpy shape and its mirror image through x = 0 with faces reversed
+/// (outward normals), with the shape's own symmetry `sym` (vertex `i` -> its mirror partner):
+/// the identity vertex map reverses orientation, the identity composed with `sym` preserves it.
+fn mirrored_pair() -> (Prepared, Prepared, Vec<usize>) {
     let x = bumpy(true);
     let key = |p: &[f64; 3]| ((p[0] * 1e9).round() as i64, (p[1] * 1e9).round() as i64, (p[2] * 1e9).round() as i64);
     let index: std::collections::HashMap<_, usize> = x.positions.iter().enumerate().map(|(i, p)| (key(p), i)).collect();
     let sym: Vec<usize> = x.positions.iter().map(|p| index[&key(&[p[0], -p[1], p[2]])]).collect();
-    // Mirror image through x = 0 with faces reversed (outward normals): the identity vertex map
-    // reverses orientation, the identity composed with the symmetry preserves it.
     let mut y = x.clone();
     y.positions.iter_mut().for_each(|p| p[0] = -p[0]);
     y.faces.iter_mut().for_each(|t| t.swap(1, 2));
-    let (a, b) = (prepare(x), prepare(y));
+    (prepare(x), prepare(y), sym)
+}
+
+#[test]
+fn finds_direct_and_reflected_maps_of_a_mirror_symmetric_shape() {
+    let (a, b, sym) = mirrored_pair();
     // The symmetry-aware descriptor: one coarse problem per sign sequence (with a lighter
     // metric term, so that the sequence's descriptor can pull the coarse solution to the
     // reflected map despite the sampling mismatch).
@@ -184,17 +189,10 @@ fn finds_direct_and_reflected_maps_of_a_mirror_symmetric_shape() {
 
 /// The default pipeline (WKS, spectral start, spectral polish and orientation test) on the
 /// mirrored pair: the direct map comes first and is labelled preserving, the reflected one
-/// second, labelled reversing; the triple test must agree on these exact maps.
+/// second, labelled reversing.
 #[test]
 fn default_pipeline_ranks_the_direct_map_first_on_a_mirrored_pair() {
-    let x = bumpy(true);
-    let key = |p: &[f64; 3]| ((p[0] * 1e9).round() as i64, (p[1] * 1e9).round() as i64, (p[2] * 1e9).round() as i64);
-    let index: std::collections::HashMap<_, usize> = x.positions.iter().enumerate().map(|(i, p)| (key(p), i)).collect();
-    let sym: Vec<usize> = x.positions.iter().map(|p| index[&key(&[p[0], -p[1], p[2]])]).collect();
-    let mut y = x.clone();
-    y.positions.iter_mut().for_each(|p| p[0] = -p[0]);
-    y.faces.iter_mut().for_each(|t| t.swap(1, 2));
-    let (a, b) = (prepare(x), prepare(y));
+    let (a, b, sym) = mirrored_pair();
     let r = run(&a, &b, &MatchOptions { fine: 32, ..Default::default() });
     assert!(r.candidates.len() >= 2);
     let (first, second) = (&r.candidates[0], &r.candidates[1]);

@@ -387,11 +387,15 @@ pub fn match_shapes(
     }
     timings.push(("spectral".to_string(), t.elapsed().as_secs_f64()));
 
-    // Dense WKS of both shapes, to judge the quick dense map behind each candidate.
-    let (wa, wb) = {
+    // Dense WKS of both shapes, to judge the quick dense map behind each candidate (only the
+    // spectral polish makes one).
+    let spectral_polish = opts.polish == Polish::Spectral && solver.is_some();
+    let (wa, wb) = if spectral_polish {
         let (na_, nb_) = (normalized(a), normalized(b));
         let (e, sigma) = desc::default_wks_energies(&na_.values, 32)?;
         (desc::wks(&na_, &e, sigma, true)?, desc::wks(&nb_, &e, sigma, true)?)
+    } else {
+        (Mat::zeros(0, 0), Mat::zeros(0, 0))
     };
     // The residual is taken over ZoomOut's subsample of A (farthest points in space), mass
     // weighted; the polish maps those vertices and the samples.
@@ -480,19 +484,19 @@ pub fn match_shapes(
                 Ok((images[..nf].to_vec(), s.orientation_score(&c), residual(&images[nf..])))
             };
             let linear = |i: usize, v: usize| vertex_linear(set, &sb, &bcost, mean, i, v);
-            let (mut images, mut orientation_score) = match (opts.polish, &solver) {
-                (Polish::Spectral, Some(_)) => {
+            let (mut images, mut orientation_score) = match spectral_polish {
+                true => {
                     let landmarks: Vec<(usize, usize)> = (0..nf).map(|i| (sa.samples[i], sb.samples[assignment[i]])).collect();
                     let (im, sc, r) = spectral_fit(&landmarks)?;
                     dres = r;
                     (im, sc)
                 }
-                _ => (polish(b.fm, &sa, &sb, ny, &assignment, opts, set, mean)?, None),
+                false => (polish(b.fm, &sa, &sb, ny, &assignment, opts, set, mean)?, None),
             };
             let (mut cost, mut rows_b) = final_cost(b.fm, &sa, &sb, &images, opts.alpha, &linear)?;
             // Repair (spectral polish): matches whose distances disagree with the rest are
             // dropped, the map is refitted to the others, and kept when `dis` decreases.
-            if opts.polish == Polish::Spectral && solver.is_some() {
+            if spectral_polish {
                 for _ in 0..opts.repair_rounds {
                     let d: Vec<Vec<f64>> = (0..nf).map(|i| (0..nf).map(|m| if m == i { 0.0 } else { (sa.dist[i * nf + m] - rows_b[i][images[m]] * sb.scale).abs() }).collect()).collect();
                     let keep = crate::dense::repair::consistent_samples(&d, opts.repair_factor, 0.01);
@@ -674,16 +678,9 @@ fn triple_orientation(ma: &Mesh, mb: &Mesh, nra: &[[f64; 3]], nrb: &[[f64; 3]], 
 #[allow(clippy::too_many_arguments)]
 fn polish(fm: &FastMarching, sa: &Side, sb: &Side, ny: usize, a: &[usize], opts: &MatchOptions, set: &DescriptorSet, mean: f64) -> Result<Vec<usize>> {
     let (nf, rounds) = (opts.fine, opts.polish_rounds);
-    let fa_rows: Vec<Vec<f64>> = (0..nf).map(|i| (0..set.fa.ncols()).map(|j| set.fa[(i, j)]).collect()).collect();
-    let linear = |i: usize, v: usize| -> f64 {
-        match &set.fb_all {
-            Some(fb) => {
-                let row: Vec<f64> = (0..fb.ncols()).map(|j| fb[(v, j)]).collect();
-                set.norm.distance(&fa_rows[i], &row) / mean
-            }
-            None => 0.0,
-        }
-    };
+    // Without a descriptor at every vertex, only the distances count.
+    let no_b = |_: usize, _: usize| 0.0;
+    let linear = |i: usize, v: usize| if set.fb_all.is_some() { vertex_linear(set, sb, &no_b, mean, i, v) } else { 0.0 };
     let mut spacing = f64::INFINITY;
     for y in 0..ny {
         for z in 0..y {

@@ -11,6 +11,7 @@
 
 use super::lap::assign;
 use super::qap::{Constraint, Qap};
+use crate::util::dot as dotp;
 
 /// Options of [`relaxed_refine`].
 #[derive(Clone, Debug)]
@@ -189,21 +190,6 @@ fn lbfgs(q: &Qap, f: &Flat, mut z: Vec<f64>, mu: f64, opts: &RelaxedOptions) -> 
     (z, hist)
 }
 
-/// Dot product with 8 independent partial sums (so that it vectorises).
-fn dotp(a: &[f64], b: &[f64]) -> f64 {
-    let n = a.len().min(b.len());
-    let (a, b) = (&a[..n], &b[..n]);
-    let mut acc = [0.0f64; 8];
-    let (ca, cb) = (a.chunks_exact(8), b.chunks_exact(8));
-    let (ra, rb) = (ca.remainder(), cb.remainder());
-    for (x, y) in ca.zip(cb) {
-        for j in 0..8 {
-            acc[j] += x[j] * y[j];
-        }
-    }
-    let tail: f64 = ra.iter().zip(rb).map(|(x, y)| x * y).sum();
-    acc.iter().sum::<f64>() + tail
-}
 
 /// Integer correspondence closest to the relaxed `p` (given by `z`).
 fn project(q: &Qap, f: &Flat, z: &[f64]) -> Vec<usize> {

@@ -20,7 +20,7 @@
 
 use crate::error::{Error, Result};
 use crate::laplacian::LaplaceBeltrami;
-use crate::util::Rng;
+use crate::util::{dot as dotv, Rng};
 use faer::linalg::matmul::matmul;
 use faer::linalg::solvers::Solve;
 use faer::sparse::linalg::solvers::Llt;
@@ -310,19 +310,6 @@ fn axpy(a: f64, x: &[f64], y: &mut [f64]) {
     }
 }
 
-fn dotv(a: &[f64], b: &[f64]) -> f64 {
-    // Four accumulators let the compiler vectorize the reduction.
-    let mut acc = [0.0f64; 4];
-    let (ca, cb) = (a.chunks_exact(4), b.chunks_exact(4));
-    let (ra, rb) = (ca.remainder(), cb.remainder());
-    for (x, y) in ca.zip(cb) {
-        for l in 0..4 {
-            acc[l] += x[l] * y[l];
-        }
-    }
-    let tail: f64 = ra.iter().zip(rb).map(|(x, y)| x * y).sum();
-    (acc[0] + acc[1]) + (acc[2] + acc[3]) + tail
-}
 fn norm2(a: &[f64]) -> f64 {
     dotv(a, a).sqrt()
 }
