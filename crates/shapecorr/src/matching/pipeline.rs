@@ -17,6 +17,7 @@ use crate::mesh::{cross, dot, sub, Mesh};
 use crate::sampling::{farthest_point_sampling, FpsOptions};
 use crate::spectral::Eigenpairs;
 use faer::Mat;
+use std::collections::HashMap;
 use std::time::Instant;
 
 /// A shape prepared for matching: mesh, fast-marching setup, operator and eigenpairs.
@@ -374,14 +375,16 @@ pub fn match_shapes(
     let quick = ZoomOutOptions { k_end: 50.min(kmax), step: 5, subsample: opts.quick_subsample };
     let quick_sub: Option<Vec<usize>> = solver.as_ref().and_then(|s| s.subsample(quick.subsample));
     // Each sample's image under the landmark-free map, moved to the nearest sample of B.
-    let spectral: Option<Vec<usize>> = match (&solver, opts.spectral_start) {
+    let spectral: Option<(Vec<usize>, Vec<usize>)> = match (&solver, opts.spectral_start) {
         (Some(s), true) => {
             let c0 = s.fit(&[])?;
             let (_, images) = s.zoomout_at(&c0, &quick, quick_sub.as_deref(), &sa.samples);
-            Some(images.iter().map(|&v| (0..ny).min_by(|&p, &q| sb.rows[p][v].total_cmp(&sb.rows[q][v])).unwrap_or(0)).collect())
+            Some((images.iter().map(|&v| (0..ny).min_by(|&p, &q| sb.rows[p][v].total_cmp(&sb.rows[q][v])).unwrap_or(0)).collect(), images))
         }
         _ => None,
     };
+    let exp = std::env::var("SC_EXP").unwrap_or_default();
+    let spectral: Option<Vec<usize>> = spectral.map(|s| s.0);
     if let Some(s) = &solver {
         timings.push(("spectral_setup".to_string(), s.setup_seconds));
     }
@@ -422,6 +425,8 @@ pub fn match_shapes(
         spectral: bool,
     }
     let mut results: Vec<Found> = Vec::new();
+    // At most 64M distances (512 MB) of cached rows.
+    let row_cache = RowCache::new(&sb, 1 << 26);
     let (mut nodes, mut proven) = (0, true);
     let (mut t_bnb, mut t_refine) = (0.0, 0.0);
     let nf = opts.fine;
@@ -472,48 +477,61 @@ pub fn match_shapes(
                 starts.push((s.clone(), true));
             }
         }
-        for (si, (start, is_spectral)) in starts.into_iter().enumerate() {
-            progress(&format!("refining candidate {}", si + 1));
-            let mut dres = f64::NAN;
-            let mut repaired = 0usize;
+        // The starts are refined independently (in parallel); the row cache is shared.
+        progress(&format!("refining {} candidates", starts.len()));
+        let refine_one = |(start, is_spectral): (Vec<usize>, bool)| -> Result<Vec<Found>> {
             let assignment = if is_spectral && !opts.refine_spectral { start } else { refine(&sa, &sb, ny, &bcost, start, opts).1 };
-            let spectral_fit = |landmarks: &[(usize, usize)]| -> Result<(Vec<usize>, Option<f64>, f64)> {
-                let s = solver.as_ref().expect("the spectral polish has a solver");
-                let c = s.fit_unoriented(landmarks)?;
-                let (_, images) = s.zoomout_at(&c, &quick, Some(&sub), &rows);
-                Ok((images[..nf].to_vec(), s.orientation_score(&c), residual(&images[nf..])))
-            };
             let linear = |i: usize, v: usize| vertex_linear(set, &sb, &bcost, mean, i, v);
-            let (mut images, mut orientation_score) = match spectral_polish {
-                true => {
-                    let landmarks: Vec<(usize, usize)> = (0..nf).map(|i| (sa.samples[i], sb.samples[assignment[i]])).collect();
-                    let (im, sc, r) = spectral_fit(&landmarks)?;
-                    dres = r;
-                    (im, sc)
-                }
-                false => (polish(b.fm, &sa, &sb, ny, &assignment, opts, set, mean)?, None),
+            let signs = if is_spectral { None } else { signs.clone() };
+            if !spectral_polish {
+                let images = polish(b.fm, &sa, &sb, ny, &assignment, opts, set, mean)?;
+                let (cost, _) = final_cost(&row_cache, b.fm, &sa, &images, opts.alpha, &linear)?;
+                return Ok(vec![Found { repaired: 0, descriptor_residual: f64::NAN, cost, orientation_score: None, images, signs, assignment, spectral: is_spectral }]);
+            }
+            let s = solver.as_ref().expect("the spectral polish has a solver");
+            // The quick dense map from `landmarks`: without the orientation term, or with it
+            // asking for the orientation that the unoriented fit shows (`oriented`).
+            let spectral_fit = |landmarks: &[(usize, usize)], oriented: bool| -> Result<(Vec<usize>, Option<f64>, f64)> {
+                let c = s.fit_unoriented(landmarks)?;
+                let score = s.orientation_score(&c);
+                let c = match score.filter(|_| oriented) {
+                    Some(x) => s.fit_oriented(landmarks, x < 0.0)?,
+                    None => c,
+                };
+                let (_, images) = s.zoomout_at(&c, &quick, Some(&sub), &rows);
+                Ok((images[..nf].to_vec(), score, residual(&images[nf..])))
             };
-            let (mut cost, mut rows_b) = final_cost(b.fm, &sa, &sb, &images, opts.alpha, &linear)?;
-            // Repair (spectral polish): matches whose distances disagree with the rest are
-            // dropped, the map is refitted to the others, and kept when `dis` decreases.
-            if spectral_polish {
+            let landmarks: Vec<(usize, usize)> = (0..nf).map(|i| (sa.samples[i], sb.samples[assignment[i]])).collect();
+            let variants: &[bool] = if exp.contains("both") { &[false, true] } else if exp.contains("orient") { &[true] } else { &[false] };
+            let mut out = Vec::new();
+            for &oriented in variants {
+                let (mut images, mut orientation_score, mut dres) = spectral_fit(&landmarks, oriented)?;
+                let (mut cost, mut rows_b) = final_cost(&row_cache, b.fm, &sa, &images, opts.alpha, &linear)?;
+                // Repair: matches whose distances disagree with the rest are dropped, the map
+                // is refitted to the others, and kept when `dis` decreases.
+                let mut repaired = 0usize;
                 for _ in 0..opts.repair_rounds {
-                    let d: Vec<Vec<f64>> = (0..nf).map(|i| (0..nf).map(|m| if m == i { 0.0 } else { (sa.dist[i * nf + m] - rows_b[i][images[m]] * sb.scale).abs() }).collect()).collect();
+                    let d: Vec<Vec<f64>> = (0..nf).map(|i| (0..nf).map(|m| if m == i { 0.0 } else { (sa.dist[i * nf + m] - rows_b[i][m]).abs() }).collect()).collect();
                     let keep = crate::dense::repair::consistent_samples(&d, opts.repair_factor, 0.01);
                     if keep.iter().all(|&k| k) {
                         break;
                     }
-                    let landmarks: Vec<(usize, usize)> = (0..nf).filter(|&i| keep[i]).map(|i| (sa.samples[i], images[i])).collect();
-                    let (im, sc, r) = spectral_fit(&landmarks)?;
-                    let (c2, rows2) = final_cost(b.fm, &sa, &sb, &im, opts.alpha, &linear)?;
+                    let kept: Vec<(usize, usize)> = (0..nf).filter(|&i| keep[i]).map(|i| (sa.samples[i], images[i])).collect();
+                    let (im, sc, r) = spectral_fit(&kept, oriented)?;
+                    let (c2, rows2) = final_cost(&row_cache, b.fm, &sa, &im, opts.alpha, &linear)?;
                     if c2 >= cost {
                         break;
                     }
                     (images, orientation_score, dres, cost, rows_b) = (im, sc, r, c2, rows2);
                     repaired += 1;
                 }
+                out.push(Found { repaired, descriptor_residual: dres, cost, orientation_score, images, signs: signs.clone(), assignment: assignment.clone(), spectral: is_spectral });
             }
-            results.push(Found { repaired, descriptor_residual: dres, cost, orientation_score, images, signs: if is_spectral { None } else { signs.clone() }, assignment, spectral: is_spectral });
+            Ok(out)
+        };
+        use rayon::prelude::*;
+        for f in starts.into_par_iter().map(refine_one).collect::<Vec<_>>() {
+            results.extend(f?);
         }
         t_refine += t.elapsed().as_secs_f64();
     }
@@ -522,6 +540,12 @@ pub fn match_shapes(
     results.sort_by(|x, y| x.cost.total_cmp(&y.cost));
     // Starts that converged to the same correspondence (images `distinct` apart or less on
     // average) count once, at their lowest cost.
+    let snap = |v: usize| (0..ny).min_by(|&p, &q| sb.rows[p][v].total_cmp(&sb.rows[q][v])).unwrap_or(0);
+    if exp.contains("both") || exp.contains("imgdedup") {
+        for r in results.iter_mut() {
+            r.assignment = r.images.iter().map(|&v| snap(v)).collect();
+        }
+    }
     let mut unique: Vec<Found> = Vec::new();
     for r in results {
         match unique.iter_mut().find(|u| (0..nf).map(|i| sb.dist[u.assignment[i] * ny + r.assignment[i]]).sum::<f64>() / (nf as f64) < opts.distinct) {
@@ -555,7 +579,7 @@ pub fn match_shapes(
     }
     timings.push(("orientation".to_string(), t.elapsed().as_secs_f64()));
     rank_candidates(&mut ranked, opts.residual_switch, opts.residual_cost_slack);
-    ranked.truncate(opts.candidates.max(1));
+    if std::env::var("SC_ALL").is_err() { ranked.truncate(opts.candidates.max(1)); }
     Ok(MatchResult { candidates: ranked, timings, bnb_nodes: nodes, bnb_proven_optimal: proven })
 }
 
@@ -611,20 +635,83 @@ fn vertex_linear(set: &DescriptorSet, sb: &Side, bcost: &dyn Fn(usize, usize) ->
     }
 }
 
-/// `dis` of final matches `images` (vertices of B for A's samples), with exact geodesic rows
-/// from the images: `sum_i linear(i, images[i]) + alpha sum_{i != m} |d_A(i, m) - d_B(images[i], images[m])|`.
-fn final_cost(fm: &FastMarching, sa: &Side, sb: &Side, images: &[usize], alpha: f64, linear: &dyn Fn(usize, usize) -> f64) -> Result<(f64, Vec<Vec<f64>>)> {
+/// Geodesic distance rows on B (scaled by `1 / sqrt(area)`, length `V_B`) from the vertices
+/// that final costs ask for. Successive candidates and repair rounds share most of their
+/// images, so each vertex is marched from once; B's samples reuse their rows. Rows are kept up
+/// to `limit` entries in all (then marched afresh each time).
+struct RowCache<'s> {
+    sb: &'s Side,
+    sample_of: HashMap<usize, usize>,
+    rows: std::sync::Mutex<HashMap<usize, std::sync::Arc<Vec<f64>>>>,
+    limit: usize,
+}
+
+impl<'s> RowCache<'s> {
+    fn new(sb: &'s Side, limit: usize) -> Self {
+        let sample_of = sb.samples.iter().enumerate().map(|(p, &v)| (v, p)).collect();
+        RowCache { sb, sample_of, rows: Default::default(), limit }
+    }
+
+    /// `d[i][m]`: the scaled geodesic distance on B from `images[i]` to `images[m]`
+    /// (`n x n`, from `images[i]`'s row). The cache is locked only to look up and insert rows,
+    /// never while marching.
+    fn pairwise(&self, fm: &FastMarching, images: &[usize]) -> Result<Vec<Vec<f64>>> {
+        use std::sync::Arc;
+        let mut known: HashMap<usize, Arc<Vec<f64>>> = HashMap::new();
+        let mut missing = Vec::new();
+        {
+            let rows = self.rows.lock().unwrap_or_else(|e| e.into_inner());
+            for &v in images {
+                if self.sample_of.contains_key(&v) || known.contains_key(&v) {
+                    continue;
+                }
+                match rows.get(&v) {
+                    Some(r) => {
+                        known.insert(v, Arc::clone(r));
+                    }
+                    None => missing.push(v),
+                }
+            }
+        }
+        missing.sort_unstable();
+        missing.dedup();
+        let scale = self.sb.scale;
+        let fresh = fm.distances_each(&missing)?;
+        {
+            let mut rows = self.rows.lock().unwrap_or_else(|e| e.into_inner());
+            for (&v, r) in missing.iter().zip(fresh) {
+                let r = Arc::new(r.into_iter().map(|d| d * scale).collect::<Vec<f64>>());
+                if (rows.len() + 1) * r.len() <= self.limit {
+                    rows.insert(v, Arc::clone(&r));
+                }
+                known.insert(v, r);
+            }
+        }
+        let row = |v: usize| -> &[f64] {
+            match self.sample_of.get(&v) {
+                Some(&p) => &self.sb.rows[p],
+                None => &known[&v],
+            }
+        };
+        Ok(images.iter().map(|&v| images.iter().map(|&w| row(v)[w]).collect()).collect())
+    }
+}
+
+/// `dis` of final matches `images` (vertices of B for A's samples), with exact geodesic
+/// distances between the images: `sum_i linear(i, images[i]) + alpha sum_{i != m} |d_A(i, m)
+/// - d_B(images[i], images[m])|`. Also returns those distances (`n x n`, scaled as `d_A`).
+fn final_cost(cache: &RowCache<'_>, fm: &FastMarching, sa: &Side, images: &[usize], alpha: f64, linear: &dyn Fn(usize, usize) -> f64) -> Result<(f64, Vec<Vec<f64>>)> {
     let n = images.len();
-    let rows = fm.distances_each(images)?;
+    let d = cache.pairwise(fm, images)?;
     let mut cost: f64 = (0..n).map(|i| linear(i, images[i])).sum();
     for i in 0..n {
         for m in 0..n {
             if m != i {
-                cost += alpha * (sa.dist[i * n + m] - rows[i][images[m]] * sb.scale).abs();
+                cost += alpha * (sa.dist[i * n + m] - d[i][m]).abs();
             }
         }
     }
-    Ok((cost, rows))
+    Ok((cost, d))
 }
 
 /// Orientation evidence of a sparse correspondence from local triples: for each point, the
