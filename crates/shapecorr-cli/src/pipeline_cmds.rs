@@ -530,7 +530,10 @@ pub fn match_cmd(a: PathBuf, b: PathBuf, out: PathBuf, p: PipelineArgs, truth: T
         }
     };
     progress("spectra");
-    let (x, y) = (prepare(&a, p.eigenpairs())?, prepare(&b, p.eigenpairs())?);
+    // The two shapes are prepared at the same time (each eigensolve uses both cores only part
+    // of the time).
+    let (x, y) = rayon::join(|| prepare(&a, p.eigenpairs()), || prepare(&b, p.eigenpairs()));
+    let (x, y) = (x?, y?);
     let t_spectra = t0.elapsed().as_secs_f64();
     let gt = truth.load(x.mesh.num_vertices(), y.mesh.num_vertices())?;
     let (na, nb) = (a.display().to_string(), b.display().to_string());

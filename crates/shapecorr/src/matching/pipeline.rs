@@ -351,44 +351,95 @@ pub fn match_shapes(
     let mut timings = Vec::new();
     let t = Instant::now();
     progress("sampling and distances");
-    let sa = side(a, opts.fine, opts.metric)?;
-    let sb = side(b, ny, opts.metric)?;
+    let (sa, sb) = rayon::join(|| side(a, opts.fine, opts.metric), || side(b, ny, opts.metric));
+    let (sa, sb) = (sa?, sb?);
     timings.push(("sampling_and_distances".to_string(), t.elapsed().as_secs_f64()));
     let t = Instant::now();
     progress("descriptors");
     let sets = descriptor_sets(a, b, &sa, &sb, opts.descriptor)?;
     timings.push(("descriptors".to_string(), t.elapsed().as_secs_f64()));
 
-    // The spectral start and the spectral orientation test share one dense solver.
+    // The spectral start and the spectral orientation test share one dense solver. It is set
+    // up while the coarse problems are solved (branch and bound runs on one core).
     let (da, db) = (
         DenseShape { mesh: a.mesh, mass: &a.lb.mass, pairs: a.pairs },
         DenseShape { mesh: b.mesh, mass: &b.lb.mass, pairs: b.pairs },
     );
-    let t = Instant::now();
-    let solver = if opts.spectral_start || opts.orientation_test == OrientationTest::Spectral || opts.polish == Polish::Spectral {
-        progress("spectral set-up");
-        Some(DenseSolver::new(&da, &db, &DenseOptions { zoomout: None, ..DenseOptions::default() })?)
-    } else {
-        None
-    };
     let kmax = a.pairs.values.len().min(b.pairs.values.len());
     let quick = ZoomOutOptions { k_end: 50.min(kmax), step: 5, subsample: opts.quick_subsample };
-    let quick_sub: Option<Vec<usize>> = solver.as_ref().and_then(|s| s.subsample(quick.subsample));
-    // Each sample's image under the landmark-free map, moved to the nearest sample of B.
-    let spectral: Option<(Vec<usize>, Vec<usize>)> = match (&solver, opts.spectral_start) {
-        (Some(s), true) => {
-            let c0 = s.fit(&[])?;
-            let (_, images) = s.zoomout_at(&c0, &quick, quick_sub.as_deref(), &sa.samples);
-            Some((images.iter().map(|&v| (0..ny).min_by(|&p, &q| sb.rows[p][v].total_cmp(&sb.rows[q][v])).unwrap_or(0)).collect(), images))
-        }
-        _ => None,
+    let want_solver = opts.spectral_start || opts.orientation_test == OrientationTest::Spectral || opts.polish == Polish::Spectral;
+    let spectral_stage = || -> Result<(Option<DenseSolver>, Option<Vec<usize>>, Option<Vec<usize>>, f64)> {
+        let t = Instant::now();
+        let solver = if want_solver { Some(DenseSolver::new(&da, &db, &DenseOptions { zoomout: None, ..DenseOptions::default() })?) } else { None };
+        let quick_sub: Option<Vec<usize>> = solver.as_ref().and_then(|s| s.subsample(quick.subsample));
+        // Each sample's image under the landmark-free map, moved to the nearest sample of B.
+        let spectral: Option<Vec<usize>> = match (&solver, opts.spectral_start) {
+            (Some(s), true) => {
+                let c0 = s.fit(&[])?;
+                let (_, images) = s.zoomout_at(&c0, &quick, quick_sub.as_deref(), &sa.samples);
+                Some(images.iter().map(|&v| (0..ny).min_by(|&p, &q| sb.rows[p][v].total_cmp(&sb.rows[q][v])).unwrap_or(0)).collect())
+            }
+            _ => None,
+        };
+        Ok((solver, quick_sub, spectral, t.elapsed().as_secs_f64()))
     };
-    let exp = std::env::var("SC_EXP").unwrap_or_default();
-    let spectral: Option<Vec<usize>> = spectral.map(|s| s.0);
+    let nf = opts.fine;
+    // Per descriptor set: the nf x ny descriptor distances and their mean.
+    let bmats: Vec<(Vec<f64>, f64)> = sets
+        .iter()
+        .map(|set| {
+            let bmat = desc::descriptor_distance_matrix(&set.fa, &set.fb, set.norm)?;
+            let mean = (bmat.iter().sum::<f64>() / bmat.len() as f64).max(1e-300);
+            Ok((bmat, mean))
+        })
+        .collect::<Result<_>>()?;
+    // Coarse level, exact: per set, the best coarse correspondence, then (without sign
+    // sequences) the best ones that are distinct from those found: images of the same point
+    // `distinct` apart on average. Solutions found for earlier sign sequences are excluded too,
+    // so that each sequence yields its own correspondence.
+    let coarse_stage = || -> (Vec<Vec<Vec<usize>>>, usize, bool, f64) {
+        let t = Instant::now();
+        let (mut nodes, mut proven) = (0, true);
+        let mut found: Vec<Vec<usize>> = Vec::new();
+        let mut per_set = Vec::new();
+        for (set, (bmat, mean)) in sets.iter().zip(&bmats) {
+            let (c, cy) = (opts.coarse, opts.coarse_y);
+            let coarse = Qap {
+                n: c,
+                ny: cy,
+                dx: (0..c * c).map(|k| sa.dist[(k / c) * nf + k % c]).collect(),
+                dy: (0..cy * cy).map(|k| sb.dist[(k / cy) * ny + k % cy]).collect(),
+                cand: vec![(0..cy).collect(); c],
+                b: (0..c).map(|i| (0..cy).map(|y| bmat[i * ny + y] / mean).collect()).collect(),
+                alpha: opts.alpha,
+                constraint: opts.constraint,
+            };
+            let wanted = if set.signs.is_some() { 1 } else { opts.candidates.max(opts.coarse_starts) };
+            let mut starts: Vec<Vec<usize>> = Vec::new();
+            while starts.len() < wanted {
+                let mut exclude = found.clone();
+                exclude.extend(starts.iter().cloned());
+                let o = BnbOptions { keep: 1, distinct: opts.distinct, exclude, ..opts.bnb.clone() };
+                let r = branch_and_bound(&coarse, &o);
+                nodes += r.nodes;
+                proven &= r.proven_optimal;
+                match r.solutions.into_iter().next() {
+                    Some((_, s)) => starts.push(s),
+                    None => break,
+                }
+            }
+            found.extend(starts.iter().cloned());
+            per_set.push(starts);
+        }
+        (per_set, nodes, proven, t.elapsed().as_secs_f64())
+    };
+    progress(if want_solver { "coarse branch and bound; spectral set-up" } else { "coarse branch and bound" });
+    let ((coarse_starts, nodes, proven, t_bnb), spectral_res) = rayon::join(coarse_stage, spectral_stage);
+    let (solver, quick_sub, spectral, t_spectral) = spectral_res?;
     if let Some(s) = &solver {
         timings.push(("spectral_setup".to_string(), s.setup_seconds));
     }
-    timings.push(("spectral".to_string(), t.elapsed().as_secs_f64()));
+    timings.push(("spectral".to_string(), t_spectral));
 
     // Dense WKS of both shapes, to judge the quick dense map behind each candidate (only the
     // spectral polish makes one).
@@ -427,49 +478,11 @@ pub fn match_shapes(
     let mut results: Vec<Found> = Vec::new();
     // At most 64M distances (512 MB) of cached rows.
     let row_cache = RowCache::new(&sb, 1 << 26);
-    let (mut nodes, mut proven) = (0, true);
-    let (mut t_bnb, mut t_refine) = (0.0, 0.0);
-    let nf = opts.fine;
-    let mut found: Vec<Vec<usize>> = Vec::new();
-    for (set_index, set) in sets.iter().enumerate() {
+    let mut t_refine = 0.0;
+    for (set_index, ((set, (bmat, mean)), starts)) in sets.iter().zip(&bmats).zip(coarse_starts).enumerate() {
         let signs = &set.signs;
-        let bmat = desc::descriptor_distance_matrix(&set.fa, &set.fb, set.norm)?; // nf x ny
-        let mean = (bmat.iter().sum::<f64>() / bmat.len() as f64).max(1e-300);
+        let mean = *mean;
         let bcost = |i: usize, y: usize| bmat[i * ny + y] / mean;
-        // Coarse level: exact.
-        let t = Instant::now();
-        progress("coarse branch and bound");
-        let (c, cy) = (opts.coarse, opts.coarse_y);
-        let coarse = Qap {
-            n: c,
-            ny: cy,
-            dx: (0..c * c).map(|k| sa.dist[(k / c) * nf + k % c]).collect(),
-            dy: (0..cy * cy).map(|k| sb.dist[(k / cy) * ny + k % cy]).collect(),
-            cand: vec![(0..cy).collect(); c],
-            b: (0..c).map(|i| (0..cy).map(|y| bcost(i, y)).collect()).collect(),
-            alpha: opts.alpha,
-            constraint: opts.constraint,
-        };
-        // The best coarse correspondence, then (without sign sequences) the best ones that are
-        // distinct from those found: images of the same point `distinct` apart on average.
-        // Solutions found for earlier sign sequences are excluded too, so that each sequence
-        // yields its own correspondence.
-        let wanted = if signs.is_some() { 1 } else { opts.candidates.max(opts.coarse_starts) };
-        let mut starts: Vec<Vec<usize>> = Vec::new();
-        while starts.len() < wanted {
-            let mut exclude = found.clone();
-            exclude.extend(starts.iter().cloned());
-            let o = BnbOptions { keep: 1, distinct: opts.distinct, exclude, ..opts.bnb.clone() };
-            let r = branch_and_bound(&coarse, &o);
-            nodes += r.nodes;
-            proven &= r.proven_optimal;
-            match r.solutions.into_iter().next() {
-                Some((_, s)) => starts.push(s),
-                None => break,
-            }
-        }
-        t_bnb += t.elapsed().as_secs_f64();
-        found.extend(starts.iter().cloned());
         let t = Instant::now();
         let mut starts: Vec<(Vec<usize>, bool)> = starts.into_iter().map(|s| (s, false)).collect();
         if set_index == 0 {
@@ -479,59 +492,50 @@ pub fn match_shapes(
         }
         // The starts are refined independently (in parallel); the row cache is shared.
         progress(&format!("refining {} candidates", starts.len()));
-        let refine_one = |(start, is_spectral): (Vec<usize>, bool)| -> Result<Vec<Found>> {
+        let refine_one = |(start, is_spectral): (Vec<usize>, bool)| -> Result<Found> {
             let assignment = if is_spectral && !opts.refine_spectral { start } else { refine(&sa, &sb, ny, &bcost, start, opts).1 };
             let linear = |i: usize, v: usize| vertex_linear(set, &sb, &bcost, mean, i, v);
             let signs = if is_spectral { None } else { signs.clone() };
             if !spectral_polish {
                 let images = polish(b.fm, &sa, &sb, ny, &assignment, opts, set, mean)?;
                 let (cost, _) = final_cost(&row_cache, b.fm, &sa, &images, opts.alpha, &linear)?;
-                return Ok(vec![Found { repaired: 0, descriptor_residual: f64::NAN, cost, orientation_score: None, images, signs, assignment, spectral: is_spectral }]);
+                return Ok(Found { repaired: 0, descriptor_residual: f64::NAN, cost, orientation_score: None, images, signs, assignment, spectral: is_spectral });
             }
             let s = solver.as_ref().expect("the spectral polish has a solver");
-            // The quick dense map from `landmarks`: without the orientation term, or with it
-            // asking for the orientation that the unoriented fit shows (`oriented`).
-            let spectral_fit = |landmarks: &[(usize, usize)], oriented: bool| -> Result<(Vec<usize>, Option<f64>, f64)> {
+            // The quick dense map from `landmarks`, fitted without the orientation term (so
+            // that either orientation can win), with its orientation score and residual.
+            let spectral_fit = |landmarks: &[(usize, usize)]| -> Result<(Vec<usize>, Option<f64>, f64)> {
                 let c = s.fit_unoriented(landmarks)?;
                 let score = s.orientation_score(&c);
-                let c = match score.filter(|_| oriented) {
-                    Some(x) => s.fit_oriented(landmarks, x < 0.0)?,
-                    None => c,
-                };
                 let (_, images) = s.zoomout_at(&c, &quick, Some(&sub), &rows);
                 Ok((images[..nf].to_vec(), score, residual(&images[nf..])))
             };
             let landmarks: Vec<(usize, usize)> = (0..nf).map(|i| (sa.samples[i], sb.samples[assignment[i]])).collect();
-            let variants: &[bool] = if exp.contains("both") { &[false, true] } else if exp.contains("orient") { &[true] } else { &[false] };
-            let mut out = Vec::new();
-            for &oriented in variants {
-                let (mut images, mut orientation_score, mut dres) = spectral_fit(&landmarks, oriented)?;
-                let (mut cost, mut rows_b) = final_cost(&row_cache, b.fm, &sa, &images, opts.alpha, &linear)?;
-                // Repair: matches whose distances disagree with the rest are dropped, the map
-                // is refitted to the others, and kept when `dis` decreases.
-                let mut repaired = 0usize;
-                for _ in 0..opts.repair_rounds {
-                    let d: Vec<Vec<f64>> = (0..nf).map(|i| (0..nf).map(|m| if m == i { 0.0 } else { (sa.dist[i * nf + m] - rows_b[i][m]).abs() }).collect()).collect();
-                    let keep = crate::dense::repair::consistent_samples(&d, opts.repair_factor, 0.01);
-                    if keep.iter().all(|&k| k) {
-                        break;
-                    }
-                    let kept: Vec<(usize, usize)> = (0..nf).filter(|&i| keep[i]).map(|i| (sa.samples[i], images[i])).collect();
-                    let (im, sc, r) = spectral_fit(&kept, oriented)?;
-                    let (c2, rows2) = final_cost(&row_cache, b.fm, &sa, &im, opts.alpha, &linear)?;
-                    if c2 >= cost {
-                        break;
-                    }
-                    (images, orientation_score, dres, cost, rows_b) = (im, sc, r, c2, rows2);
-                    repaired += 1;
+            let (mut images, mut orientation_score, mut dres) = spectral_fit(&landmarks)?;
+            let (mut cost, mut rows_b) = final_cost(&row_cache, b.fm, &sa, &images, opts.alpha, &linear)?;
+            // Repair: matches whose distances disagree with the rest are dropped, the map
+            // is refitted to the others, and kept when `dis` decreases.
+            let mut repaired = 0usize;
+            for _ in 0..opts.repair_rounds {
+                let d: Vec<Vec<f64>> = (0..nf).map(|i| (0..nf).map(|m| if m == i { 0.0 } else { (sa.dist[i * nf + m] - rows_b[i][m]).abs() }).collect()).collect();
+                let keep = crate::dense::repair::consistent_samples(&d, opts.repair_factor, 0.01);
+                if keep.iter().all(|&k| k) {
+                    break;
                 }
-                out.push(Found { repaired, descriptor_residual: dres, cost, orientation_score, images, signs: signs.clone(), assignment: assignment.clone(), spectral: is_spectral });
+                let kept: Vec<(usize, usize)> = (0..nf).filter(|&i| keep[i]).map(|i| (sa.samples[i], images[i])).collect();
+                let (im, sc, r) = spectral_fit(&kept)?;
+                let (c2, rows2) = final_cost(&row_cache, b.fm, &sa, &im, opts.alpha, &linear)?;
+                if c2 >= cost {
+                    break;
+                }
+                (images, orientation_score, dres, cost, rows_b) = (im, sc, r, c2, rows2);
+                repaired += 1;
             }
-            Ok(out)
+            Ok(Found { repaired, descriptor_residual: dres, cost, orientation_score, images, signs, assignment, spectral: is_spectral })
         };
         use rayon::prelude::*;
         for f in starts.into_par_iter().map(refine_one).collect::<Vec<_>>() {
-            results.extend(f?);
+            results.push(f?);
         }
         t_refine += t.elapsed().as_secs_f64();
     }
@@ -540,12 +544,6 @@ pub fn match_shapes(
     results.sort_by(|x, y| x.cost.total_cmp(&y.cost));
     // Starts that converged to the same correspondence (images `distinct` apart or less on
     // average) count once, at their lowest cost.
-    let snap = |v: usize| (0..ny).min_by(|&p, &q| sb.rows[p][v].total_cmp(&sb.rows[q][v])).unwrap_or(0);
-    if exp.contains("both") || exp.contains("imgdedup") {
-        for r in results.iter_mut() {
-            r.assignment = r.images.iter().map(|&v| snap(v)).collect();
-        }
-    }
     let mut unique: Vec<Found> = Vec::new();
     for r in results {
         match unique.iter_mut().find(|u| (0..nf).map(|i| sb.dist[u.assignment[i] * ny + r.assignment[i]]).sum::<f64>() / (nf as f64) < opts.distinct) {
@@ -579,7 +577,7 @@ pub fn match_shapes(
     }
     timings.push(("orientation".to_string(), t.elapsed().as_secs_f64()));
     rank_candidates(&mut ranked, opts.residual_switch, opts.residual_cost_slack);
-    if std::env::var("SC_ALL").is_err() { ranked.truncate(opts.candidates.max(1)); }
+    ranked.truncate(opts.candidates.max(1));
     Ok(MatchResult { candidates: ranked, timings, bnb_nodes: nodes, bnb_proven_optimal: proven })
 }
 
