@@ -50,18 +50,33 @@ struct Split {
     cos_cb: f64,
 }
 
-/// Precomputed geometry for repeated fast marching on one mesh.
+/// Precomputed geometry for repeated fast marching on one mesh (vertex indices are stored as
+/// 32 bits: up to 2^32 - 1 vertices).
 #[derive(Clone, Debug)]
 pub struct FastMarching {
     positions: Vec<[f64; 3]>,
     faces: Vec<[usize; 3]>,
-    /// The corners of all faces grouped by vertex: those of vertex `v` are
-    /// `corners[corner_start[v]..corner_start[v + 1]]`.
-    corners: Vec<Corner>,
-    corner_start: Vec<usize>,
-    /// Vertices whose update uses vertex `c` as a split vertex.
-    split_dependents: Vec<Vec<usize>>,
-    neighbors: Vec<Vec<usize>>,
+    /// What accepting vertex `u` can change: `incident[incident_start[u]..incident_start[u + 1]]`
+    /// holds a copy of every corner of another vertex that uses `u` (as an edge end or as its
+    /// split vertex), grouped by that vertex (one cache line each, stored where the march
+    /// reads them).
+    incident: Vec<IncidentCorner>,
+    incident_start: Vec<usize>,
+}
+
+/// A [`Corner`] of vertex `v` in compact form (`c == u32::MAX`: no split).
+#[derive(Clone, Copy, Debug)]
+struct IncidentCorner {
+    v: u32,
+    a: u32,
+    b: u32,
+    c: u32,
+    la: f64,
+    lb: f64,
+    cos: f64,
+    len: f64,
+    cos_ac: f64,
+    cos_cb: f64,
 }
 
 /// A face corner seen from its vertex `v`: the other two vertices, the edge lengths to them,
@@ -132,23 +147,14 @@ impl FastMarching {
                 edge_faces.entry((a.min(b), a.max(b))).or_default().push(f);
             }
         }
-        let neighbors = vertex_neighbors(n, &faces);
         let mut per_vertex: Vec<Vec<Corner>> = vec![Vec::new(); n];
-        let mut split_dependents = vec![Vec::new(); n];
         for (f, t) in faces.iter().enumerate() {
             for k in 0..3 {
                 let (v, a, b) = (t[k], t[(k + 1) % 3], t[(k + 2) % 3]);
                 let cos = corner_cos(p, v, a, b);
                 let split = if cos < 0.0 { unfold_split(p, &faces, &edge_faces, f, v, a, b) } else { None };
-                if let Some(s) = split {
-                    split_dependents[s.c].push(v);
-                }
                 per_vertex[v].push(Corner { a, b, la: dist(p, v, a), lb: dist(p, v, b), cos, split });
             }
-        }
-        for d in &mut split_dependents {
-            d.sort_unstable();
-            d.dedup();
         }
         let mut corner_start = Vec::with_capacity(n + 1);
         corner_start.push(0);
@@ -156,30 +162,45 @@ impl FastMarching {
             corner_start.push(corner_start.last().unwrap() + c.len());
         }
         let corners = per_vertex.concat();
-        FastMarching { positions: p.clone(), faces, corners, corner_start, split_dependents, neighbors }
-    }
-
-    /// Best arrival time at `v` through the corners of `v` that involve the newly accepted
-    /// vertex `u` (the others cannot have changed), from the accepted values in `t`.
-    fn update(&self, u: usize, v: usize, t: &[f64], accepted: &[bool]) -> f64 {
-        let known = |w: usize| if accepted[w] { t[w] } else { f64::INFINITY };
-        let mut best = f64::INFINITY;
-        for c in &self.corners[self.corner_start[v]..self.corner_start[v + 1]] {
-            let involved = c.a == u || c.b == u || c.split.is_some_and(|s| s.c == u);
-            if !involved {
-                continue;
-            }
-            let (ta, tb) = (known(c.a), known(c.b));
-            if let Some(s) = c.split {
-                let tc = known(s.c);
-                best = best.min(local_update(c.la, s.len, s.cos_ac, ta, tc));
-                best = best.min(local_update(s.len, c.lb, s.cos_cb, tc, tb));
-                best = best.min((ta + c.la).min(tb + c.lb));
-            } else {
-                best = best.min(local_update(c.la, c.lb, c.cos, ta, tb));
+        let mut by_source: Vec<Vec<(u32, u32)>> = vec![Vec::new(); n];
+        for v in 0..n {
+            for ci in corner_start[v]..corner_start[v + 1] {
+                let c = &corners[ci];
+                let mut users = [c.a, c.b, c.split.map_or(usize::MAX, |s| s.c)];
+                users.sort_unstable();
+                for (k, &u) in users.iter().enumerate() {
+                    if u != usize::MAX && u != v && (k == 0 || users[k - 1] != u) {
+                        by_source[u].push((v as u32, ci as u32));
+                    }
+                }
             }
         }
-        best
+        let mut incident_start = Vec::with_capacity(n + 1);
+        incident_start.push(0);
+        let mut incident = Vec::new();
+        for l in &mut by_source {
+            l.sort_unstable();
+            incident.extend(l.iter().map(|&(v, ci)| {
+                let c = &corners[ci as usize];
+                let s = c.split.unwrap_or(Split { c: u32::MAX as usize, len: 0.0, cos_ac: 0.0, cos_cb: 0.0 });
+                IncidentCorner { v, a: c.a as u32, b: c.b as u32, c: s.c as u32, la: c.la, lb: c.lb, cos: c.cos, len: s.len, cos_ac: s.cos_ac, cos_cb: s.cos_cb }
+            }));
+            incident_start.push(incident.len());
+        }
+        FastMarching { positions: p.clone(), faces, incident, incident_start }
+    }
+
+    /// Arrival time at the corner's vertex through corner `c`, from the known (accepted)
+    /// times `known` (infinite where not accepted).
+    #[inline]
+    fn corner_update(c: &IncidentCorner, known: &[f64]) -> f64 {
+        let (ta, tb) = (known[c.a as usize], known[c.b as usize]);
+        if c.c != u32::MAX {
+            let tc = known[c.c as usize];
+            local_update(c.la, c.len, c.cos_ac, ta, tc).min(local_update(c.len, c.lb, c.cos_cb, tc, tb)).min((ta + c.la).min(tb + c.lb))
+        } else {
+            local_update(c.la, c.lb, c.cos, ta, tb)
+        }
     }
 
     /// Distances from `sources` (to the nearest one), marching no farther than `radius`
@@ -238,15 +259,148 @@ impl FastMarching {
                 }
             }
         }
-        Ok(march(
-            n,
-            &seeds,
-            radius,
-            bound,
-            stop_at,
-            |u, visit| self.neighbors[u].iter().chain(&self.split_dependents[u]).for_each(|&v| visit(v)),
-            |u, v, t, accepted| self.update(u, v, t, accepted),
-        ))
+        Ok(self.march(&seeds, radius, bound, stop_at))
+    }
+
+    /// Fast marching from `seeds` (vertex, initial distance), with the stopping rules of
+    /// [`march`]. When `u` is accepted, each vertex `v` with a corner that uses `u` gets the
+    /// best update through those corners (the others cannot have changed). The heap holds the
+    /// distance's bits (non-negative floats order as their bits) and the vertex, so ties go to
+    /// the smaller index, as in [`march`].
+    fn march(&self, seeds: &[(usize, f64)], radius: f64, bound: Option<&[f64]>, stop_at: Option<&[usize]>) -> Vec<f64> {
+        let n = self.positions.len();
+        let mut t = vec![f64::INFINITY; n];
+        // Accepted times; infinite until accepted.
+        let mut known = vec![f64::INFINITY; n];
+        let mut accepted = vec![false; n];
+        let mut heap = FrontHeap::new(n);
+        for &(v, d) in seeds {
+            let d = d.max(0.0);
+            if d < t[v] {
+                t[v] = d;
+                heap.set(d.to_bits(), v as u32);
+            }
+        }
+        while let Some((bits, u)) = heap.pop() {
+            let (d, u) = (f64::from_bits(bits), u as usize);
+            if d > radius {
+                break;
+            }
+            accepted[u] = true;
+            known[u] = d;
+            if stop_at.is_some_and(|s| s.contains(&u)) {
+                break;
+            }
+            if bound.is_some_and(|b| d >= b[u]) {
+                continue;
+            }
+            let inc = &self.incident[self.incident_start[u]..self.incident_start[u + 1]];
+            let mut k = 0;
+            while k < inc.len() {
+                let v = inc[k].v as usize;
+                let mut end = k + 1;
+                while end < inc.len() && inc[end].v as usize == v {
+                    end += 1;
+                }
+                if !accepted[v] {
+                    let mut nt = f64::INFINITY;
+                    for c in &inc[k..end] {
+                        nt = nt.min(Self::corner_update(c, &known));
+                    }
+                    if nt < t[v] {
+                        t[v] = nt;
+                        heap.set(nt.to_bits(), v as u32);
+                    }
+                }
+                k = end;
+            }
+        }
+        for v in 0..n {
+            if !accepted[v] {
+                t[v] = f64::INFINITY;
+            }
+        }
+        t
+    }
+}
+
+/// The front of a march: a 4-ary min-heap of `(key, vertex)` with one entry per vertex, whose
+/// key only decreases ([`FrontHeap::set`]). Keys are the bits of non-negative distances, which
+/// order as the distances; ties go to the smaller vertex.
+struct FrontHeap {
+    heap: Vec<(u64, u32)>,
+    /// Position of each vertex in `heap` (`u32::MAX`: not there).
+    pos: Vec<u32>,
+}
+
+impl FrontHeap {
+    fn new(n: usize) -> Self {
+        FrontHeap { heap: Vec::new(), pos: vec![u32::MAX; n] }
+    }
+
+    /// Inserts `v` with `key`, or lowers its key to `key` (never raises it).
+    fn set(&mut self, key: u64, v: u32) {
+        let i = match self.pos[v as usize] {
+            u32::MAX => {
+                self.heap.push((key, v));
+                self.heap.len() - 1
+            }
+            i => {
+                let i = i as usize;
+                if (key, v) >= self.heap[i] {
+                    return;
+                }
+                self.heap[i].0 = key;
+                i
+            }
+        };
+        self.sift_up(i);
+    }
+
+    fn sift_up(&mut self, mut i: usize) {
+        let item = self.heap[i];
+        while i > 0 {
+            let parent = (i - 1) / 4;
+            if self.heap[parent] <= item {
+                break;
+            }
+            self.heap[i] = self.heap[parent];
+            self.pos[self.heap[i].1 as usize] = i as u32;
+            i = parent;
+        }
+        self.heap[i] = item;
+        self.pos[item.1 as usize] = i as u32;
+    }
+
+    fn pop(&mut self) -> Option<(u64, u32)> {
+        let top = *self.heap.first()?;
+        let last = self.heap.pop().expect("not empty");
+        self.pos[top.1 as usize] = u32::MAX;
+        if !self.heap.is_empty() {
+            let n = self.heap.len();
+            let mut i = 0;
+            loop {
+                let first = 4 * i + 1;
+                if first >= n {
+                    break;
+                }
+                let mut best = first;
+                for c in first + 1..(first + 4).min(n) {
+                    if self.heap[c] < self.heap[best] {
+                        best = c;
+                    }
+                }
+                if self.heap[best] >= last {
+                    break;
+                }
+                self.heap[i] = self.heap[best];
+                self.pos[self.heap[i].1 as usize] = i as u32;
+                i = best;
+            }
+            self.heap[i] = last;
+            self.pos[last.1 as usize] = i as u32;
+        }
+        Some(top)
     }
 }
 
@@ -459,5 +613,33 @@ impl FastMarching {
             }
         }
         Ok(out)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::FrontHeap;
+
+    /// Pops come out in (key, vertex) order, each vertex once, with its last (lowest) key.
+    #[test]
+    fn front_heap_pops_in_order_with_decreased_keys() {
+        let n = 500;
+        let mut heap = FrontHeap::new(n);
+        let mut best = vec![u64::MAX; n];
+        let mut x: u64 = 12345;
+        for _ in 0..3000 {
+            x = x.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            let v = ((x >> 33) % n as u64) as usize;
+            let key = (x >> 50) % 64; // many ties
+            heap.set(key, v as u32);
+            best[v] = best[v].min(key);
+        }
+        let mut expected: Vec<(u64, u32)> = (0..n).filter(|&v| best[v] != u64::MAX).map(|v| (best[v], v as u32)).collect();
+        expected.sort_unstable();
+        let mut got = Vec::new();
+        while let Some(item) = heap.pop() {
+            got.push(item);
+        }
+        assert_eq!(got, expected);
     }
 }
