@@ -40,6 +40,10 @@ pub struct BnbResult {
 struct Search<'a> {
     qap: &'a Qap,
     opts: &'a BnbOptions,
+    /// `lin[i * ny + y]`: [`Qap::linear`] as a table.
+    lin: Vec<f64>,
+    /// Per X point, its candidates with a finite linear cost.
+    finite_cand: Vec<Vec<usize>>,
     nodes: usize,
     best: Vec<(f64, Vec<usize>)>,
     aborted: bool,
@@ -96,7 +100,7 @@ impl Search<'_> {
         let mut l = vec![f64::INFINITY; unassigned.len() * cols];
         for (r, &i) in unassigned.iter().enumerate() {
             for (c, &y) in free.iter().enumerate() {
-                let lin = q.linear(i, y);
+                let lin = self.lin[i * q.ny + y];
                 if !lin.is_finite() {
                     continue;
                 }
@@ -109,11 +113,13 @@ impl Search<'_> {
                         continue;
                     }
                     let mut best = f64::INFINITY;
-                    for &z in &q.cand[m] {
-                        if (q.constraint == Constraint::Bijective && (z == y || used[z])) || !q.linear(m, z).is_finite() {
+                    let dxm = q.dx[i * n + m];
+                    let dyy = &q.dy[y * q.ny..(y + 1) * q.ny];
+                    for &z in &self.finite_cand[m] {
+                        if q.constraint == Constraint::Bijective && (z == y || used[z]) {
                             continue;
                         }
-                        best = best.min(q.q(i, m, y, z));
+                        best = best.min((dxm - dyy[z]).abs());
                     }
                     if best.is_finite() {
                         s += q.alpha * best;
@@ -155,7 +161,7 @@ impl Search<'_> {
             if q.constraint == Constraint::Bijective && a[..depth].contains(&y) {
                 continue;
             }
-            let mut add = q.linear(i, y);
+            let mut add = self.lin[i * q.ny + y];
             for m in 0..depth {
                 add += 2.0 * q.alpha * q.q(i, m, y, a[m]);
             }
@@ -176,7 +182,14 @@ impl Search<'_> {
 /// Exact minimisation of `dis` over all feasible assignments (X points assigned in index
 /// order). Cost grows quickly with `n`: meant for about 10 points.
 pub fn branch_and_bound(qap: &Qap, opts: &BnbOptions) -> BnbResult {
-    let mut s = Search { qap, opts, nodes: 0, best: Vec::new(), aborted: false };
+    let mut lin = vec![f64::INFINITY; qap.n * qap.ny];
+    for i in 0..qap.n {
+        for y in 0..qap.ny {
+            lin[i * qap.ny + y] = qap.linear(i, y);
+        }
+    }
+    let finite_cand = (0..qap.n).map(|m| qap.cand[m].iter().copied().filter(|&z| lin[m * qap.ny + z].is_finite()).collect()).collect();
+    let mut s = Search { qap, opts, lin, finite_cand, nodes: 0, best: Vec::new(), aborted: false };
     let mut a = Vec::with_capacity(qap.n);
     s.dfs(&mut a, 0, 0.0);
     BnbResult { solutions: s.best, nodes: s.nodes, proven_optimal: !s.aborted }

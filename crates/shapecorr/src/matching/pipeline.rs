@@ -397,7 +397,9 @@ pub fn match_shapes(
     // sequences) the best ones that are distinct from those found: images of the same point
     // `distinct` apart on average. Solutions found for earlier sign sequences are excluded too,
     // so that each sequence yields its own correspondence.
-    let coarse_stage = || -> (Vec<Vec<Vec<usize>>>, usize, bool, f64) {
+    // Each coarse solution is then refined hierarchically (in parallel; no spectral input).
+    let coarse_stage = || -> (Vec<Vec<Vec<usize>>>, usize, bool, f64, f64) {
+        use rayon::prelude::*;
         let t = Instant::now();
         let (mut nodes, mut proven) = (0, true);
         let mut found: Vec<Vec<usize>> = Vec::new();
@@ -431,10 +433,20 @@ pub fn match_shapes(
             found.extend(starts.iter().cloned());
             per_set.push(starts);
         }
-        (per_set, nodes, proven, t.elapsed().as_secs_f64())
+        let t_bnb = t.elapsed().as_secs_f64();
+        let t = Instant::now();
+        let refined = per_set
+            .into_iter()
+            .zip(&bmats)
+            .map(|(starts, (bmat, mean))| {
+                let bcost = |i: usize, y: usize| bmat[i * ny + y] / mean;
+                starts.into_par_iter().map(|s| refine(&sa, &sb, ny, &bcost, s, opts).1).collect()
+            })
+            .collect();
+        (refined, nodes, proven, t_bnb, t.elapsed().as_secs_f64())
     };
-    progress(if want_solver { "coarse branch and bound; spectral set-up" } else { "coarse branch and bound" });
-    let ((coarse_starts, nodes, proven, t_bnb), spectral_res) = rayon::join(coarse_stage, spectral_stage);
+    progress(if want_solver { "coarse branch and bound, hierarchical refinement; spectral set-up" } else { "coarse branch and bound, hierarchical refinement" });
+    let ((refined_starts, nodes, proven, t_bnb, t_hier), spectral_res) = rayon::join(coarse_stage, spectral_stage);
     let (solver, quick_sub, spectral, t_spectral) = spectral_res?;
     if let Some(s) = &solver {
         timings.push(("spectral_setup".to_string(), s.setup_seconds));
@@ -478,8 +490,8 @@ pub fn match_shapes(
     let mut results: Vec<Found> = Vec::new();
     // At most 64M distances (512 MB) of cached rows.
     let row_cache = RowCache::new(&sb, 1 << 26);
-    let mut t_refine = 0.0;
-    for (set_index, ((set, (bmat, mean)), starts)) in sets.iter().zip(&bmats).zip(coarse_starts).enumerate() {
+    let mut t_polish = 0.0;
+    for (set_index, ((set, (bmat, mean)), starts)) in sets.iter().zip(&bmats).zip(refined_starts).enumerate() {
         let signs = &set.signs;
         let mean = *mean;
         let bcost = |i: usize, y: usize| bmat[i * ny + y] / mean;
@@ -490,10 +502,10 @@ pub fn match_shapes(
                 starts.push((s.clone(), true));
             }
         }
-        // The starts are refined independently (in parallel); the row cache is shared.
-        progress(&format!("refining {} candidates", starts.len()));
+        // The candidates are polished independently (in parallel); the row cache is shared.
+        progress(&format!("polishing {} candidates", starts.len()));
         let refine_one = |(start, is_spectral): (Vec<usize>, bool)| -> Result<Found> {
-            let assignment = if is_spectral && !opts.refine_spectral { start } else { refine(&sa, &sb, ny, &bcost, start, opts).1 };
+            let assignment = if is_spectral && opts.refine_spectral { refine(&sa, &sb, ny, &bcost, start, opts).1 } else { start };
             let linear = |i: usize, v: usize| vertex_linear(set, &sb, &bcost, mean, i, v);
             let signs = if is_spectral { None } else { signs.clone() };
             if !spectral_polish {
@@ -537,10 +549,11 @@ pub fn match_shapes(
         for f in starts.into_par_iter().map(refine_one).collect::<Vec<_>>() {
             results.push(f?);
         }
-        t_refine += t.elapsed().as_secs_f64();
+        t_polish += t.elapsed().as_secs_f64();
     }
     timings.push(("branch_and_bound".to_string(), t_bnb));
-    timings.push(("hierarchical_refinement".to_string(), t_refine));
+    timings.push(("hierarchical_refinement".to_string(), t_hier));
+    timings.push(("polish".to_string(), t_polish));
     results.sort_by(|x, y| x.cost.total_cmp(&y.cost));
     // Starts that converged to the same correspondence (images `distinct` apart or less on
     // average) count once, at their lowest cost.
