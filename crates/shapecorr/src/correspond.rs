@@ -170,30 +170,45 @@ pub fn correspond(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progress
             sopts.residual_switch = 0.0;
         }
     }
-    let sparse = match_shapes(
-        &MatchShape { mesh: &a.mesh, fm: &a.fm, lb: &a.lb, pairs: &pa },
-        &MatchShape { mesh: &b.mesh, fm: &b.fm, lb: &b.lb, pairs: &pb },
-        &sopts,
-        progress,
-    )?;
+    let (da, db) = (
+        DenseShape { mesh: &a.mesh, mass: &a.lb.mass, pairs: &a.pairs },
+        DenseShape { mesh: &b.mesh, mass: &b.lb.mass, pairs: &b.pairs },
+    );
+    let nv = a.mesh.num_vertices();
+    let (ns, nr) = (opts.screen_samples.clamp(2, nv), opts.repair_samples.clamp(2, nv));
+    // The dense solver and the screening's samples of A are set up while the sparse stage runs.
+    let (sparse, dense_setup) = std::thread::scope(|scope| {
+        let setup = opts.dense.as_ref().map(|d| {
+            let (da, db) = (&da, &db);
+            scope.spawn(move || -> Result<(DenseSolver, SampleMetric, f64)> {
+                let t = Instant::now();
+                let solver = DenseSolver::new(da, db, d)?;
+                // One farthest point sampling of A serves the screening (its first `ns` points)
+                // and the repair (its first `nr`): the sampling is greedy, so a shorter one is a
+                // prefix.
+                let all = SampleMetric::new(&a.fm, a.area(), farthest_point_sampling(&a.fm, ns.max(nr), &FpsOptions::default())?.samples)?;
+                Ok((solver, all, t.elapsed().as_secs_f64()))
+            })
+        });
+        let sparse = match_shapes(
+            &MatchShape { mesh: &a.mesh, fm: &a.fm, lb: &a.lb, pairs: &pa },
+            &MatchShape { mesh: &b.mesh, fm: &b.fm, lb: &b.lb, pairs: &pb },
+            &sopts,
+            progress,
+        );
+        let setup = setup.map(|h| h.join().unwrap_or_else(|e| std::panic::resume_unwind(e)));
+        (sparse, setup)
+    });
+    let sparse = sparse?;
     let mut timings = sparse.timings.clone();
     let mut screening = Vec::new();
     let mut dense = None;
     let mut chosen = None;
     let mut repair_rounds = Vec::new();
     if let Some(d) = &opts.dense {
+        let (solver, all, t_setup) = dense_setup.expect("set up when the dense stage is on")?;
+        timings.push(("dense_setup".to_string(), t_setup));
         let t = Instant::now();
-        progress("dense stage: set-up");
-        let (da, db) = (
-            DenseShape { mesh: &a.mesh, mass: &a.lb.mass, pairs: &a.pairs },
-            DenseShape { mesh: &b.mesh, mass: &b.lb.mass, pairs: &b.pairs },
-        );
-        let solver = DenseSolver::new(&da, &db, d)?;
-        // One farthest point sampling of A serves the screening (its first `ns` points) and the
-        // repair (its first `nr`): the sampling is greedy, so a shorter one is a prefix.
-        let nv = a.mesh.num_vertices();
-        let (ns, nr) = (opts.screen_samples.clamp(2, nv), opts.repair_samples.clamp(2, nv));
-        let all = SampleMetric::new(&a.fm, a.area(), farthest_point_sampling(&a.fm, ns.max(nr), &FpsOptions::default())?.samples)?;
         let (samples, rows_a) = (&all.samples[..ns], &all.rows[..ns]);
         let sb = 1.0 / b.area().sqrt();
         let quick = ZoomOutOptions { k_end: 50.min(d.zoomout.as_ref().map_or(d.k_fit, |z| z.k_end)), step: 5, subsample: d.zoomout.as_ref().map_or(0, |z| z.subsample) };
@@ -206,11 +221,9 @@ pub fn correspond(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progress
             Start::LandmarkFree => vec![None],
             Start::Sparse => vec![Some(0)],
         };
-        for src in &sources {
-            progress(&match src {
-                None => "dense stage: screening the landmark-free map".to_string(),
-                Some(ci) => format!("dense stage: screening candidate {}", ci + 1),
-            });
+        // The starts are screened independently, in parallel.
+        progress(&format!("dense stage: screening {} starts", sources.len()));
+        let screen = |src: &Option<usize>| -> Result<(Vec<usize>, Mat<f64>, Vec<Vec<f64>>, Screening)> {
             let landmarks: &[(usize, usize)] = match src {
                 None => &[],
                 Some(ci) => &sparse.candidates[*ci].pairs,
@@ -219,8 +232,6 @@ pub fn correspond(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progress
             let z = solver.zoomout(&c0, &quick);
             let images: Vec<usize> = samples.iter().map(|&s| z.images[s]).collect();
             let rows_b = b.fm.distances_each(&images)?;
-            sample_images.push(images.clone());
-            quick_maps.push(z.c_ba.clone());
             let (mut sum, mut cnt) = (0.0, 0usize);
             for i in 0..ns {
                 for j in i + 1..ns {
@@ -231,13 +242,21 @@ pub fn correspond(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progress
                     }
                 }
             }
-            sample_rows.push(rows_b);
-            screening.push(Screening {
+            let sc = Screening {
                 source: *src,
                 orientation_agreement: orientation_agreement(&a.mesh, &b.mesh, &z.images),
                 distortion: if cnt > 0 { sum / cnt as f64 } else { f64::INFINITY },
                 support: f64::INFINITY,
-            });
+            };
+            Ok((images, z.c_ba, rows_b, sc))
+        };
+        use rayon::prelude::*;
+        for r in sources.par_iter().map(screen).collect::<Vec<_>>() {
+            let (images, c_ba, rows_b, sc) = r?;
+            sample_images.push(images);
+            quick_maps.push(c_ba);
+            sample_rows.push(rows_b);
+            screening.push(sc);
         }
         // Consensus: maps from independent starts that land on the same correspondence
         // support each other. For every two screened maps, their mean disagreement at the
