@@ -67,6 +67,11 @@ pub struct PipelineArgs {
     /// polish (and carry the descriptor residual).
     #[arg(long, default_value_t = MatchOptions::default().quick_subsample)]
     pub sparse_subsample: usize,
+    /// Sparse stage: partial-flip repair radius (units of sqrt(area)): a preserving candidate
+    /// is refitted without the samples it sends within this distance of where a reversing
+    /// candidate sends them, and replaced when that lowers dis (0: off).
+    #[arg(long, default_value_t = MatchOptions::default().unflip_radius)]
+    pub unflip_radius: f64,
     /// Sparse stage: distinct coarse branch-and-bound solutions refined (at least --candidates).
     #[arg(long, default_value_t = MatchOptions::default().coarse_starts)]
     pub coarse_starts: usize,
@@ -210,6 +215,7 @@ impl PipelineArgs {
             residual_switch: self.residual_switch,
             repair_rounds: self.sparse_repair_rounds,
             quick_subsample: self.sparse_subsample,
+            unflip_radius: self.unflip_radius,
             relaxed: RelaxedOptions { rounds: self.relaxed_rounds, iterations: self.relaxed_iterations, ..Default::default() },
             ..Default::default()
         };

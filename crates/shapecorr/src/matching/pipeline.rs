@@ -106,6 +106,11 @@ pub struct MatchOptions {
     /// Vertices of A (farthest points in space) that estimate the quick ZoomOut's
     /// intermediate maps in the spectral start and polish, and carry the descriptor residual.
     pub quick_subsample: usize,
+    /// Partial-flip repair (spectral polish only): a preserving candidate is refitted without
+    /// the samples whose images lie within this distance (units of sqrt(area) of B) of a
+    /// reversing candidate's images of the same samples, and replaced by the refit when that
+    /// lowers `dis`. 0: off.
+    pub unflip_radius: f64,
 }
 
 /// The last step of each candidate, from sample points of B to vertices of B.
@@ -162,6 +167,7 @@ impl Default for MatchOptions {
             repair_rounds: 2,
             repair_factor: 2.0,
             quick_subsample: 1000,
+            unflip_radius: 0.1,
         }
     }
 }
@@ -504,15 +510,9 @@ pub fn match_shapes(
         }
         // The candidates are polished independently (in parallel); the row cache is shared.
         progress(&format!("polishing {} candidates", starts.len()));
-        let refine_one = |(start, is_spectral): (Vec<usize>, bool)| -> Result<Found> {
-            let assignment = if is_spectral && opts.refine_spectral { refine(&sa, &sb, ny, &bcost, start, opts).1 } else { start };
+        // The spectral polish from landmarks `(vertex of A, vertex of B)`.
+        let polish_from = |landmarks: &[(usize, usize)], assignment: Vec<usize>, signs: Option<Vec<i8>>, is_spectral: bool| -> Result<Found> {
             let linear = |i: usize, v: usize| vertex_linear(set, &sb, &bcost, mean, i, v);
-            let signs = if is_spectral { None } else { signs.clone() };
-            if !spectral_polish {
-                let images = polish(b.fm, &sa, &sb, ny, &assignment, opts, set, mean)?;
-                let (cost, _) = final_cost(&row_cache, b.fm, &sa, &images, opts.alpha, &linear)?;
-                return Ok(Found { repaired: 0, descriptor_residual: f64::NAN, cost, orientation_score: None, images, signs, assignment, spectral: is_spectral });
-            }
             let s = solver.as_ref().expect("the spectral polish has a solver");
             // The quick dense map from `landmarks`, fitted without the orientation term (so
             // that either orientation can win), with its orientation score and residual.
@@ -522,8 +522,7 @@ pub fn match_shapes(
                 let (_, images) = s.zoomout_at(&c, &quick, Some(&sub), &rows);
                 Ok((images[..nf].to_vec(), score, residual(&images[nf..])))
             };
-            let landmarks: Vec<(usize, usize)> = (0..nf).map(|i| (sa.samples[i], sb.samples[assignment[i]])).collect();
-            let (mut images, mut orientation_score, mut dres) = spectral_fit(&landmarks)?;
+            let (mut images, mut orientation_score, mut dres) = spectral_fit(landmarks)?;
             let (mut cost, mut rows_b) = final_cost(&row_cache, b.fm, &sa, &images, opts.alpha, &linear)?;
             // Repair: matches whose distances disagree with the rest are dropped, the map
             // is refitted to the others, and kept when `dis` decreases.
@@ -545,10 +544,52 @@ pub fn match_shapes(
             }
             Ok(Found { repaired, descriptor_residual: dres, cost, orientation_score, images, signs, assignment, spectral: is_spectral })
         };
+        let refine_one = |(start, is_spectral): (Vec<usize>, bool)| -> Result<Found> {
+            let assignment = if is_spectral && opts.refine_spectral { refine(&sa, &sb, ny, &bcost, start, opts).1 } else { start };
+            let linear = |i: usize, v: usize| vertex_linear(set, &sb, &bcost, mean, i, v);
+            let signs = if is_spectral { None } else { signs.clone() };
+            if !spectral_polish {
+                let images = polish(b.fm, &sa, &sb, ny, &assignment, opts, set, mean)?;
+                let (cost, _) = final_cost(&row_cache, b.fm, &sa, &images, opts.alpha, &linear)?;
+                return Ok(Found { repaired: 0, descriptor_residual: f64::NAN, cost, orientation_score: None, images, signs, assignment, spectral: is_spectral });
+            }
+            let landmarks: Vec<(usize, usize)> = (0..nf).map(|i| (sa.samples[i], sb.samples[assignment[i]])).collect();
+            polish_from(&landmarks, assignment, signs, is_spectral)
+        };
         use rayon::prelude::*;
-        for f in starts.into_par_iter().map(refine_one).collect::<Vec<_>>() {
-            results.push(f?);
+        let polished = starts.into_par_iter().map(refine_one).collect::<Result<Vec<_>>>()?;
+        // Partial flips: where a preserving candidate P sends samples near where a reversing
+        // candidate R sends them, P has that part mirrored (or the samples lie near the plane
+        // of symmetry). P is refitted without those samples; the refit shares P's
+        // assignment, so it replaces P only when its `dis` is lower.
+        let mut unflipped = Vec::new();
+        if spectral_polish && opts.unflip_radius > 0.0 {
+            let score = |f: &Found| f.orientation_score.unwrap_or(0.0);
+            let pairs: Vec<(&Found, &Found)> = polished
+                .iter()
+                .filter(|p| score(p) > 0.0)
+                .flat_map(|p| polished.iter().filter(|r| score(r) < 0.0).map(move |r| (p, r)))
+                .collect();
+            unflipped = pairs
+                .par_iter()
+                .filter_map(|&(p, r)| {
+                    let both: Vec<usize> = p.images.iter().chain(&r.images).copied().collect();
+                    let d = match row_cache.pairwise(b.fm, &both) {
+                        Ok(d) => d,
+                        Err(e) => return Some(Err(e)),
+                    };
+                    let near: Vec<bool> = (0..nf).map(|i| d[i][nf + i] < opts.unflip_radius).collect();
+                    let count = near.iter().filter(|&&x| x).count();
+                    if count < 3 || 2 * count > nf {
+                        return None;
+                    }
+                    let landmarks: Vec<(usize, usize)> = (0..nf).filter(|&i| !near[i]).map(|i| (sa.samples[i], p.images[i])).collect();
+                    Some(polish_from(&landmarks, p.assignment.clone(), p.signs.clone(), p.spectral))
+                })
+                .collect::<Result<Vec<_>>>()?;
         }
+        results.extend(polished);
+        results.extend(unflipped);
         t_polish += t.elapsed().as_secs_f64();
     }
     timings.push(("branch_and_bound".to_string(), t_bnb));
