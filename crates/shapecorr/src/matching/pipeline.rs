@@ -578,11 +578,7 @@ pub fn match_shapes(
                         Ok(d) => d,
                         Err(e) => return Some(Err(e)),
                     };
-                    let near: Vec<bool> = (0..nf).map(|i| d[i][nf + i] < opts.unflip_radius).collect();
-                    let count = near.iter().filter(|&&x| x).count();
-                    if count < 3 || 2 * count > nf {
-                        return None;
-                    }
+                    let near = partial_flip(&(0..nf).map(|i| d[i][nf + i]).collect::<Vec<_>>(), opts.unflip_radius)?;
                     let landmarks: Vec<(usize, usize)> = (0..nf).filter(|&i| !near[i]).map(|i| (sa.samples[i], p.images[i])).collect();
                     Some(polish_from(&landmarks, p.assignment.clone(), p.signs.clone(), p.spectral))
                 })
@@ -633,6 +629,16 @@ pub fn match_shapes(
     rank_candidates(&mut ranked, opts.residual_switch, opts.residual_cost_slack);
     ranked.truncate(opts.candidates.max(1));
     Ok(MatchResult { candidates: ranked, timings, bnb_nodes: nodes, bnb_proven_optimal: proven })
+}
+
+/// The samples of a partial flip: given, per sample, the distance between its images under
+/// a preserving and a reversing candidate (length `n`), those closer than `radius`, when there
+/// are at least 3 and at most half of them (fewer: nothing to repair; more: the preserving
+/// candidate is mostly the reflection, and its other samples are too few to refit from).
+pub(crate) fn partial_flip(distances: &[f64], radius: f64) -> Option<Vec<bool>> {
+    let near: Vec<bool> = distances.iter().map(|&d| d < radius).collect();
+    let count = near.iter().filter(|&&x| x).count();
+    (count >= 3 && 2 * count <= distances.len()).then_some(near)
 }
 
 /// Orders candidates (given sorted by cost): the direct map first, then the reflected one,
@@ -975,5 +981,18 @@ mod tests {
         c.push(cand(150.0, Orientation::Preserving, 0.2));
         rank_candidates(&mut c, 0.8, 1.5);
         assert_eq!(c[0].cost, 150.0);
+    }
+
+    #[test]
+    fn a_partial_flip_is_a_minority_of_at_least_three_samples() {
+        // 10 samples: 4 sent near the reflection's images, the rest far from them.
+        let d = [0.01, 0.5, 0.02, 0.6, 0.7, 0.03, 0.8, 0.09, 0.4, 0.3];
+        assert_eq!(partial_flip(&d, 0.1), Some(vec![true, false, true, false, false, true, false, true, false, false]));
+        // Two near samples are not a part (points near the plane of symmetry).
+        assert_eq!(partial_flip(&d, 0.025), None);
+        // Most samples near the reflection: nothing left to refit from.
+        assert_eq!(partial_flip(&d, 0.65), None);
+        // Exactly half still counts.
+        assert!(partial_flip(&d, 0.35).is_some_and(|m| m.iter().filter(|&&x| x).count() == 5));
     }
 }
