@@ -72,6 +72,9 @@ pub struct PipelineArgs {
     /// candidate sends them, and replaced when that lowers dis (0: off).
     #[arg(long, default_value_t = MatchOptions::default().unflip_radius)]
     pub unflip_radius: f64,
+    /// Sparse stage: partial-flip refits in a row (each from the previous one while dis decreases).
+    #[arg(long, default_value_t = MatchOptions::default().unflip_rounds)]
+    pub unflip_rounds: usize,
     /// Sparse stage: distinct coarse branch-and-bound solutions refined (at least --candidates).
     #[arg(long, default_value_t = MatchOptions::default().coarse_starts)]
     pub coarse_starts: usize,
@@ -216,6 +219,7 @@ impl PipelineArgs {
             repair_rounds: self.sparse_repair_rounds,
             quick_subsample: self.sparse_subsample,
             unflip_radius: self.unflip_radius,
+            unflip_rounds: self.unflip_rounds,
             relaxed: RelaxedOptions { rounds: self.relaxed_rounds, iterations: self.relaxed_iterations, ..Default::default() },
             ..Default::default()
         };

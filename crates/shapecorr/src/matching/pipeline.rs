@@ -111,6 +111,8 @@ pub struct MatchOptions {
     /// reversing candidate's images of the same samples, and replaced by the refit when that
     /// lowers `dis`. 0: off.
     pub unflip_radius: f64,
+    /// Partial-flip refits in a row (each from the previous one while `dis` decreases).
+    pub unflip_rounds: usize,
 }
 
 /// The last step of each candidate, from sample points of B to vertices of B.
@@ -168,6 +170,7 @@ impl Default for MatchOptions {
             repair_factor: 2.0,
             quick_subsample: 1000,
             unflip_radius: 0.1,
+            unflip_rounds: 1,
         }
     }
 }
@@ -563,26 +566,38 @@ pub fn match_shapes(
         // of symmetry). P is refitted without those samples; the refit shares P's
         // assignment, so it replaces P only when its `dis` is lower.
         let mut unflipped = Vec::new();
-        if spectral_polish && opts.unflip_radius > 0.0 {
+        if spectral_polish && opts.unflip_radius > 0.0 && opts.unflip_rounds > 0 {
             let score = |f: &Found| f.orientation_score.unwrap_or(0.0);
             let pairs: Vec<(&Found, &Found)> = polished
                 .iter()
                 .filter(|p| score(p) > 0.0)
                 .flat_map(|p| polished.iter().filter(|r| score(r) < 0.0).map(move |r| (p, r)))
                 .collect();
-            unflipped = pairs
+            // Up to `unflip_rounds` refits in a row, each from the previous one while `dis`
+            // decreases; all share P's assignment, so the cheapest of them and P survives.
+            let chains = pairs
                 .par_iter()
-                .filter_map(|&(p, r)| {
-                    let both: Vec<usize> = p.images.iter().chain(&r.images).copied().collect();
-                    let d = match row_cache.pairwise(b.fm, &both) {
-                        Ok(d) => d,
-                        Err(e) => return Some(Err(e)),
-                    };
-                    let near = partial_flip(&(0..nf).map(|i| d[i][nf + i]).collect::<Vec<_>>(), opts.unflip_radius)?;
-                    let landmarks: Vec<(usize, usize)> = (0..nf).filter(|&i| !near[i]).map(|i| (sa.samples[i], p.images[i])).collect();
-                    Some(polish_from(&landmarks, p.assignment.clone(), p.signs.clone(), p.spectral))
+                .map(|&(p, r)| -> Result<Vec<Found>> {
+                    let mut out: Vec<Found> = Vec::new();
+                    for _ in 0..opts.unflip_rounds {
+                        let src = out.last().unwrap_or(p);
+                        let both: Vec<usize> = src.images.iter().chain(&r.images).copied().collect();
+                        let d = row_cache.pairwise(b.fm, &both)?;
+                        let Some(near) = partial_flip(&(0..nf).map(|i| d[i][nf + i]).collect::<Vec<_>>(), opts.unflip_radius) else {
+                            break;
+                        };
+                        let landmarks: Vec<(usize, usize)> = (0..nf).filter(|&i| !near[i]).map(|i| (sa.samples[i], src.images[i])).collect();
+                        let f = polish_from(&landmarks, p.assignment.clone(), p.signs.clone(), p.spectral)?;
+                        let better = f.cost < src.cost;
+                        out.push(f);
+                        if !better {
+                            break;
+                        }
+                    }
+                    Ok(out)
                 })
                 .collect::<Result<Vec<_>>>()?;
+            unflipped = chains.into_iter().flatten().collect();
         }
         results.extend(polished);
         results.extend(unflipped);
