@@ -568,11 +568,17 @@ pub fn match_shapes(
         let mut unflipped = Vec::new();
         if spectral_polish && opts.unflip_radius > 0.0 && opts.unflip_rounds > 0 {
             let score = |f: &Found| f.orientation_score.unwrap_or(0.0);
-            let pairs: Vec<(&Found, &Found)> = polished
-                .iter()
-                .filter(|p| score(p) > 0.0)
-                .flat_map(|p| polished.iter().filter(|r| score(r) < 0.0).map(move |r| (p, r)))
-                .collect();
+            // Candidates that will count once (see below) are repaired once, from the cheapest.
+            let mut order: Vec<&Found> = polished.iter().collect();
+            order.sort_by(|x, y| x.cost.total_cmp(&y.cost));
+            let mut reps: Vec<&Found> = Vec::new();
+            for f in order {
+                if !reps.iter().any(|u| same_correspondence(&sb, &u.assignment, &f.assignment, opts.distinct)) {
+                    reps.push(f);
+                }
+            }
+            let pairs: Vec<(&Found, &Found)> =
+                reps.iter().filter(|p| score(p) > 0.0).flat_map(|&p| reps.iter().filter(|r| score(r) < 0.0).map(move |&r| (p, r))).collect();
             // Up to `unflip_rounds` refits in a row, each from the previous one while `dis`
             // decreases; all share P's assignment, so the cheapest of them and P survives.
             let chains = pairs
@@ -611,7 +617,7 @@ pub fn match_shapes(
     // average) count once, at their lowest cost.
     let mut unique: Vec<Found> = Vec::new();
     for r in results {
-        match unique.iter_mut().find(|u| (0..nf).map(|i| sb.dist[u.assignment[i] * ny + r.assignment[i]]).sum::<f64>() / (nf as f64) < opts.distinct) {
+        match unique.iter_mut().find(|u| same_correspondence(&sb, &u.assignment, &r.assignment, opts.distinct)) {
             Some(u) => u.spectral |= r.spectral,
             None => unique.push(r),
         }
@@ -644,6 +650,13 @@ pub fn match_shapes(
     rank_candidates(&mut ranked, opts.residual_switch, opts.residual_cost_slack);
     ranked.truncate(opts.candidates.max(1));
     Ok(MatchResult { candidates: ranked, timings, bnb_nodes: nodes, bnb_proven_optimal: proven })
+}
+
+/// Whether two assignments (indices into B's samples, one per sample of A) are the same
+/// correspondence: images of the same point less than `distinct` apart on average.
+fn same_correspondence(sb: &Side, x: &[usize], y: &[usize], distinct: f64) -> bool {
+    let ny = sb.samples.len();
+    x.iter().zip(y).map(|(&p, &q)| sb.dist[p * ny + q]).sum::<f64>() / (x.len().max(1) as f64) < distinct
 }
 
 /// The samples of a partial flip: given, per sample, the distance between its images under
