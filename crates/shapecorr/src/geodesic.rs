@@ -357,6 +357,13 @@ impl FrontHeap {
         self.sift_up(i);
     }
 
+    /// Puts `item` at slot `i` and records its position.
+    #[inline]
+    fn place(&mut self, i: usize, item: (u64, u32)) {
+        self.heap[i] = item;
+        self.pos[item.1 as usize] = i as u32;
+    }
+
     fn sift_up(&mut self, mut i: usize) {
         let item = self.heap[i];
         while i > 0 {
@@ -364,12 +371,10 @@ impl FrontHeap {
             if self.heap[parent] <= item {
                 break;
             }
-            self.heap[i] = self.heap[parent];
-            self.pos[self.heap[i].1 as usize] = i as u32;
+            self.place(i, self.heap[parent]);
             i = parent;
         }
-        self.heap[i] = item;
-        self.pos[item.1 as usize] = i as u32;
+        self.place(i, item);
     }
 
     fn pop(&mut self) -> Option<(u64, u32)> {
@@ -393,12 +398,10 @@ impl FrontHeap {
                 if self.heap[best] >= last {
                     break;
                 }
-                self.heap[i] = self.heap[best];
-                self.pos[self.heap[i].1 as usize] = i as u32;
+                self.place(i, self.heap[best]);
                 i = best;
             }
-            self.heap[i] = last;
-            self.pos[last.1 as usize] = i as u32;
+            self.place(i, last);
         }
         Some(top)
     }

@@ -134,9 +134,6 @@ pub struct DenseSolver<'a> {
     /// Hessians of the orientation and descriptor-commutativity terms (unweighted), with
     /// their normalising sums (`k (|op_a|^2 + |op_b|^2)`, minus `2 tr tr` for the latter).
     h_orient: Option<(Mat<f64>, f64)>,
-    /// The orientation Hessian with `O_B` negated (asking for the other orientation), built
-    /// on first use.
-    h_orient_flipped: std::sync::OnceLock<Option<(Mat<f64>, f64)>>,
     h_dcomm: Option<(Mat<f64>, f64)>,
     /// The orientation operators `(O_A, O_B)` (`k x k`; `O_B` negated when `reversing`).
     orient_ops: Vec<(Mat<f64>, Mat<f64>)>,
@@ -227,25 +224,19 @@ impl<'a> DenseSolver<'a> {
         let (h_orient, h_dcomm) = rayon::join(|| hess(true), || hess(false));
         let (h_orient, h_dcomm) = (h_orient?, h_dcomm?);
         let orient_ops = ops.into_iter().filter(|o| o.0).map(|o| (o.1, o.2)).collect();
-        Ok(DenseSolver { a, b, opts: opts.clone(), k, la, lb, pa, pb, ma, wks, h_orient, h_orient_flipped: std::sync::OnceLock::new(), h_dcomm, orient_ops, setup_seconds: t.elapsed().as_secs_f64() })
+        Ok(DenseSolver { a, b, opts: opts.clone(), k, la, lb, pa, pb, ma, wks, h_orient, h_dcomm, orient_ops, setup_seconds: t.elapsed().as_secs_f64() })
     }
 
     /// The initial functional map (`k_fit x k_fit`, B to A coefficients) from `landmarks`
     /// `(vertex of A, vertex of B)` plus the landmark-free terms.
     pub fn fit(&self, landmarks: &[(usize, usize)]) -> Result<Mat<f64>> {
-        self.fit_weighted(landmarks, self.opts.mu_orient, false)
-    }
-
-    /// As [`DenseSolver::fit`], with the orientation term asking for the opposite orientation
-    /// when `flip` (a reflected map where the solver asks for direct ones, and conversely).
-    pub fn fit_oriented(&self, landmarks: &[(usize, usize)], flip: bool) -> Result<Mat<f64>> {
-        self.fit_weighted(landmarks, self.opts.mu_orient, flip)
+        self.fit_weighted(landmarks, self.opts.mu_orient)
     }
 
     /// As [`DenseSolver::fit`] without the orientation term: the map that the descriptors and
     /// landmarks alone ask for, direct or reflected (for [`DenseSolver::orientation_score`]).
     pub fn fit_unoriented(&self, landmarks: &[(usize, usize)]) -> Result<Mat<f64>> {
-        self.fit_weighted(landmarks, 0.0, false)
+        self.fit_weighted(landmarks, 0.0)
     }
 
     /// How a functional map `c_ba` (`kA x kB`, B to A; its leading `k_fit x k_fit` block is
@@ -275,22 +266,7 @@ impl<'a> DenseSolver<'a> {
         (norm_sum > 0.0).then(|| cross_sum / norm_sum)
     }
 
-    /// The orientation Hessian, for `O_B` negated when `flip`.
-    fn orientation_hessian(&self, flip: bool) -> Result<Option<&(Mat<f64>, f64)>> {
-        if !flip || self.h_orient.is_none() {
-            return Ok(self.h_orient.as_ref());
-        }
-        if self.h_orient_flipped.get().is_none() {
-            let neg: Vec<Mat<f64>> = self.orient_ops.iter().map(|(_, ob)| -ob).collect();
-            let sel: Vec<(&Mat<f64>, &Mat<f64>)> = self.orient_ops.iter().zip(&neg).map(|((oa, _), nb)| (oa, nb)).collect();
-            let h = fmap::operator_hessian(self.k, self.k, &sel)?;
-            let t = self.h_orient.as_ref().map_or(0.0, |x| x.1);
-            let _ = self.h_orient_flipped.set(Some((h, t)));
-        }
-        Ok(self.h_orient_flipped.get().and_then(|x| x.as_ref()))
-    }
-
-    fn fit_weighted(&self, landmarks: &[(usize, usize)], mu_orient: f64, flip: bool) -> Result<Mat<f64>> {
+    fn fit_weighted(&self, landmarks: &[(usize, usize)], mu_orient: f64) -> Result<Mat<f64>> {
         let (na, nb, k) = (self.pa.nrows(), self.pb.nrows(), self.k);
         if let Some(&(i, j)) = landmarks.iter().find(|&&(i, j)| i >= na || j >= nb) {
             return Err(Error::InvalidArgument(format!("landmark ({i}, {j}) out of range ({na} and {nb} vertices)")));
@@ -333,8 +309,7 @@ impl<'a> DenseSolver<'a> {
         let tau_l = (kf * mask.iter().sum::<f64>() / (kf * kf)).max(1e-300);
         let mask: Vec<f64> = mask.into_iter().map(|x| o.mu_lap * x / tau_l).collect();
         let mut hs: Vec<(f64, &Mat<f64>)> = Vec::new();
-        let h_orient = if mu_orient > 0.0 { self.orientation_hessian(flip)? } else { None };
-        for (h, w) in [(h_orient, mu_orient), (self.h_dcomm.as_ref(), o.mu_dcomm)] {
+        for (h, w) in [(self.h_orient.as_ref(), mu_orient), (self.h_dcomm.as_ref(), o.mu_dcomm)] {
             if let Some((h, t)) = h.filter(|_| w > 0.0) {
                 let tau = (t * kf / (kf * kf) / p_eff).max(1e-300);
                 hs.push((w / tau, h));
