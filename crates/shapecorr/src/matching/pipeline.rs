@@ -552,7 +552,7 @@ pub fn match_shapes(
             let linear = |i: usize, v: usize| vertex_linear(set, &sb, &bcost, mean, i, v);
             let signs = if is_spectral { None } else { signs.clone() };
             if !spectral_polish {
-                let images = polish(b.fm, &sa, &sb, ny, &assignment, opts, set, mean)?;
+                let images = polish(b.fm, &row_cache, &sa, &sb, ny, &assignment, opts, set, mean)?;
                 let (cost, _) = final_cost(&row_cache, b.fm, &sa, &images, opts.alpha, &linear)?;
                 return Ok(Found { repaired: 0, descriptor_residual: f64::NAN, cost, orientation_score: None, images, signs, assignment, spectral: is_spectral });
             }
@@ -742,12 +742,19 @@ impl<'s> RowCache<'s> {
     /// (`n x n`, from `images[i]`'s row). The cache is locked only to look up and insert rows,
     /// never while marching.
     fn pairwise(&self, fm: &FastMarching, images: &[usize]) -> Result<Vec<Vec<f64>>> {
+        let rows = self.rows(fm, images)?;
+        Ok(images.iter().map(|&v| images.iter().map(|&w| rows.get(v)[w]).collect()).collect())
+    }
+
+    /// The scaled distance rows on B from each of `vertices` (B's samples and cached rows
+    /// reused, the others marched in parallel and cached).
+    fn rows(&self, fm: &FastMarching, vertices: &[usize]) -> Result<Rows<'_>> {
         use std::sync::Arc;
         let mut known: HashMap<usize, Arc<Vec<f64>>> = HashMap::new();
         let mut missing = Vec::new();
         {
             let rows = self.rows.lock().unwrap_or_else(|e| e.into_inner());
-            for &v in images {
+            for &v in vertices {
                 if self.sample_of.contains_key(&v) || known.contains_key(&v) {
                     continue;
                 }
@@ -773,13 +780,23 @@ impl<'s> RowCache<'s> {
                 known.insert(v, r);
             }
         }
-        let row = |v: usize| -> &[f64] {
-            match self.sample_of.get(&v) {
-                Some(&p) => &self.sb.rows[p],
-                None => &known[&v],
-            }
-        };
-        Ok(images.iter().map(|&v| images.iter().map(|&w| row(v)[w]).collect()).collect())
+        Ok(Rows { cache: self, known })
+    }
+}
+
+/// Distance rows that [`RowCache::rows`] gathered.
+struct Rows<'c> {
+    cache: &'c RowCache<'c>,
+    known: HashMap<usize, std::sync::Arc<Vec<f64>>>,
+}
+
+impl Rows<'_> {
+    /// The row of `v` (one of the vertices asked for).
+    fn get(&self, v: usize) -> &[f64] {
+        match self.cache.sample_of.get(&v) {
+            Some(&p) => &self.cache.sb.rows[p],
+            None => &self.known[&v],
+        }
     }
 }
 
@@ -847,9 +864,10 @@ fn triple_orientation(ma: &Mesh, mb: &Mesh, nra: &[[f64; 3]], nrb: &[[f64; 3]], 
 /// (descriptor term where the descriptor is defined at every vertex, plus distances to the
 /// other matched points) (their images held at their sample points, whose distance rows to
 /// every vertex are known). Then `rounds` more passes use exact distance rows from the current
-/// images (one fast march per point). Returns vertices of B.
+/// images (one fast march per point, through `cache`: points that did not move reuse their
+/// rows). Returns vertices of B.
 #[allow(clippy::too_many_arguments)]
-fn polish(fm: &FastMarching, sa: &Side, sb: &Side, ny: usize, a: &[usize], opts: &MatchOptions, set: &DescriptorSet, mean: f64) -> Result<Vec<usize>> {
+fn polish(fm: &FastMarching, cache: &RowCache<'_>, sa: &Side, sb: &Side, ny: usize, a: &[usize], opts: &MatchOptions, set: &DescriptorSet, mean: f64) -> Result<Vec<usize>> {
     let (nf, rounds) = (opts.fine, opts.polish_rounds);
     // Without a descriptor at every vertex, only the distances count.
     let no_b = |_: usize, _: usize| 0.0;
@@ -860,7 +878,7 @@ fn polish(fm: &FastMarching, sa: &Side, sb: &Side, ny: usize, a: &[usize], opts:
             spacing = spacing.min(sb.dist[y * ny + z]);
         }
     }
-    let step = |rows: &[&Vec<f64>], center: &[usize]| -> Vec<usize> {
+    let step = |rows: &[&[f64]], center: &[usize]| -> Vec<usize> {
         (0..nf)
             .map(|i| {
                 let fit = |v: usize| {
@@ -879,13 +897,12 @@ fn polish(fm: &FastMarching, sa: &Side, sb: &Side, ny: usize, a: &[usize], opts:
             })
             .collect()
     };
-    let sample_rows: Vec<&Vec<f64>> = a.iter().map(|&y| &sb.rows[y]).collect();
+    let sample_rows: Vec<&[f64]> = a.iter().map(|&y| sb.rows[y].as_slice()).collect();
     let centers: Vec<usize> = a.iter().map(|&y| sb.samples[y]).collect();
     let mut images = step(&sample_rows, &centers);
     for _ in 0..rounds {
-        let rows: Vec<Vec<f64>> =
-            fm.distances_each(&images)?.into_iter().map(|r| r.into_iter().map(|d| d * sb.scale).collect()).collect();
-        let refs: Vec<&Vec<f64>> = rows.iter().collect();
+        let rows = cache.rows(fm, &images)?;
+        let refs: Vec<&[f64]> = images.iter().map(|&v| rows.get(v)).collect();
         let next = step(&refs, &images);
         if next == images {
             break;
