@@ -65,6 +65,18 @@ fn nearest_rows_is_exact() {
     }
 }
 
+/// Points far closer together than single precision resolves at their distance from the
+/// origin: the double-precision check still picks the true nearest one.
+#[test]
+fn nearest_rows_resolves_below_single_precision() {
+    let p = faer::Mat::from_fn(200, 3, |j, c| if c == 0 { 10.0 + j as f64 * 1e-4 } else { 10.0 });
+    let q = faer::Mat::from_fn(200, 3, |i, c| if c == 0 { 10.0 + ((i * 37) % 200) as f64 * 1e-4 + 3e-5 } else { 10.0 });
+    let got = nearest_rows(p.as_ref(), q.as_ref());
+    for (i, &g) in got.iter().enumerate() {
+        assert_eq!(g, (i * 37) % 200, "query {i}");
+    }
+}
+
 #[test]
 fn pipeline_recovers_a_vertex_permuted_copy() {
     let a = shapes::bumpy_sphere(4, 0.25);

@@ -12,72 +12,74 @@ use rayon::prelude::*;
 /// Lanes of the branch-free minimum search (a multiple of the SIMD width).
 const LANES: usize = 16;
 
-/// The index of the smallest `norms[j] - 2 col[j]`, the first one on ties (as a plain
-/// left-to-right scan with `<`). Each lane keeps its own first minimum over the indices
-/// congruent to it; the lanes are then merged by value, ties to the lower index, which is the
-/// first minimum overall. Written without branches so that it vectorises; on x86-64 with AVX2
-/// (checked at run time) it is compiled for that instruction set.
-fn argmin_shifted(norms: &[f32], col: &[f32]) -> usize {
+/// The single-precision screen's tolerance in `d` dimensions, relative to `|q|^2 + max |p|^2`
+/// (see [`nearest_rows`]): twice the worst-case rounding error of `|p|^2 - 2 q.p` in `f32`
+/// (the inputs' rounding and a `d`-term sum, `(4 + d)` units of `f32::EPSILON`).
+fn screen_tol(d: usize) -> f32 {
+    2.0 * (4 + d) as f32 * f32::EPSILON
+}
+
+/// The smallest of `norms[j] - 2 col[j]` over each chunk of `LANES` consecutive points
+/// (written to `chunk_min`, one per chunk, the last one possibly partial), and over all
+/// (infinity when empty or all NaN). Written without branches so that it vectorises; on
+/// x86-64 with AVX2 (checked at run time) it is compiled for that instruction set.
+fn min_shifted(norms: &[f32], col: &[f32], chunk_min: &mut Vec<f32>) -> f32 {
     #[cfg(target_arch = "x86_64")]
     {
         if std::arch::is_x86_feature_detected!("avx2") {
             // SAFETY: the CPU supports AVX2, checked just above.
-            return unsafe { argmin_avx2(norms, col) };
+            return unsafe { min_avx2(norms, col, chunk_min) };
         }
     }
-    argmin_lanes(norms, col)
+    min_lanes(norms, col, chunk_min)
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-unsafe fn argmin_avx2(norms: &[f32], col: &[f32]) -> usize {
-    argmin_lanes(norms, col)
+unsafe fn min_avx2(norms: &[f32], col: &[f32], chunk_min: &mut Vec<f32>) -> f32 {
+    min_lanes(norms, col, chunk_min)
 }
 
 #[inline(always)]
-fn argmin_lanes(norms: &[f32], col: &[f32]) -> usize {
+fn min_lanes(norms: &[f32], col: &[f32], chunk_min: &mut Vec<f32>) -> f32 {
     let n = norms.len().min(col.len());
     let full = n / LANES * LANES;
-    let mut best = [f32::INFINITY; LANES];
-    let mut arg = [0u32; LANES];
-    let mut idx = [0u32; LANES];
-    for (l, i) in idx.iter_mut().enumerate() {
-        *i = l as u32;
-    }
+    chunk_min.clear();
+    let mut out = f32::INFINITY;
     for (nc, cc) in norms[..full].chunks_exact(LANES).zip(col[..full].chunks_exact(LANES)) {
+        let mut d = [0f32; LANES];
         for l in 0..LANES {
-            let d = nc[l] - 2.0 * cc[l];
-            let better = d < best[l];
-            best[l] = if better { d } else { best[l] };
-            arg[l] = if better { idx[l] } else { arg[l] };
-            idx[l] += LANES as u32;
+            d[l] = nc[l] - 2.0 * cc[l];
         }
-    }
-    let mut out = (f32::INFINITY, usize::MAX);
-    for l in 0..LANES {
-        let a = arg[l] as usize;
-        if best[l] < out.0 || (best[l] == out.0 && a < out.1) {
-            out = (best[l], a);
+        let mut m = f32::INFINITY;
+        for x in d {
+            m = if x < m { x } else { m };
         }
+        chunk_min.push(m);
+        out = if m < out { m } else { out };
     }
-    for j in full..n {
-        let d = norms[j] - 2.0 * col[j];
-        if d < out.0 {
-            out = (d, j);
+    if full < n {
+        let mut m = f32::INFINITY;
+        for j in full..n {
+            let d = norms[j] - 2.0 * col[j];
+            m = if d < m { d } else { m };
         }
+        chunk_min.push(m);
+        out = if m < out { m } else { out };
     }
-    // All distances NaN (or none): the first point, as the plain scan gives.
-    if out.1 == usize::MAX { 0 } else { out.1 }
+    out
 }
 
 /// For each row of `queries` (`nq x d`), the index of the nearest row of `points` (`np x d`)
 /// in the Euclidean norm; ties go to the lowest index. Returns a vector of length `nq` with
 /// entries in `0..np` (empty when `np == 0`).
 ///
-/// The products and distances are computed in single precision (twice the throughput of
-/// double). The inputs are spectral embeddings of unit order, where single precision resolves
-/// distances far below those between neighbouring vertices; only near-ties, which are
-/// arbitrary anyway, can come out differently than in double precision. Fewer than 2^32 points.
+/// Two passes per query: single-precision products (twice the throughput of double) screen
+/// the points, and every point whose single-precision distance is within a tolerance of the
+/// smallest (twice the worst-case rounding error of the screen, see `screen_tol`) is
+/// measured again in double precision, which decides. So the answer is the double-precision
+/// nearest neighbour even where neighbours are closer than single precision resolves (fine
+/// meshes in few dimensions).
 ///
 /// Panics if the column counts differ (a programming error, not an input error).
 pub fn nearest_rows(points: MatRef<'_, f64>, queries: MatRef<'_, f64>) -> Vec<usize> {
@@ -87,7 +89,12 @@ pub fn nearest_rows(points: MatRef<'_, f64>, queries: MatRef<'_, f64>) -> Vec<us
         return Vec::new();
     }
     let p32 = Mat::<f32>::from_fn(np, d, |i, j| points[(i, j)] as f32);
-    let norms: Vec<f32> = (0..np).map(|j| (0..d).map(|c| points[(j, c)].powi(2)).sum::<f64>() as f32).collect();
+    let norms: Vec<f64> = (0..np).map(|j| (0..d).map(|c| points[(j, c)].powi(2)).sum::<f64>()).collect();
+    let norms32: Vec<f32> = norms.iter().map(|&x| x as f32).collect();
+    let max_norm = norms.iter().copied().fold(0.0f64, f64::max) as f32;
+    // Row-major copy of the points for the double-precision checks.
+    let rows: Vec<f64> = (0..np).flat_map(|j| (0..d).map(move |c| points[(j, c)])).collect();
+    let rel_tol = screen_tol(d);
     // Blocks of queries small enough that a block of products stays around 256K entries
     // (1 MB: 32 MB blocks went to mmap and page faults every time).
     let block = (262_144 / np).clamp(16, 1024);
@@ -96,8 +103,8 @@ pub fn nearest_rows(points: MatRef<'_, f64>, queries: MatRef<'_, f64>) -> Vec<us
     let parts: Vec<Vec<usize>> = starts
         .par_iter()
         .map_init(
-            || (Mat::<f32>::zeros(np, block.min(nq)), Mat::<f32>::zeros(block.min(nq), d)),
-            |(g, qb), &s| {
+            || (Mat::<f32>::zeros(np, block.min(nq)), Mat::<f32>::zeros(block.min(nq), d), Vec::with_capacity(np / LANES + 1)),
+            |(g, qb, chunks), &s| {
                 let e = (s + block).min(nq);
                 for j in 0..d {
                     for i in 0..e - s {
@@ -108,7 +115,24 @@ pub fn nearest_rows(points: MatRef<'_, f64>, queries: MatRef<'_, f64>) -> Vec<us
                 (0..e - s)
                     .map(|q| {
                         let col = g.col(q).try_as_col_major().expect("an owned matrix is column-major").as_slice();
-                        argmin_shifted(&norms, col)
+                        let lo = min_shifted(&norms32, col, chunks);
+                        let qv: Vec<f64> = (0..d).map(|c| queries[(s + q, c)]).collect();
+                        let qn: f64 = qv.iter().map(|x| x * x).sum();
+                        let tol = rel_tol * (qn as f32 + max_norm) + f32::MIN_POSITIVE;
+                        let mut best = (f64::INFINITY, 0usize);
+                        // Only chunks whose minimum passes hold candidates.
+                        let passing = chunks.iter().enumerate().filter(|(_, &m)| m <= lo + tol).map(|(c, _)| c);
+                        for j in passing.flat_map(|c| c * LANES..((c + 1) * LANES).min(np)) {
+                            // NaN distances never pass, as in a plain `<` scan.
+                            if norms32[j] - 2.0 * col[j] <= lo + tol {
+                                let dot: f64 = rows[j * d..(j + 1) * d].iter().zip(&qv).map(|(a, b)| a * b).sum();
+                                let dj = norms[j] - 2.0 * dot;
+                                if dj < best.0 {
+                                    best = (dj, j);
+                                }
+                            }
+                        }
+                        best.1
                     })
                     .collect()
             },
@@ -119,43 +143,35 @@ pub fn nearest_rows(points: MatRef<'_, f64>, queries: MatRef<'_, f64>) -> Vec<us
 
 #[cfg(test)]
 mod tests {
-    use super::argmin_shifted;
+    use super::min_shifted;
 
-    fn plain(norms: &[f32], col: &[f32]) -> usize {
-        let mut best = (f32::INFINITY, 0);
-        for j in 0..norms.len() {
-            let d = norms[j] - 2.0 * col[j];
-            if d < best.0 {
-                best = (d, j);
-            }
-        }
-        best.1
-    }
-
-    /// The lane-wise search returns what a left-to-right scan returns, ties and all: values
-    /// from a small set (many ties), every length around the lane width, NaN and infinite
-    /// entries.
+    /// The lane-wise minima (overall and per chunk) equal a plain scan's, for every length around the lane width,
+    /// with NaN and infinite entries.
     #[test]
-    fn lane_search_equals_the_plain_scan() {
+    fn lane_minimum_equals_the_plain_scan() {
         let mut x = 12345u64;
         let mut next = || {
             x ^= x << 13;
             x ^= x >> 7;
             x ^= x << 17;
-            (x % 5) as f32
+            (x % 1000) as f32 * 0.01 - 3.0
         };
         for n in 0..70 {
-            for _ in 0..20 {
-                let norms: Vec<f32> = (0..n).map(|_| next()).collect();
-                let col: Vec<f32> = (0..n).map(|_| next() * 0.5).collect();
-                assert_eq!(argmin_shifted(&norms, &col), plain(&norms, &col), "n = {n}");
+            let norms: Vec<f32> = (0..n).map(|_| next()).collect();
+            let col: Vec<f32> = (0..n).map(|_| next()).collect();
+            let plain = (0..n).map(|j| norms[j] - 2.0 * col[j]).fold(f32::INFINITY, |a, b| if b < a { b } else { a });
+            let mut chunks = Vec::new();
+            assert_eq!(min_shifted(&norms, &col, &mut chunks), plain, "n = {n}");
+            assert_eq!(chunks.len(), n.div_ceil(super::LANES));
+            for (c, &m) in chunks.iter().enumerate() {
+                let lo = (c * super::LANES..((c + 1) * super::LANES).min(n)).map(|j| norms[j] - 2.0 * col[j]).fold(f32::INFINITY, |a, b| if b < a { b } else { a });
+                assert_eq!(m, lo, "n = {n}, chunk {c}");
             }
         }
-        let nan = vec![f32::NAN; 11];
-        assert_eq!(argmin_shifted(&nan, &nan), 0);
+        assert_eq!(min_shifted(&[f32::NAN; 11], &[0.0; 11], &mut Vec::new()), f32::INFINITY);
         let mut v = vec![f32::INFINITY; 19];
         v[13] = 1.0;
         v[5] = f32::NAN;
-        assert_eq!(argmin_shifted(&v, &[0.0; 19]), plain(&v, &[0.0; 19]));
+        assert_eq!(min_shifted(&v, &[0.0; 19], &mut Vec::new()), 1.0);
     }
 }
