@@ -12,6 +12,9 @@ use rayon::prelude::*;
 /// Lanes of the branch-free minimum search (a multiple of the SIMD width).
 const LANES: usize = 16;
 
+/// Points per chunk whose minimum the search records (a multiple of `LANES`).
+const CHUNK: usize = 128;
+
 /// The single-precision screen's tolerance in `d` dimensions, relative to `|q|^2 + max |p|^2`
 /// (see [`nearest_rows`]): twice the worst-case rounding error of `|p|^2 - 2 q.p` in `f32`
 /// (the inputs' rounding and a `d`-term sum, `(4 + d)` units of `f32::EPSILON`).
@@ -19,7 +22,7 @@ fn screen_tol(d: usize) -> f32 {
     2.0 * (4 + d) as f32 * f32::EPSILON
 }
 
-/// The smallest of `norms[j] - 2 col[j]` over each chunk of `LANES` consecutive points
+/// The smallest of `norms[j] - 2 col[j]` over each chunk of `CHUNK` consecutive points
 /// (written to `chunk_min`, one per chunk, the last one possibly partial), and over all
 /// (infinity when empty or all NaN). Written without branches so that it vectorises; on
 /// x86-64 with AVX2 (checked at run time) it is compiled for that instruction set.
@@ -43,25 +46,24 @@ unsafe fn min_avx2(norms: &[f32], col: &[f32], chunk_min: &mut Vec<f32>) -> f32 
 #[inline(always)]
 fn min_lanes(norms: &[f32], col: &[f32], chunk_min: &mut Vec<f32>) -> f32 {
     let n = norms.len().min(col.len());
-    let full = n / LANES * LANES;
     chunk_min.clear();
     let mut out = f32::INFINITY;
-    for (nc, cc) in norms[..full].chunks_exact(LANES).zip(col[..full].chunks_exact(LANES)) {
-        let mut d = [0f32; LANES];
-        for l in 0..LANES {
-            d[l] = nc[l] - 2.0 * cc[l];
+    for (nc, cc) in norms[..n].chunks(CHUNK).zip(col[..n].chunks(CHUNK)) {
+        // Vertical minima over lanes, then one horizontal minimum per chunk.
+        let mut best = [f32::INFINITY; LANES];
+        let full = nc.len() / LANES * LANES;
+        for (nl, cl) in nc[..full].chunks_exact(LANES).zip(cc[..full].chunks_exact(LANES)) {
+            for l in 0..LANES {
+                let d = nl[l] - 2.0 * cl[l];
+                best[l] = if d < best[l] { d } else { best[l] };
+            }
         }
         let mut m = f32::INFINITY;
-        for x in d {
+        for x in best {
             m = if x < m { x } else { m };
         }
-        chunk_min.push(m);
-        out = if m < out { m } else { out };
-    }
-    if full < n {
-        let mut m = f32::INFINITY;
-        for j in full..n {
-            let d = norms[j] - 2.0 * col[j];
+        for j in full..nc.len() {
+            let d = nc[j] - 2.0 * cc[j];
             m = if d < m { d } else { m };
         }
         chunk_min.push(m);
@@ -103,8 +105,8 @@ pub fn nearest_rows(points: MatRef<'_, f64>, queries: MatRef<'_, f64>) -> Vec<us
     let parts: Vec<Vec<usize>> = starts
         .par_iter()
         .map_init(
-            || (Mat::<f32>::zeros(np, block.min(nq)), Mat::<f32>::zeros(block.min(nq), d), Vec::with_capacity(np / LANES + 1)),
-            |(g, qb, chunks), &s| {
+            || (Mat::<f32>::zeros(np, block.min(nq)), Mat::<f32>::zeros(block.min(nq), d), Vec::with_capacity(np / CHUNK + 1), vec![0.0f64; d]),
+            |(g, qb, chunks, qv), &s| {
                 let e = (s + block).min(nq);
                 for j in 0..d {
                     for i in 0..e - s {
@@ -116,16 +118,18 @@ pub fn nearest_rows(points: MatRef<'_, f64>, queries: MatRef<'_, f64>) -> Vec<us
                     .map(|q| {
                         let col = g.col(q).try_as_col_major().expect("an owned matrix is column-major").as_slice();
                         let lo = min_shifted(&norms32, col, chunks);
-                        let qv: Vec<f64> = (0..d).map(|c| queries[(s + q, c)]).collect();
+                        for (c, x) in qv.iter_mut().enumerate() {
+                            *x = queries[(s + q, c)];
+                        }
                         let qn: f64 = qv.iter().map(|x| x * x).sum();
                         let tol = rel_tol * (qn as f32 + max_norm) + f32::MIN_POSITIVE;
                         let mut best = (f64::INFINITY, 0usize);
                         // Only chunks whose minimum passes hold candidates.
                         let passing = chunks.iter().enumerate().filter(|(_, &m)| m <= lo + tol).map(|(c, _)| c);
-                        for j in passing.flat_map(|c| c * LANES..((c + 1) * LANES).min(np)) {
+                        for j in passing.flat_map(|c| c * CHUNK..((c + 1) * CHUNK).min(np)) {
                             // NaN distances never pass, as in a plain `<` scan.
                             if norms32[j] - 2.0 * col[j] <= lo + tol {
-                                let dot: f64 = rows[j * d..(j + 1) * d].iter().zip(&qv).map(|(a, b)| a * b).sum();
+                                let dot: f64 = rows[j * d..(j + 1) * d].iter().zip(qv.iter()).map(|(a, b)| a * b).sum();
                                 let dj = norms[j] - 2.0 * dot;
                                 if dj < best.0 {
                                     best = (dj, j);
@@ -156,15 +160,15 @@ mod tests {
             x ^= x << 17;
             (x % 1000) as f32 * 0.01 - 3.0
         };
-        for n in 0..70 {
+        for n in (0..70).chain([127, 128, 129, 300, 383, 384, 385]) {
             let norms: Vec<f32> = (0..n).map(|_| next()).collect();
             let col: Vec<f32> = (0..n).map(|_| next()).collect();
             let plain = (0..n).map(|j| norms[j] - 2.0 * col[j]).fold(f32::INFINITY, |a, b| if b < a { b } else { a });
             let mut chunks = Vec::new();
             assert_eq!(min_shifted(&norms, &col, &mut chunks), plain, "n = {n}");
-            assert_eq!(chunks.len(), n.div_ceil(super::LANES));
+            assert_eq!(chunks.len(), n.div_ceil(super::CHUNK));
             for (c, &m) in chunks.iter().enumerate() {
-                let lo = (c * super::LANES..((c + 1) * super::LANES).min(n)).map(|j| norms[j] - 2.0 * col[j]).fold(f32::INFINITY, |a, b| if b < a { b } else { a });
+                let lo = (c * super::CHUNK..((c + 1) * super::CHUNK).min(n)).map(|j| norms[j] - 2.0 * col[j]).fold(f32::INFINITY, |a, b| if b < a { b } else { a });
                 assert_eq!(m, lo, "n = {n}, chunk {c}");
             }
         }
