@@ -64,9 +64,7 @@ pub struct FastMarching {
     incident_start: Vec<usize>,
 }
 
-/// A [`Corner`] of vertex `v` in compact form (`c == u32::MAX`: no split), with the inverse
-/// Gram matrices of its planar updates precomputed: `q0` for the corner itself, or for a
-/// split corner `q0` for the part `(a, c)` and `q1` for the part `(c, b)`.
+/// A [`Corner`] of vertex `v` in compact form (`c == u32::MAX`: no split).
 #[derive(Clone, Copy, Debug)]
 struct IncidentCorner {
     v: u32,
@@ -75,36 +73,10 @@ struct IncidentCorner {
     c: u32,
     la: f64,
     lb: f64,
+    cos: f64,
     len: f64,
-    q0: Gram,
-    q1: Gram,
-}
-
-/// The inverse `Q = G^-1 = [[q11, q12], [q12, q22]]` of the Gram matrix of a corner's edge
-/// vectors (lengths `a`, `b`, angle cosine `cos`); `q11` is NaN where the planar update does
-/// not apply (an obtuse angle or a degenerate corner).
-#[derive(Clone, Copy, Debug)]
-struct Gram {
-    q11: f64,
-    q12: f64,
-    q22: f64,
-}
-
-impl Gram {
-    /// Computed exactly as the planar update used to compute it inline (so the distances are
-    /// bit-identical).
-    fn new(a: f64, b: f64, cos: f64) -> Gram {
-        let none = Gram { q11: f64::NAN, q12: 0.0, q22: 0.0 };
-        if !(cos > -1e-12) {
-            return none;
-        }
-        let g12 = a * b * cos;
-        let det = a * a * b * b - g12 * g12;
-        if !(det > 0.0) {
-            return none;
-        }
-        Gram { q11: b * b / det, q12: -g12 / det, q22: a * a / det }
-    }
+    cos_ac: f64,
+    cos_cb: f64,
 }
 
 /// A face corner seen from its vertex `v`: the other two vertices, the edge lengths to them,
@@ -129,27 +101,30 @@ fn dist(p: &[[f64; 3]], a: usize, b: usize) -> f64 {
 }
 
 /// Arrival time at a corner with edges of lengths `a`, `b` (to corners with known times `ta`,
-/// `tb`) and inverse Gram matrix `q` ([`Gram::new`]): the planar-wave update when its
-/// characteristic lies inside the angle, otherwise the better edge update.
-#[inline]
-fn local_update(a: f64, b: f64, q: &Gram, ta: f64, tb: f64) -> f64 {
+/// `tb`) and angle cosine `cos`: the planar-wave update when its characteristic lies inside the
+/// angle, otherwise the better edge update.
+fn local_update(a: f64, b: f64, cos: f64, ta: f64, tb: f64) -> f64 {
     let mut best = (ta + a).min(tb + b);
-    if ta.is_finite() && tb.is_finite() && !q.q11.is_nan() {
-        // Q = G^-1 of the edge vectors' Gram matrix; solve (d - t e)^T Q (d - t e) = 1.
-        let (q11, q12, q22) = (q.q11, q.q12, q.q22);
-        let qe = (q11 + q12, q12 + q22); // Q e
-        let ee = qe.0 + qe.1; // e^T Q e
-        let ed = qe.0 * ta + qe.1 * tb; // e^T Q d
-        let dd = q11 * ta * ta + 2.0 * q12 * ta * tb + q22 * tb * tb;
-        let disc = ed * ed - ee * (dd - 1.0);
-        if disc >= 0.0 {
-            let t = (ed + disc.sqrt()) / ee;
-            // Causality: -Q (d - t e) >= 0 (the characteristic comes through the triangle).
-            let (r1, r2) = (ta - t, tb - t);
-            let l1 = -(q11 * r1 + q12 * r2);
-            let l2 = -(q12 * r1 + q22 * r2);
-            if t >= ta.max(tb) && l1 >= 0.0 && l2 >= 0.0 {
-                best = best.min(t);
+    if ta.is_finite() && tb.is_finite() && cos > -1e-12 {
+        // Gram matrix G of the edge vectors, Q = G^-1; solve (d - t e)^T Q (d - t e) = 1.
+        let g12 = a * b * cos;
+        let det = a * a * b * b - g12 * g12;
+        if det > 0.0 {
+            let (q11, q12, q22) = (b * b / det, -g12 / det, a * a / det);
+            let qe = (q11 + q12, q12 + q22); // Q e
+            let ee = qe.0 + qe.1; // e^T Q e
+            let ed = qe.0 * ta + qe.1 * tb; // e^T Q d
+            let dd = q11 * ta * ta + 2.0 * q12 * ta * tb + q22 * tb * tb;
+            let disc = ed * ed - ee * (dd - 1.0);
+            if disc >= 0.0 {
+                let t = (ed + disc.sqrt()) / ee;
+                // Causality: -Q (d - t e) >= 0 (the characteristic comes through the triangle).
+                let (r1, r2) = (ta - t, tb - t);
+                let l1 = -(q11 * r1 + q12 * r2);
+                let l2 = -(q12 * r1 + q22 * r2);
+                if t >= ta.max(tb) && l1 >= 0.0 && l2 >= 0.0 {
+                    best = best.min(t);
+                }
             }
         }
     }
@@ -207,23 +182,8 @@ impl FastMarching {
             l.sort_unstable();
             incident.extend(l.iter().map(|&(v, ci)| {
                 let c = &corners[ci as usize];
-                match c.split {
-                    Some(s) => IncidentCorner {
-                        v,
-                        a: c.a as u32,
-                        b: c.b as u32,
-                        c: s.c as u32,
-                        la: c.la,
-                        lb: c.lb,
-                        len: s.len,
-                        q0: Gram::new(c.la, s.len, s.cos_ac),
-                        q1: Gram::new(s.len, c.lb, s.cos_cb),
-                    },
-                    None => {
-                        let q0 = Gram::new(c.la, c.lb, c.cos);
-                        IncidentCorner { v, a: c.a as u32, b: c.b as u32, c: u32::MAX, la: c.la, lb: c.lb, len: 0.0, q0, q1: q0 }
-                    }
-                }
+                let s = c.split.unwrap_or(Split { c: u32::MAX as usize, len: 0.0, cos_ac: 0.0, cos_cb: 0.0 });
+                IncidentCorner { v, a: c.a as u32, b: c.b as u32, c: s.c as u32, la: c.la, lb: c.lb, cos: c.cos, len: s.len, cos_ac: s.cos_ac, cos_cb: s.cos_cb }
             }));
             incident_start.push(incident.len());
         }
@@ -237,9 +197,9 @@ impl FastMarching {
         let (ta, tb) = (known[c.a as usize], known[c.b as usize]);
         if c.c != u32::MAX {
             let tc = known[c.c as usize];
-            local_update(c.la, c.len, &c.q0, ta, tc).min(local_update(c.len, c.lb, &c.q1, tc, tb)).min((ta + c.la).min(tb + c.lb))
+            local_update(c.la, c.len, c.cos_ac, ta, tc).min(local_update(c.len, c.lb, c.cos_cb, tc, tb)).min((ta + c.la).min(tb + c.lb))
         } else {
-            local_update(c.la, c.lb, &c.q0, ta, tb)
+            local_update(c.la, c.lb, c.cos, ta, tb)
         }
     }
 
