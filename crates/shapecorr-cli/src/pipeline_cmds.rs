@@ -124,6 +124,18 @@ pub struct PipelineArgs {
     /// distortion is below this share of the landmark-free map's.
     #[arg(long, default_value_t = shapecorr::correspond::LANDMARK_RATIO)]
     pub landmark_ratio: f64,
+    /// With --start auto: how the first start is chosen among the screened quick maps:
+    /// orientation (the highest orientation agreement) or ranks (the ranks by distortion and
+    /// support, then --landmark-ratio).
+    #[arg(long, default_value = "ranks")]
+    pub start_choice: String,
+    /// The final maps are compared by sample distortion over orientation agreement to this
+    /// power (the lowest is kept).
+    #[arg(long, default_value_t = CorrespondOptions::default().final_orientation_power)]
+    pub final_power: i32,
+    /// ... times the WKS residual of each final map to this power (0: not used).
+    #[arg(long, default_value_t = CorrespondOptions::default().final_residual_power)]
+    pub final_residual_power: f64,
     /// Skip ZoomOut (use the pointwise map of the fitted functional map).
     #[arg(long)]
     pub no_zoomout: bool,
@@ -240,8 +252,13 @@ impl PipelineArgs {
             "sparse" => Start::Sparse,
             o => bail!("unknown --start '{o}': auto, free or sparse"),
         };
+        let choice = match self.start_choice.as_str() {
+            "orientation" => shapecorr::correspond::StartChoice::Orientation,
+            "ranks" => shapecorr::correspond::StartChoice::Ranks,
+            o => bail!("unknown --start-choice '{o}': orientation or ranks"),
+        };
         let repair = Some(shapecorr::dense::repair::RepairOptions { rounds: self.repair_rounds, outlier_factor: self.repair_factor, k_start: self.repair_k_start, ..Default::default() });
-        Ok(CorrespondOptions { sparse, k_sparse: self.k_sparse, dense, start, landmark_ratio: self.landmark_ratio, repair, final_candidates: self.final_candidates, free_final: !self.no_free_final, spectral_sparse: self.spectral_sparse, ..Default::default() })
+        Ok(CorrespondOptions { sparse, k_sparse: self.k_sparse, dense, start, landmark_ratio: self.landmark_ratio, repair, final_candidates: self.final_candidates, free_final: !self.no_free_final, choice, final_orientation_power: self.final_power, final_residual_power: self.final_residual_power, spectral_sparse: self.spectral_sparse, ..Default::default() })
     }
 
     fn fine(&self) -> usize {
@@ -258,7 +275,7 @@ impl PipelineArgs {
             "descriptor": self.descriptor, "metric": self.metric, "alpha": self.alpha, "coarse": self.coarse,
             "fine": self.fine(), "constraint": self.constraint, "candidates": self.candidates,
             "k_sparse": self.k_sparse, "k": self.k, "dense": !self.sparse, "k_fit": self.k_fit, "mu_lap": self.mu_lap, "mu_orient": self.mu_orient, "mu_dcomm": self.mu_dcomm, "repair_rounds": self.repair_rounds, "final_candidates": self.final_candidates, "free_final": !self.no_free_final, "repair_factor": self.repair_factor, "repair_k_start": self.repair_k_start,
-            "wks": self.wks, "landmark_times": self.landmark_times, "landmark_weight": self.landmark_weight, "zoomout": !self.no_zoomout, "zoomout_step": self.zoomout_step, "start": self.start, "landmark_ratio": self.landmark_ratio, "zoomout_subsample": self.zoomout_subsample,
+            "wks": self.wks, "landmark_times": self.landmark_times, "landmark_weight": self.landmark_weight, "zoomout": !self.no_zoomout, "zoomout_step": self.zoomout_step, "start": self.start, "start_choice": self.start_choice, "final_power": self.final_power, "final_residual_power": self.final_residual_power, "landmark_ratio": self.landmark_ratio, "zoomout_subsample": self.zoomout_subsample,
         })
     }
 }
@@ -367,6 +384,14 @@ fn screening_json(c: &Correspondence) -> serde_json::Value {
         "distortion": s.distortion,
         "support": s.support,
         "chosen": c.chosen == Some(k),
+    })).collect::<Vec<_>>())
+}
+
+/// The starts taken to the full map, with the terms of their final score.
+fn finals_json(c: &Correspondence) -> serde_json::Value {
+    json!(c.finals.iter().map(|f| json!({
+        "start": f.start, "score": f.score, "distortion": f.distortion,
+        "orientation_agreement": f.orientation_agreement, "descriptor_residual": f.descriptor_residual, "kept": f.kept,
     })).collect::<Vec<_>>())
 }
 
@@ -516,6 +541,7 @@ pub fn run_match(x: &Prepared, y: &Prepared, names: (&str, &str), out: &Path, p:
         "branch_and_bound": { "nodes": c.sparse.bnb_nodes, "proven_optimal": c.sparse.bnb_proven_optimal, "node_limit": opts.sparse.bnb.node_limit },
         "dense": c.dense.as_ref().map(|d| json!({
             "screening": screening_json(&c),
+            "finals": finals_json(&c),
             "repair": repair_json(&c),
             "orientation_agreement": d.orientation_agreement,
             "zoomout_iterations": d.zoomout_iterations,
@@ -764,6 +790,18 @@ pub fn bench_cmd(dataset: PathBuf, pairs: Option<String>, out: PathBuf, limit: u
             None => None,
         };
         let e = ed.as_ref().unwrap_or(&es);
+        // With several finished starts, each one's error too (which the final score chose).
+        let mut finals = Vec::new();
+        if c.finals.len() > 1 {
+            for f in &c.finals {
+                let ef = eval::evaluate_map(&b.fm, b.area(), &f.map, &gt)?;
+                finals.push(json!({
+                    "start": f.start, "score": f.score, "distortion": f.distortion,
+                    "orientation_agreement": f.orientation_agreement, "descriptor_residual": f.descriptor_residual,
+                    "kept": f.kept, "direct_mean": ef.direct.mean,
+                }));
+            }
+        }
         let row = Row {
             class: class_of(xa),
             direct: e.direct.mean,
@@ -786,6 +824,7 @@ pub fn bench_cmd(dataset: PathBuf, pairs: Option<String>, out: PathBuf, limit: u
             })).collect::<Vec<_>>(),
             "screening": screening_json(&c),
             "repair": repair_json(&c),
+            "finals": finals,
         });
         write_text(&out.join("pairs").join(format!("{xa}-{xb}.json")), &serde_json::to_string_pretty(&pj)?)?;
         if !quiet {

@@ -73,9 +73,31 @@ pub struct CorrespondOptions {
     /// When a start with landmarks is chosen, also take the landmark-free start to the full map
     /// and keep the better score.
     pub free_final: bool,
+    /// How the first start is chosen among the screened ones (see [`StartChoice`]).
+    pub choice: StartChoice,
+    /// The final maps are compared by mean sample distortion over orientation agreement to
+    /// this power, times the WKS residual to [`CorrespondOptions::final_residual_power`]
+    /// (lowest wins).
+    pub final_orientation_power: i32,
+    /// Power of the descriptor residual (see [`FinalMap::descriptor_residual`]) in the final
+    /// score (0: not used).
+    pub final_residual_power: f64,
     /// Let the sparse stage use its spectral start, spectral polish, repair and residual
     /// ranking (`sparse` as given); otherwise its candidates are the seed's (metric polish).
     pub spectral_sparse: bool,
+}
+
+/// How [`correspond`] chooses the start of the dense map among the screened quick maps.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum StartChoice {
+    /// The quick map with the highest orientation agreement (ties: the lower distortion).
+    Orientation,
+    /// Among the quick maps that keep the orientation: one with less than half the distortion
+    /// of every other, else the best sum of ranks by support and by distortion; then the
+    /// landmark-free start unless the chosen one's distortion is below
+    /// [`CorrespondOptions::landmark_ratio`] times its own.
+    #[default]
+    Ranks,
 }
 
 /// Default of [`CorrespondOptions::landmark_ratio`] (see the README for the measurements).
@@ -96,7 +118,7 @@ pub enum Start {
 
 impl Default for CorrespondOptions {
     fn default() -> Self {
-        CorrespondOptions { sparse: MatchOptions::default(), k_sparse: 50, dense: Some(DenseOptions::default()), screen_candidates: 4, screen_samples: 32, start: Start::Auto, landmark_ratio: LANDMARK_RATIO, repair: Some(RepairOptions::default()), repair_samples: 64, final_candidates: 1, free_final: true, spectral_sparse: false }
+        CorrespondOptions { sparse: MatchOptions::default(), k_sparse: 50, dense: Some(DenseOptions::default()), screen_candidates: 4, screen_samples: 32, start: Start::Auto, landmark_ratio: LANDMARK_RATIO, repair: Some(RepairOptions::default()), repair_samples: 64, final_candidates: 1, free_final: true, choice: StartChoice::Ranks, final_orientation_power: 4, final_residual_power: 3.0, spectral_sparse: false }
     }
 }
 
@@ -123,18 +145,70 @@ pub struct Correspondence {
     pub screening: Vec<Screening>,
     /// The dense map (ZoomOut to the full basis) from the chosen candidate.
     pub dense: Option<DenseMap>,
-    /// Index into `screening` of the chosen start. The first start: among the quick maps that
-    /// keep the orientation (agreement at least 0.5; all of them if none does), one with less
-    /// than half the distortion of every other, else the best sum of ranks by support and
-    /// distortion; then the landmark-free start (index 0) unless the chosen one's distortion is
-    /// below `landmark_ratio` times its own. Runners-up by the same ranks, up to
-    /// `final_candidates` starts, are taken to the full map (and repaired); the final map
-    /// with the least sample distortion over orientation agreement squared is kept.
+    /// Index into `screening` of the start whose full map was kept. The first start is chosen
+    /// by [`CorrespondOptions::choice`]; with `free_final`, the landmark-free start (index 0)
+    /// is finished too; runners-up by the same rule (among the quick maps that keep the
+    /// orientation, agreement at least 0.5, or all if none does), up to `final_candidates`
+    /// starts, follow. Each is taken to the full map and repaired; the final map with the least
+    /// sample distortion over orientation agreement to the power
+    /// `final_orientation_power` is kept.
     pub chosen: Option<usize>,
     /// What each round of the repair did (empty when off).
     pub repair: Vec<RepairRound>,
+    /// Every start taken to the full map, in the order tried (the kept one among them): its
+    /// final map and score, for diagnostics and benchmarks.
+    pub finals: Vec<FinalMap>,
     /// `(stage, seconds)`.
     pub timings: Vec<(String, f64)>,
+}
+
+/// One start taken to the full dense map (see [`Correspondence::finals`]).
+#[derive(Clone, Debug)]
+pub struct FinalMap {
+    /// Index into [`Correspondence::screening`].
+    pub start: usize,
+    /// The map from A to B after ZoomOut and the repair.
+    pub map: crate::dense::VertexMap,
+    /// Mean sample distortion (units of sqrt(area)) and orientation agreement of that map.
+    pub distortion: f64,
+    pub orientation_agreement: f64,
+    /// Mass-weighted mean over the vertices of A of `|WKS_A(v) - WKS_B(T v)|` (32 energies
+    /// from A's spectrum, all eigenpairs, area-normalised, columns scaled as pyFM). WKS is
+    /// intrinsic but not exactly symmetric front to back, so a half turn of a body that
+    /// keeps the orientation and nearly the metric still raises it. NaN when not computed
+    /// (a single start, or `final_residual_power` 0).
+    pub descriptor_residual: f64,
+    /// `distortion / orientation^p * residual^q` (see [`CorrespondOptions`]): the lowest is
+    /// kept.
+    pub score: f64,
+    pub kept: bool,
+}
+
+/// The descriptor residual of maps from A to B: the mass-weighted mean over the vertices of A
+/// of `|WKS_A(v) - WKS_B(T v)|`, with 32 WKS energies from A's area-normalised spectrum (the
+/// same energies on B), every eigenpair of the [`Prepared`] shapes, columns scaled as pyFM's.
+/// Set up once per pair (`V x 32` per shape); each [`WksResidual::of`] is `O(V)`.
+pub struct WksResidual<'a> {
+    mass_a: &'a [f64],
+    area_a: f64,
+    wa: Mat<f64>,
+    wb: Mat<f64>,
+}
+
+impl<'a> WksResidual<'a> {
+    pub fn new(a: &'a Prepared, b: &Prepared) -> Result<WksResidual<'a>> {
+        let (ea, eb) = (a.pairs.area_normalized(a.area()), b.pairs.area_normalized(b.area()));
+        let (en, sigma) = crate::descriptors::default_wks_energies(&ea.values, 32)?;
+        Ok(WksResidual { mass_a: &a.lb.mass, area_a: a.area(), wa: crate::descriptors::wks(&ea, &en, sigma, true)?, wb: crate::descriptors::wks(&eb, &en, sigma, true)? })
+    }
+
+    /// The residual of `images` (`images[v]`: the vertex of B matched to vertex `v` of A; one
+    /// per vertex of A, each below B's vertex count).
+    pub fn of(&self, images: &[usize]) -> f64 {
+        let (wa, wb) = (&self.wa, &self.wb);
+        let total: f64 = images.iter().enumerate().map(|(v, &w)| self.mass_a[v] * (0..wa.ncols()).map(|j| (wa[(v, j)] - wb[(w, j)]).powi(2)).sum::<f64>().sqrt()).sum();
+        total / self.area_a
+    }
 }
 
 fn leading(p: &Eigenpairs, k: usize) -> Eigenpairs {
@@ -205,6 +279,7 @@ pub fn correspond(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progress
     let mut dense = None;
     let mut chosen = None;
     let mut repair_rounds = Vec::new();
+    let mut finals: Vec<FinalMap> = Vec::new();
     if let Some(d) = &opts.dense {
         let (solver, all, t_setup) = dense_setup.expect("set up when the dense stage is on")?;
         timings.push(("dense_setup".to_string(), t_setup));
@@ -278,21 +353,34 @@ pub fn correspond(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progress
         for i in 0..m {
             screening[i].support = support(i);
         }
-        // A map far less distorted than every other (an exact isometry found) wins outright;
-        // otherwise the best sum of the ranks by support and by distortion (measured on 30
-        // TOSCA_r pairs: mean error x100 of the quick maps 6.6 against 8.2 by support alone
-        // and 11.6 by distortion alone; see the README).
-        let dominant = pool.iter().copied().find(|&i| pool.iter().all(|&j| j == i || screening[i].distortion < 0.5 * screening[j].distortion));
-        chosen = dominant.or_else(|| best_by_ranks(&pool, &screening));
-        // The landmark-free start (index 0) is kept unless the chosen landmark start is much
-        // less distorted.
-        if opts.start == Start::Auto {
-            if let Some(ci) = chosen {
-                if ci != 0 && screening[0].orientation_agreement >= 0.5 && screening[ci].distortion >= opts.landmark_ratio * screening[0].distortion {
-                    chosen = Some(0);
+        // The order in which starts are taken to the full map.
+        let by_orientation = |pool: &[usize]| pool.iter().copied().min_by(|&x, &y| screening[y].orientation_agreement.total_cmp(&screening[x].orientation_agreement).then(screening[x].distortion.total_cmp(&screening[y].distortion)).then(x.cmp(&y)));
+        let next = |pool: &[usize]| match opts.choice {
+            StartChoice::Orientation => by_orientation(pool),
+            StartChoice::Ranks => best_by_ranks(pool, &screening),
+        };
+        chosen = match opts.choice {
+            // A partly flipped map loses orientation agreement while its distortion at a few
+            // samples barely changes; but on FAUST_r a half turn often keeps as much
+            // orientation as the true map (see the README for the measurements).
+            StartChoice::Orientation => by_orientation(&(0..m).collect::<Vec<_>>()),
+            StartChoice::Ranks => {
+                // A map far less distorted than every other (an exact isometry found) wins
+                // outright; otherwise the best sum of the ranks by support and by distortion.
+                let dominant = pool.iter().copied().find(|&i| pool.iter().all(|&j| j == i || screening[i].distortion < 0.5 * screening[j].distortion));
+                let mut c = dominant.or_else(|| best_by_ranks(&pool, &screening));
+                // The landmark-free start (index 0) is kept unless the chosen landmark start
+                // is much less distorted.
+                if opts.start == Start::Auto {
+                    if let Some(ci) = c {
+                        if ci != 0 && screening[0].orientation_agreement >= 0.5 && screening[ci].distortion >= opts.landmark_ratio * screening[0].distortion {
+                            c = Some(0);
+                        }
+                    }
                 }
+                c
             }
-        }
+        };
         timings.push(("dense_screening".to_string(), t.elapsed().as_secs_f64()));
         // Runners-up: the same rule among the rest, skipping starts that landed where an
         // earlier one did (mean disagreement below 0.02).
@@ -306,11 +394,14 @@ pub fn correspond(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progress
             if rest.is_empty() {
                 break;
             }
-            starts.extend(best_by_ranks(&rest, &screening));
+            starts.extend(next(&rest));
         }
         let repair_opts = opts.repair.clone().unwrap_or(RepairOptions { rounds: 0, ..Default::default() });
         let metric = (repair_opts.rounds > 0 || starts.len() > 1).then(|| SampleMetric { samples: all.samples[..nr].to_vec(), rows: all.rows[..nr].to_vec() });
         let mut best: Option<(f64, usize, DenseMap, Vec<RepairRound>)> = None;
+        // WKS of both shapes for the descriptor residual of each final map.
+        let wks_residual = if opts.final_residual_power != 0.0 && starts.len() > 1 { Some(WksResidual::new(a, b)?) } else { None };
+        let residual = |images: &[usize]| wks_residual.as_ref().map_or(f64::NAN, |w| w.of(images));
         for (n, &ci) in starts.iter().enumerate() {
             let t = Instant::now();
             progress(&format!("dense stage: full map from start {} of {}", n + 1, starts.len()));
@@ -323,16 +414,24 @@ pub fn correspond(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progress
             }
             timings.push((format!("dense_final_{}", n + 1), t.elapsed().as_secs_f64()));
             // Less distortion wins; a map that turns faces over pays for it.
-            let score = crate::dense::repair::score(distortion, dm.orientation_agreement);
+            let descriptor_residual = residual(&dm.map.images);
+            let mut score = distortion / dm.orientation_agreement.max(1e-3).powi(opts.final_orientation_power);
+            if descriptor_residual.is_finite() {
+                score *= descriptor_residual.max(1e-300).powf(opts.final_residual_power);
+            }
+            finals.push(FinalMap { start: ci, map: dm.map.clone(), distortion, orientation_agreement: dm.orientation_agreement, descriptor_residual, score, kept: false });
             if best.as_ref().is_none_or(|b| score < b.0) {
                 best = Some((score, ci, dm, rounds));
             }
         }
         if let Some((_, ci, dm, rounds)) = best {
+            for f in finals.iter_mut() {
+                f.kept = f.start == ci;
+            }
             chosen = Some(ci);
             dense = Some(dm);
             repair_rounds = rounds;
         }
     }
-    Ok(Correspondence { sparse, screening, dense, chosen, repair: repair_rounds, timings })
+    Ok(Correspondence { sparse, screening, dense, chosen, repair: repair_rounds, finals, timings })
 }

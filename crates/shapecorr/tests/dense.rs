@@ -1,7 +1,7 @@
 //! The dense stage (functional maps, ZoomOut), the whole pipeline and the evaluation protocol on
 //! generated shapes.
 
-use shapecorr::correspond::{correspond, CorrespondOptions, Prepared};
+use shapecorr::correspond::{correspond, CorrespondOptions, Prepared, StartChoice, WksResidual};
 use shapecorr::dense::nn::nearest_rows;
 use shapecorr::dense::{dense_map, orientation_agreement, DenseOptions, DenseShape, VertexMap};
 use shapecorr::eval::{self, ErrorStats, GroundTruth, MapFile};
@@ -92,6 +92,42 @@ fn pipeline_recovers_a_vertex_permuted_copy() {
     assert!(e.mean < 0.01 && e.within_005 > 0.99, "mean {} within 0.05 {}", e.mean, e.within_005);
     assert!(d.orientation_agreement > 0.95);
     assert_eq!((d.c_ab.nrows(), d.c_ab.ncols()), (100, 100));
+    // The finished starts are reported; the kept one is the map returned, with the lowest score.
+    assert!(!c.finals.is_empty());
+    let kept: Vec<_> = c.finals.iter().filter(|f| f.kept).collect();
+    assert_eq!(kept.len(), 1);
+    assert_eq!(kept[0].map.images, d.map.images);
+    assert_eq!(Some(kept[0].start), c.chosen);
+    assert!(c.finals.iter().all(|f| f.score >= kept[0].score));
+    // The WKS residual of the true map is zero (the copy has the same spectrum); a map that
+    // sends each vertex to the image of another is not.
+    let w = WksResidual::new(&pa, &pb).unwrap();
+    assert!(w.of(&truth) < 1e-6, "residual of the true map {}", w.of(&truth));
+    let n = truth.len();
+    let shifted: Vec<usize> = (0..n).map(|v| truth[(v + n / 2) % n]).collect();
+    assert!(w.of(&shifted) > 100.0 * w.of(&truth).max(1e-9), "residual of a wrong map {}", w.of(&shifted));
+}
+
+#[test]
+fn start_choice_by_orientation_takes_the_most_direct_quick_map_first() {
+    let a = shapes::bumpy_sphere(3, 0.25);
+    let perm = Rng::new(5).permutation(a.num_vertices());
+    let b = a.permuted(&perm);
+    let (pa, pb) = (Prepared::new(a, 60).unwrap(), Prepared::new(b, 60).unwrap());
+    let mut o = quick_options();
+    o.choice = StartChoice::Orientation;
+    o.final_candidates = 2;
+    let c = correspond(&pa, &pb, &o, &mut |_| {}).unwrap();
+    let best = c.screening.iter().map(|s| s.orientation_agreement).fold(f64::NEG_INFINITY, f64::max);
+    assert_eq!(c.screening[c.finals[0].start].orientation_agreement, best);
+    // With several finished starts each has its residual; the kept one has the lowest score.
+    let kept = c.finals.iter().find(|f| f.kept).expect("one kept");
+    for f in &c.finals {
+        assert!(f.score >= kept.score);
+        if c.finals.len() > 1 {
+            assert!(f.descriptor_residual.is_finite() && f.descriptor_residual >= 0.0);
+        }
+    }
 }
 
 #[test]
