@@ -82,6 +82,12 @@ pub struct CorrespondOptions {
     /// Power of the descriptor residual (see [`FinalMap::descriptor_residual`]) in the final
     /// score (0: not used).
     pub final_residual_power: f64,
+    /// When the kept final map's orientation agreement is below this, the other screened
+    /// starts are finished too (0: never); one replaces the kept map when its orientation
+    /// agreement is above the kept one's by more than `retry_margin`, its WKS residual is not
+    /// higher and its score is lower.
+    pub retry_orientation: f64,
+    pub retry_margin: f64,
     /// Let the sparse stage use its spectral start, spectral polish, repair and residual
     /// ranking (`sparse` as given); otherwise its candidates are the seed's (metric polish).
     pub spectral_sparse: bool,
@@ -118,7 +124,7 @@ pub enum Start {
 
 impl Default for CorrespondOptions {
     fn default() -> Self {
-        CorrespondOptions { sparse: MatchOptions::default(), k_sparse: 50, dense: Some(DenseOptions::default()), screen_candidates: 4, screen_samples: 32, start: Start::Auto, landmark_ratio: LANDMARK_RATIO, repair: Some(RepairOptions::default()), repair_samples: 64, final_candidates: 1, free_final: true, choice: StartChoice::Ranks, final_orientation_power: 4, final_residual_power: 3.0, spectral_sparse: false }
+        CorrespondOptions { sparse: MatchOptions::default(), k_sparse: 50, dense: Some(DenseOptions::default()), screen_candidates: 4, screen_samples: 32, start: Start::Auto, landmark_ratio: LANDMARK_RATIO, repair: Some(RepairOptions::default()), repair_samples: 64, final_candidates: 1, free_final: true, choice: StartChoice::Ranks, final_orientation_power: 4, final_residual_power: 3.0, retry_orientation: 0.85, retry_margin: 0.06, spectral_sparse: false }
     }
 }
 
@@ -151,7 +157,10 @@ pub struct Correspondence {
     /// orientation, agreement at least 0.5, or all if none does), up to `final_candidates`
     /// starts, follow. Each is taken to the full map and repaired; the final map with the least
     /// sample distortion over orientation agreement to the power
-    /// `final_orientation_power` is kept.
+    /// `final_orientation_power`, times the WKS residual to `final_residual_power`, is kept.
+    /// When that map's orientation agreement is below `retry_orientation`, the remaining
+    /// screened starts are finished too, and one replaces it if it is more direct by more than
+    /// `retry_margin`, has no higher WKS residual and scores lower.
     pub chosen: Option<usize>,
     /// What each round of the repair did (empty when off).
     pub repair: Vec<RepairRound>,
@@ -398,13 +407,13 @@ pub fn correspond(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progress
         }
         let repair_opts = opts.repair.clone().unwrap_or(RepairOptions { rounds: 0, ..Default::default() });
         let metric = (repair_opts.rounds > 0 || starts.len() > 1).then(|| SampleMetric { samples: all.samples[..nr].to_vec(), rows: all.rows[..nr].to_vec() });
-        let mut best: Option<(f64, usize, DenseMap, Vec<RepairRound>)> = None;
+        let mut best: Option<(f64, usize, DenseMap, Vec<RepairRound>, f64)> = None;
         // WKS of both shapes for the descriptor residual of each final map.
-        let wks_residual = if opts.final_residual_power != 0.0 && starts.len() > 1 { Some(WksResidual::new(a, b)?) } else { None };
+        let wks_residual = if opts.final_residual_power != 0.0 { Some(WksResidual::new(a, b)?) } else { None };
         let residual = |images: &[usize]| wks_residual.as_ref().map_or(f64::NAN, |w| w.of(images));
-        for (n, &ci) in starts.iter().enumerate() {
+        // One start to the full map: ZoomOut, the repair, and the score.
+        let mut finish = |ci: usize, label: String| -> Result<(f64, f64, DenseMap, Vec<RepairRound>)> {
             let t = Instant::now();
-            progress(&format!("dense stage: full map from start {} of {}", n + 1, starts.len()));
             let mut dm = solver.dense_map_from(quick_maps[ci].clone());
             let mut rounds = Vec::new();
             let mut distortion = 0.0;
@@ -412,7 +421,7 @@ pub fn correspond(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progress
                 let (m, rr, dist) = repair(&solver, &b.fm, b.area(), metric, dm, &repair_opts)?;
                 (dm, rounds, distortion) = (m, rr, dist);
             }
-            timings.push((format!("dense_final_{}", n + 1), t.elapsed().as_secs_f64()));
+            timings.push((label, t.elapsed().as_secs_f64()));
             // Less distortion wins; a map that turns faces over pays for it.
             let descriptor_residual = residual(&dm.map.images);
             let mut score = distortion / dm.orientation_agreement.max(1e-3).powi(opts.final_orientation_power);
@@ -420,11 +429,38 @@ pub fn correspond(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progress
                 score *= descriptor_residual.max(1e-300).powf(opts.final_residual_power);
             }
             finals.push(FinalMap { start: ci, map: dm.map.clone(), distortion, orientation_agreement: dm.orientation_agreement, descriptor_residual, score, kept: false });
+            Ok((score, descriptor_residual, dm, rounds))
+        };
+        for (n, &ci) in starts.iter().enumerate() {
+            progress(&format!("dense stage: full map from start {} of {}", n + 1, starts.len()));
+            let (score, res, dm, rounds) = finish(ci, format!("dense_final_{}", n + 1))?;
             if best.as_ref().is_none_or(|b| score < b.0) {
-                best = Some((score, ci, dm, rounds));
+                best = Some((score, ci, dm, rounds, res));
             }
         }
-        if let Some((_, ci, dm, rounds)) = best {
+        // A kept map that turns many faces over is often a partial flip (an arm or the upper
+        // body sent onto its mirror image) whose right version is among the other screened
+        // starts: those are finished too, and one replaces it only when it is clearly more
+        // direct, has no higher descriptor residual and scores lower.
+        if let Some(kept_o) = best.as_ref().map(|b| b.2.orientation_agreement).filter(|&o| o < opts.retry_orientation) {
+            let kept_r = best.as_ref().map_or(f64::NAN, |b| b.4);
+            let mut taken = starts.clone();
+            let mut rest: Vec<usize> = pool.clone();
+            loop {
+                rest.retain(|&i| taken.iter().all(|&s| i != s && dis[i][s] >= 0.02));
+                let Some(ci) = next(&rest) else { break };
+                taken.push(ci);
+                progress(&format!("dense stage: kept map turns {:.0}% of the area over; full map from start {}", 100.0 * (1.0 - kept_o), taken.len()));
+                let (score, res, dm, rounds) = finish(ci, format!("dense_final_{}", taken.len()))?;
+                // A half turn of a body can be more direct than a partly flipped map and less
+                // distorted; its WKS residual gives it away.
+                let residual_ok = !(res > kept_r);
+                if dm.orientation_agreement > kept_o + opts.retry_margin && residual_ok && best.as_ref().is_none_or(|b| score < b.0) {
+                    best = Some((score, ci, dm, rounds, res));
+                }
+            }
+        }
+        if let Some((_, ci, dm, rounds, _)) = best {
             for f in finals.iter_mut() {
                 f.kept = f.start == ci;
             }

@@ -109,6 +109,31 @@ fn pipeline_recovers_a_vertex_permuted_copy() {
 }
 
 #[test]
+fn a_retry_replaces_the_kept_map_only_by_a_more_direct_one() {
+    let a = shapes::bumpy_sphere(3, 0.25);
+    let perm = Rng::new(7).permutation(a.num_vertices());
+    let b = a.permuted(&perm);
+    let (pa, pb) = (Prepared::new(a, 60).unwrap(), Prepared::new(b, 60).unwrap());
+    let mut o = quick_options();
+    o.free_final = false;
+    // Always retry: every distinct screened start is finished.
+    o.retry_orientation = 2.0;
+    let c = correspond(&pa, &pb, &o, &mut |_| {}).unwrap();
+    let first = &c.finals[0];
+    let kept = c.finals.iter().find(|f| f.kept).expect("one kept");
+    assert_eq!(c.finals.iter().filter(|f| f.kept).count(), 1);
+    if kept.start != first.start {
+        assert!(kept.orientation_agreement > first.orientation_agreement + o.retry_margin && kept.score < first.score && kept.descriptor_residual <= first.descriptor_residual);
+    }
+    // Each start is finished once.
+    let mut s: Vec<usize> = c.finals.iter().map(|f| f.start).collect();
+    s.sort_unstable();
+    s.dedup();
+    assert_eq!(s.len(), c.finals.len());
+    assert_eq!(c.dense.unwrap().map.images, kept.map.images);
+}
+
+#[test]
 fn start_choice_by_orientation_takes_the_most_direct_quick_map_first() {
     let a = shapes::bumpy_sphere(3, 0.25);
     let perm = Rng::new(5).permutation(a.num_vertices());
