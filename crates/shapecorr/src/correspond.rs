@@ -87,6 +87,7 @@ pub struct CorrespondOptions {
     /// agreement is above the kept one's by more than `retry_margin`, its WKS residual is not
     /// higher and its score is lower.
     pub retry_orientation: f64,
+    /// See [`CorrespondOptions::retry_orientation`] (a share of the area, like the agreement).
     pub retry_margin: f64,
     /// Let the sparse stage use its spectral start, spectral polish, repair and residual
     /// ranking (`sparse` as given); otherwise its candidates are the seed's (metric polish).
@@ -185,7 +186,7 @@ pub struct FinalMap {
     /// from A's spectrum, all eigenpairs, area-normalised, columns scaled as pyFM). WKS is
     /// intrinsic but not exactly symmetric front to back, so a half turn of a body that
     /// keeps the orientation and nearly the metric still raises it. NaN when not computed
-    /// (a single start, or `final_residual_power` 0).
+    /// (`final_residual_power` 0).
     pub descriptor_residual: f64,
     /// `distortion / orientation^p * residual^q` (see [`CorrespondOptions`]): the lowest is
     /// kept.
