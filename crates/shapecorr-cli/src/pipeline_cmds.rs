@@ -797,16 +797,18 @@ pub fn bench_cmd(dataset: PathBuf, pairs: Option<String>, out: PathBuf, limit: u
             None => None,
         };
         let e = ed.as_ref().unwrap_or(&es);
-        // With several finished starts, each one's error too (which the final score chose).
+        // With several finished starts, each one's error too (which the final score chose);
+        // the kept one is the dense map scored above.
         let mut finals = Vec::new();
         if c.finals.len() > 1 {
-            for f in &c.finals {
-                let ef = eval::evaluate_map(&b.fm, b.area(), &f.map, &gt)?;
-                finals.push(json!({
-                    "start": f.start, "score": f.score, "distortion": f.distortion,
-                    "orientation_agreement": f.orientation_agreement, "descriptor_residual": f.descriptor_residual,
-                    "kept": f.kept, "direct_mean": ef.direct.mean,
-                }));
+            let serde_json::Value::Array(rows) = finals_json(&c) else { unreachable!("finals_json is a list") };
+            for (mut row, f) in rows.into_iter().zip(&c.finals) {
+                let direct = match (&ed, f.kept) {
+                    (Some(e), true) => e.direct.mean,
+                    _ => eval::evaluate_map(&b.fm, b.area(), &f.map, &gt)?.direct.mean,
+                };
+                row["direct_mean"] = json!(direct);
+                finals.push(row);
             }
         }
         let row = Row {

@@ -108,12 +108,17 @@ fn pipeline_recovers_a_vertex_permuted_copy() {
     assert!(w.of(&shifted) > 100.0 * w.of(&truth).max(1e-9), "residual of a wrong map {}", w.of(&shifted));
 }
 
+/// A bumpy sphere and its copy with vertices permuted by `seed`, prepared with 60 eigenpairs.
+fn permuted_sphere(seed: u64) -> (Prepared, Prepared) {
+    let a = shapes::bumpy_sphere(3, 0.25);
+    let perm = Rng::new(seed).permutation(a.num_vertices());
+    let b = a.permuted(&perm);
+    (Prepared::new(a, 60).unwrap(), Prepared::new(b, 60).unwrap())
+}
+
 #[test]
 fn a_retry_replaces_the_kept_map_only_by_a_more_direct_one() {
-    let a = shapes::bumpy_sphere(3, 0.25);
-    let perm = Rng::new(7).permutation(a.num_vertices());
-    let b = a.permuted(&perm);
-    let (pa, pb) = (Prepared::new(a, 60).unwrap(), Prepared::new(b, 60).unwrap());
+    let (pa, pb) = permuted_sphere(7);
     let mut o = quick_options();
     o.free_final = false;
     // Always retry: every distinct screened start is finished.
@@ -135,10 +140,7 @@ fn a_retry_replaces_the_kept_map_only_by_a_more_direct_one() {
 
 #[test]
 fn start_choice_by_orientation_takes_the_most_direct_quick_map_first() {
-    let a = shapes::bumpy_sphere(3, 0.25);
-    let perm = Rng::new(5).permutation(a.num_vertices());
-    let b = a.permuted(&perm);
-    let (pa, pb) = (Prepared::new(a, 60).unwrap(), Prepared::new(b, 60).unwrap());
+    let (pa, pb) = permuted_sphere(5);
     let mut o = quick_options();
     o.choice = StartChoice::Orientation;
     o.final_candidates = 2;
