@@ -2,7 +2,11 @@
 """Benchmark of the sparse matching (`shapecorr match --sparse`) with the standard protocol.
 
 Usage: bench/match.py [--data DIR] [--python VENV_PYTHON] [--dataset tosca|faust|both]
-                      [--limit N] [-- extra shapecorr match arguments]
+                      [--limit N] [--pipeline] [-- extra shapecorr match arguments]
+
+With --pipeline, the whole pipeline runs (`shapecorr match` without --sparse), whose first
+sparse candidate is the dense map at 64 farthest points of A (see the README, "Refined sparse
+candidate"); the times are then those of the whole pipeline.
 
 For each test pair (TOSCA_r: test_pairs.txt; FAUST_r: all pairs of tr_reg_080..099), each
 sparse match (vertex i of A -> vertex j of B) is scored against the ground truth: the .vts row
@@ -39,6 +43,7 @@ def main():
     ap.add_argument("--limit", type=int, default=0, help="at most N pairs per dataset, evenly spread (0: all)")
     ap.add_argument("--json", default=None, help="write every candidate's scores per pair to this file")
     ap.add_argument("--only", default=None, help="comma-separated A-B pairs to run (others skipped)")
+    ap.add_argument("--pipeline", action="store_true", help="run the whole pipeline (no --sparse): the dense-refined candidate first")
     ap.add_argument("extra", nargs="*")
     a = ap.parse_args()
     py = peers_python(a.python)
@@ -75,7 +80,7 @@ def main():
             out = os.path.join(tmp, f"{x}-{y}")
             t = time.perf_counter()
             subprocess.run([exe, "match", os.path.join(vdir, f"{x}.off"), os.path.join(vdir, f"{y}.off"), "--out", out,
-                            "--sparse", "--quiet", "--force"] + a.extra, check=True)
+                            "--quiet", "--force"] + ([] if a.pipeline else ["--sparse"]) + a.extra, check=True)
             secs = time.perf_counter() - t
             cands = json.load(open(os.path.join(out, "candidates.json")))
             va = np.array(read_off(os.path.join(vdir, f"{x}.off")))
@@ -108,6 +113,7 @@ def main():
             records.append({"dataset": name, "a": x, "b": y, "seconds": secs, "candidates": [
                 {"rank": r + 1, "orientation": c["orientation"], "orientation_agreement": c.get("orientation_agreement"),
                  "spectral_start": c.get("spectral_start"), "cost": c.get("cost"), "res": c.get("descriptor_residual"),
+                 "dense_refined": c.get("dense_refined"), "points": len(c["pairs"]),
                  "direct": float(100 * scored[r][0].mean()), "sym": float(100 * scored[r][1].mean()),
                  "reflected": float(100 * scored[r][2].mean())} for r, c in enumerate(cands)]})
             for label, r in chosen.items():

@@ -63,6 +63,11 @@ pub struct PipelineArgs {
     /// the seed's candidates seed the dense stage).
     #[arg(long)]
     pub spectral_sparse: bool,
+    /// Dense pipeline: do not put the dense map, sampled at the repair samples (64 farthest
+    /// points of A), first in sparse.txt and candidates.json; the sparse stage's candidates
+    /// alone are written.
+    #[arg(long)]
+    pub no_refined_sparse: bool,
     /// Sparse stage: vertices of A that estimate the quick ZoomOut of the spectral start and
     /// polish (and carry the descriptor residual).
     #[arg(long, default_value_t = MatchOptions::default().quick_subsample)]
@@ -265,7 +270,7 @@ impl PipelineArgs {
             o => bail!("unknown --start-choice '{o}': orientation or ranks"),
         };
         let repair = Some(shapecorr::dense::repair::RepairOptions { rounds: self.repair_rounds, outlier_factor: self.repair_factor, k_start: self.repair_k_start, ..Default::default() });
-        Ok(CorrespondOptions { sparse, k_sparse: self.k_sparse, dense, start, landmark_ratio: self.landmark_ratio, repair, final_candidates: self.final_candidates, free_final: !self.no_free_final, choice, final_orientation_power: self.final_power, final_residual_power: self.final_residual_power, retry_orientation: self.retry_orientation, retry_margin: self.retry_margin, spectral_sparse: self.spectral_sparse, ..Default::default() })
+        Ok(CorrespondOptions { sparse, k_sparse: self.k_sparse, dense, start, landmark_ratio: self.landmark_ratio, repair, final_candidates: self.final_candidates, free_final: !self.no_free_final, choice, final_orientation_power: self.final_power, final_residual_power: self.final_residual_power, retry_orientation: self.retry_orientation, retry_margin: self.retry_margin, spectral_sparse: self.spectral_sparse, refined_sparse: !self.no_refined_sparse, ..Default::default() })
     }
 
     fn fine(&self) -> usize {
@@ -282,7 +287,7 @@ impl PipelineArgs {
             "descriptor": self.descriptor, "metric": self.metric, "alpha": self.alpha, "coarse": self.coarse,
             "fine": self.fine(), "constraint": self.constraint, "candidates": self.candidates,
             "k_sparse": self.k_sparse, "k": self.k, "dense": !self.sparse, "k_fit": self.k_fit, "mu_lap": self.mu_lap, "mu_orient": self.mu_orient, "mu_dcomm": self.mu_dcomm, "repair_rounds": self.repair_rounds, "final_candidates": self.final_candidates, "free_final": !self.no_free_final, "repair_factor": self.repair_factor, "repair_k_start": self.repair_k_start,
-            "wks": self.wks, "landmark_times": self.landmark_times, "landmark_weight": self.landmark_weight, "zoomout": !self.no_zoomout, "zoomout_step": self.zoomout_step, "start": self.start, "start_choice": self.start_choice, "final_power": self.final_power, "final_residual_power": self.final_residual_power, "retry_orientation": self.retry_orientation, "retry_margin": self.retry_margin, "landmark_ratio": self.landmark_ratio, "zoomout_subsample": self.zoomout_subsample,
+            "wks": self.wks, "landmark_times": self.landmark_times, "landmark_weight": self.landmark_weight, "zoomout": !self.no_zoomout, "zoomout_step": self.zoomout_step, "start": self.start, "start_choice": self.start_choice, "final_power": self.final_power, "final_residual_power": self.final_residual_power, "retry_orientation": self.retry_orientation, "retry_margin": self.retry_margin, "refined_sparse": !self.sparse && !self.no_refined_sparse, "landmark_ratio": self.landmark_ratio, "zoomout_subsample": self.zoomout_subsample,
         })
     }
 }
@@ -358,6 +363,7 @@ fn write_outputs(dir: &Path, c: &Correspondence, shown: usize) -> Result<()> {
                 "orientation_agreement": cand.orientation_agreement,
                 "spectral_start": cand.spectral_start,
                 "descriptor_residual": cand.descriptor_residual,
+                "dense_refined": cand.dense_refined,
                 "repair_rounds": cand.repair_rounds,
                 "sign_sequence": cand.sign_sequence,
                 "pairs": cand.pairs.iter().map(|(i, j)| [*i, *j]).collect::<Vec<_>>(),
@@ -828,9 +834,12 @@ pub fn bench_cmd(dataset: PathBuf, pairs: Option<String>, out: PathBuf, limit: u
             "timings": c.timings.iter().map(|(k, v)| (k.clone(), json!(v))).collect::<serde_json::Map<_, _>>(),
             "sparse": evaluation_json(&es),
             "dense": ed.as_ref().map(evaluation_json),
-            "candidates": c.sparse.candidates.iter().map(|k| json!({
+            "candidates": c.sparse.candidates.iter().map(|k| -> Result<serde_json::Value> { Ok(json!({
                 "orientation": orientation_name(k.orientation), "cost": k.cost,
-            })).collect::<Vec<_>>(),
+                "orientation_agreement": k.orientation_agreement, "dense_refined": k.dense_refined, "points": k.pairs.len(),
+                "descriptor_residual": k.descriptor_residual, "spectral_start": k.spectral_start,
+                "direct_mean": eval::evaluate_sparse(&b.fm, b.area(), &k.pairs, &gt, Some(&a.mesh))?.direct.mean,
+            })) }).collect::<Result<Vec<_>>>()?,
             "screening": screening_json(&c),
             "repair": repair_json(&c),
             "finals": finals,

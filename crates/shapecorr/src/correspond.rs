@@ -11,7 +11,7 @@ use crate::sampling::{farthest_point_sampling, FpsOptions};
 use crate::error::{Error, Result};
 use crate::geodesic::FastMarching;
 use crate::laplacian::{LaplaceBeltrami, MassKind};
-use crate::matching::{match_shapes, MatchOptions, MatchResult, MatchShape};
+use crate::matching::{match_shapes, MatchCandidate, MatchOptions, MatchResult, MatchShape, Orientation};
 use crate::mesh::Mesh;
 use crate::spectral::{smallest_eigenpairs, EigenInfo, EigenOptions, Eigenpairs};
 use faer::Mat;
@@ -92,6 +92,10 @@ pub struct CorrespondOptions {
     /// Let the sparse stage use its spectral start, spectral polish, repair and residual
     /// ranking (`sparse` as given); otherwise its candidates are the seed's (metric polish).
     pub spectral_sparse: bool,
+    /// Put the kept dense map, sampled at the repair samples, first among the sparse
+    /// candidates (see [`MatchCandidate::dense_refined`]): the sparse output then has the
+    /// dense stage's accuracy. Off: the sparse candidates are the sparse stage's alone.
+    pub refined_sparse: bool,
 }
 
 /// How [`correspond`] chooses the start of the dense map among the screened quick maps.
@@ -125,7 +129,7 @@ pub enum Start {
 
 impl Default for CorrespondOptions {
     fn default() -> Self {
-        CorrespondOptions { sparse: MatchOptions::default(), k_sparse: 50, dense: Some(DenseOptions::default()), screen_candidates: 4, screen_samples: 32, start: Start::Auto, landmark_ratio: LANDMARK_RATIO, repair: Some(RepairOptions::default()), repair_samples: 64, final_candidates: 1, free_final: true, choice: StartChoice::Ranks, final_orientation_power: 4, final_residual_power: 3.0, retry_orientation: 0.85, retry_margin: 0.06, spectral_sparse: false }
+        CorrespondOptions { sparse: MatchOptions::default(), k_sparse: 50, dense: Some(DenseOptions::default()), screen_candidates: 4, screen_samples: 32, start: Start::Auto, landmark_ratio: LANDMARK_RATIO, repair: Some(RepairOptions::default()), repair_samples: 64, final_candidates: 1, free_final: true, choice: StartChoice::Ranks, final_orientation_power: 4, final_residual_power: 3.0, retry_orientation: 0.85, retry_margin: 0.06, spectral_sparse: false, refined_sparse: true }
     }
 }
 
@@ -283,7 +287,7 @@ pub fn correspond(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progress
         let setup = setup.map(|h| h.join().unwrap_or_else(|e| std::panic::resume_unwind(e)));
         (sparse, setup)
     });
-    let sparse = sparse?;
+    let mut sparse = sparse?;
     let mut timings = sparse.timings.clone();
     let mut screening = Vec::new();
     let mut dense = None;
@@ -408,6 +412,8 @@ pub fn correspond(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progress
         }
         let repair_opts = opts.repair.clone().unwrap_or(RepairOptions { rounds: 0, ..Default::default() });
         let metric = (repair_opts.rounds > 0 || starts.len() > 1).then(|| SampleMetric { samples: all.samples[..nr].to_vec(), rows: all.rows[..nr].to_vec() });
+        // Whether each final map's distortion was measured at the repair samples.
+        let metric_used = metric.is_some();
         let mut best: Option<(f64, usize, DenseMap, Vec<RepairRound>, f64)> = None;
         // WKS of both shapes for the descriptor residual of each final map.
         let wks_residual = if opts.final_residual_power != 0.0 { Some(WksResidual::new(a, b)?) } else { None };
@@ -461,9 +467,24 @@ pub fn correspond(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progress
                 }
             }
         }
-        if let Some((_, ci, dm, rounds, _)) = best {
+        if let Some((_, ci, dm, rounds, res)) = best {
             for f in finals.iter_mut() {
                 f.kept = f.start == ci;
+            }
+            if opts.refined_sparse {
+                let t = Instant::now();
+                let metric = SampleMetric { samples: all.samples[..nr].to_vec(), rows: all.rows[..nr].to_vec() };
+                let distortion = match finals.iter().find(|f| f.kept) {
+                    Some(f) if metric_used => f.distortion,
+                    _ => mean_distortion(&metric.distortion(&b.fm, b.area(), &dm.map.images)?.1),
+                };
+                let cand = refined_candidate(a, b, &pa, &pb, &metric.samples, &dm, distortion, opts.sparse.alpha, res, screening[ci].source.is_none())?;
+                sparse.candidates.insert(0, cand);
+                if let Some(pos) = sparse.candidates.iter().skip(1).position(|c| c.orientation != sparse.candidates[0].orientation) {
+                    let other = sparse.candidates.remove(pos + 1);
+                    sparse.candidates.insert(1, other);
+                }
+                timings.push(("refined_sparse".to_string(), t.elapsed().as_secs_f64()));
             }
             chosen = Some(ci);
             dense = Some(dm);
@@ -471,4 +492,47 @@ pub fn correspond(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progress
         }
     }
     Ok(Correspondence { sparse, screening, dense, chosen, repair: repair_rounds, finals, timings })
+}
+
+/// Mean of `d[i][j]` over `i != j` (0 below two samples).
+fn mean_distortion(d: &[Vec<f64>]) -> f64 {
+    let n = d.len();
+    if n < 2 {
+        return 0.0;
+    }
+    d.iter().flatten().sum::<f64>() / (n * (n - 1)) as f64
+}
+
+/// The dense map `dm` (A to B) as a sparse candidate at `samples` (vertices of A): pairs
+/// `(s, images[s])`. Its cost is the seed's `dis(p) = b^T p + alpha p^T Q p` at those pairs:
+/// `p^T Q p` is the sum over ordered pairs of samples of `|d_A - d_B|` (geodesic, over
+/// sqrt(area)), that is `distortion * n (n - 1)` for the mean `distortion` at the samples;
+/// `b` is the L2 distance between the WKS (16 energies, in the leading eigenpairs `pa`, `pb`,
+/// area-normalised) of each sample and of its image, over the mean such distance from the
+/// samples to every vertex of B. Orientation and its agreement are the dense map's (share of
+/// A's area whose faces keep their orientation).
+#[allow(clippy::too_many_arguments)]
+fn refined_candidate(a: &Prepared, b: &Prepared, pa: &Eigenpairs, pb: &Eigenpairs, samples: &[usize], dm: &DenseMap, distortion: f64, alpha: f64, residual: f64, landmark_free: bool) -> Result<MatchCandidate> {
+    let (na, nb) = (pa.area_normalized(a.area()), pb.area_normalized(b.area()));
+    let (e, sigma) = crate::descriptors::default_wks_energies(&na.values, 16)?;
+    let wa = crate::descriptors::wks(&na, &e, sigma, true)?;
+    let wb = crate::descriptors::wks(&nb, &e, sigma, true)?;
+    let dist = |v: usize, w: usize| (0..wa.ncols()).map(|j| (wa[(v, j)] - wb[(w, j)]).powi(2)).sum::<f64>().sqrt();
+    let nbv = b.mesh.num_vertices();
+    let mean = (samples.iter().map(|&v| (0..nbv).map(|w| dist(v, w)).sum::<f64>()).sum::<f64>() / (samples.len() * nbv).max(1) as f64).max(1e-300);
+    let pairs: Vec<(usize, usize)> = samples.iter().map(|&v| (v, dm.map.images[v])).collect();
+    let n = pairs.len() as f64;
+    let linear: f64 = pairs.iter().map(|&(v, w)| dist(v, w) / mean).sum();
+    let agreement = dm.orientation_agreement;
+    Ok(MatchCandidate {
+        cost: linear + alpha * distortion * n * (n - 1.0),
+        orientation: if agreement >= 0.5 { Orientation::Preserving } else { Orientation::Reversing },
+        orientation_agreement: agreement,
+        spectral_start: landmark_free,
+        descriptor_residual: residual.is_finite().then_some(residual),
+        dense_refined: true,
+        repair_rounds: 0,
+        sign_sequence: None,
+        pairs,
+    })
 }

@@ -139,6 +139,37 @@ fn a_retry_replaces_the_kept_map_only_by_a_more_direct_one() {
 }
 
 #[test]
+fn the_refined_sparse_candidate_is_the_dense_map_at_farthest_points() {
+    use shapecorr::matching::Orientation;
+    use shapecorr::sampling::{farthest_point_sampling, FpsOptions};
+    let (pa, pb) = permuted_sphere(3);
+    let o = quick_options();
+    let c = correspond(&pa, &pb, &o, &mut |_| {}).unwrap();
+    let d = c.dense.as_ref().expect("dense map");
+    let first = &c.sparse.candidates[0];
+    assert!(first.dense_refined && c.sparse.candidates[1..].iter().all(|k| !k.dense_refined));
+    // The repair samples of A (farthest points), each with its image under the dense map.
+    let samples = farthest_point_sampling(&pa.fm, o.repair_samples, &FpsOptions::default()).unwrap().samples;
+    assert_eq!(first.pairs, samples.iter().map(|&v| (v, d.map.images[v])).collect::<Vec<_>>());
+    assert_eq!(first.orientation, Orientation::Preserving);
+    assert_eq!(first.orientation_agreement, d.orientation_agreement);
+    // The copy is recovered at every sample, so both terms of dis vanish: equal distances and
+    // equal descriptors.
+    let truth: Vec<usize> = (0..pa.mesh.num_vertices()).map(|v| (0..pb.mesh.num_vertices()).find(|&w| pb.mesh.positions[w] == pa.mesh.positions[v]).unwrap()).collect();
+    assert!(first.pairs.iter().all(|&(v, w)| truth[v] == w));
+    assert!(first.cost.abs() < 1e-6, "cost of the exact map {}", first.cost);
+    // The reflected candidate, when there is one, comes second.
+    if let Some(pos) = c.sparse.candidates.iter().position(|k| k.orientation == Orientation::Reversing) {
+        assert_eq!(pos, 1);
+    }
+    // Off: the sparse stage's candidates alone, the dense map unchanged.
+    let off = correspond(&pa, &pb, &CorrespondOptions { refined_sparse: false, ..o }, &mut |_| {}).unwrap();
+    assert!(off.sparse.candidates.iter().all(|k| !k.dense_refined));
+    assert_eq!(off.sparse.candidates.len() + 1, c.sparse.candidates.len());
+    assert_eq!(off.dense.unwrap().map.images, d.map.images);
+}
+
+#[test]
 fn start_choice_by_orientation_takes_the_most_direct_quick_map_first() {
     let (pa, pb) = permuted_sphere(5);
     let mut o = quick_options();

@@ -200,6 +200,10 @@ pub struct MatchCandidate {
     /// that of its image under the candidate's quick dense map (see [`Polish::Spectral`]);
     /// lower is better. None with [`Polish::Metric`].
     pub descriptor_residual: Option<f64>,
+    /// Whether this is the dense stage's map sampled at farthest points of A (see
+    /// [`crate::correspond::CorrespondOptions::refined_sparse`]) rather than a solution of the
+    /// sparse stage. Its `descriptor_residual` is then the dense stage's WKS residual.
+    pub dense_refined: bool,
     /// Repair rounds that were accepted (see [`MatchOptions::repair_rounds`]).
     pub repair_rounds: usize,
     /// The sign sequence used (eigsign descriptor), indexed like the eigenpairs.
@@ -641,6 +645,7 @@ pub fn match_shapes(
             orientation_agreement: share,
             spectral_start: r.spectral,
             descriptor_residual: r.descriptor_residual.is_finite().then_some(r.descriptor_residual),
+            dense_refined: false,
             repair_rounds: r.repaired,
             sign_sequence: r.signs,
             pairs,
@@ -991,7 +996,7 @@ mod tests {
     use super::*;
 
     fn cand(cost: f64, orientation: Orientation, residual: f64) -> MatchCandidate {
-        MatchCandidate { cost, orientation, orientation_agreement: 0.5, spectral_start: false, descriptor_residual: Some(residual), repair_rounds: 0, sign_sequence: None, pairs: vec![(cost as usize, 0)] }
+        MatchCandidate { cost, orientation, orientation_agreement: 0.5, spectral_start: false, descriptor_residual: Some(residual), dense_refined: false, repair_rounds: 0, sign_sequence: None, pairs: vec![(cost as usize, 0)] }
     }
 
     /// Given by cost: a cheap reflection, a cheap preserving half turn with a high residual,
