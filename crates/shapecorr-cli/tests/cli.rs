@@ -246,9 +246,17 @@ fn dense_match_eval_and_bench() {
     assert!(v["symmetric"]["mean"].as_f64().unwrap() < 0.03, "{v}");
     assert_eq!(v["direct"]["curve"].as_array().unwrap().len(), 101);
     let srcmesh = a.to_str().unwrap().to_string();
+    // sparse.txt holds the dense map at the 64 repair samples (farthest points of A), as good
+    // as the map; without the refinement, the sparse stage's 20 points.
     let v = ev("sparse.txt", &["--source", &srcmesh]);
     assert_eq!(v["kind"], "sparse");
-    assert_eq!(v["direct"]["count"], 20);
+    assert_eq!(v["direct"]["count"], 64);
+    assert!(v["symmetric"]["mean"].as_f64().unwrap() < 0.03, "{v}");
+    let out2 = d.join("out2");
+    let r = bin().arg("match").arg(&a).arg(&b).arg("--out").arg(&out2).args(["--fine", "20", "--quiet", "--no-refined-sparse"]).output().unwrap();
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    assert_eq!(std::fs::read_to_string(out2.join("sparse.txt")).unwrap().lines().count(), 20);
+    assert_eq!(std::fs::read_to_string(out2.join("map.txt")).unwrap(), map);
     // Plot.
     let png = d.join("curve.png");
     let o = bin().args(["eval", "--map"]).arg(out.join("map.txt")).arg("--target").arg(&b).arg("--source-vts").arg(data.join("corres/flat.vts")).arg("--target-vts").arg(data.join("corres/bent.vts")).arg("--json").arg(d.join("e.json")).arg("--plot").arg(&png).output().unwrap();

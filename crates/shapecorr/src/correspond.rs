@@ -9,7 +9,7 @@ use crate::dense::repair::{repair, RepairOptions, RepairRound, SampleMetric};
 use crate::dense::{orientation_agreement, DenseMap, DenseOptions, DenseShape, DenseSolver, ZoomOutOptions};
 use crate::sampling::{farthest_point_sampling, FpsOptions};
 use crate::error::{Error, Result};
-use crate::geodesic::FastMarching;
+use crate::geodesic::{CachedRows, DistanceRows, FastMarching};
 use crate::laplacian::{LaplaceBeltrami, MassKind};
 use crate::matching::{match_shapes, MatchCandidate, MatchOptions, MatchResult, MatchShape, Orientation};
 use crate::mesh::Mesh;
@@ -264,23 +264,35 @@ pub fn correspond(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progress
     );
     let nv = a.mesh.num_vertices();
     let (ns, nr) = (opts.screen_samples.clamp(2, nv), opts.repair_samples.clamp(2, nv));
-    // The dense solver and the screening's samples of A are set up while the sparse stage runs.
+    // The dense solver and the screening's samples of A are set up while the sparse stage runs;
+    // then the landmark-free start, which needs no sparse candidate, is screened there too.
+    let repair_opts = opts.repair.clone().unwrap_or(RepairOptions { rounds: 0, ..Default::default() });
+    // Each source vertex is marched from once for all stages (rows of up to 2^25 distances
+    // per shape are kept: 256 MB).
+    let (rows_a, rows_b) = (CachedRows::new(&a.fm, ROW_CACHE_LIMIT), CachedRows::new(&b.fm, ROW_CACHE_LIMIT));
     let (sparse, dense_setup) = std::thread::scope(|scope| {
         let setup = opts.dense.as_ref().map(|d| {
-            let (da, db) = (&da, &db);
-            scope.spawn(move || -> Result<(DenseSolver, SampleMetric, f64)> {
+            let (da, db, rows_a, rows_b) = (&da, &db, &rows_a, &rows_b);
+            scope.spawn(move || -> Result<Setup> {
                 let t = Instant::now();
                 let solver = DenseSolver::new(da, db, d)?;
                 // One farthest point sampling of A serves the screening (its first `ns` points)
                 // and the repair (its first `nr`): the sampling is greedy, so a shorter one is a
                 // prefix.
-                let all = SampleMetric::new(&a.fm, a.area(), farthest_point_sampling(&a.fm, ns.max(nr), &FpsOptions::default())?.samples)?;
-                Ok((solver, all, t.elapsed().as_secs_f64()))
+                let all = SampleMetric::new(rows_a, a.area(), farthest_point_sampling(&a.fm, ns.max(nr), &FpsOptions::default())?.samples)?;
+                let seconds = t.elapsed().as_secs_f64();
+                let wks = if opts.final_residual_power != 0.0 { Some(WksResidual::new(a, b)?) } else { None };
+                let quick = quick_options(d);
+                let free = match opts.start {
+                    Start::Auto | Start::LandmarkFree => Some(screen_start(&solver, a, b, rows_b, &all, ns, &quick, &[], None)?),
+                    Start::Sparse => None,
+                };
+                Ok(Setup { solver, all, seconds, wks, free })
             })
         });
         let sparse = match_shapes(
-            &MatchShape { mesh: &a.mesh, fm: &a.fm, lb: &a.lb, pairs: &pa },
-            &MatchShape { mesh: &b.mesh, fm: &b.fm, lb: &b.lb, pairs: &pb },
+            &MatchShape { mesh: &a.mesh, fm: &a.fm, rows: Some(&rows_a), lb: &a.lb, pairs: &pa },
+            &MatchShape { mesh: &b.mesh, fm: &b.fm, rows: Some(&rows_b), lb: &b.lb, pairs: &pb },
             &sopts,
             progress,
         );
@@ -295,203 +307,286 @@ pub fn correspond(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progress
     let mut repair_rounds = Vec::new();
     let mut finals: Vec<FinalMap> = Vec::new();
     if let Some(d) = &opts.dense {
-        let (solver, all, t_setup) = dense_setup.expect("set up when the dense stage is on")?;
+        let Setup { solver, all, seconds: t_setup, wks: wks_residual, free } = dense_setup.expect("set up when the dense stage is on")?;
         timings.push(("dense_setup".to_string(), t_setup));
-        let t = Instant::now();
-        let (samples, rows_a) = (&all.samples[..ns], &all.rows[..ns]);
-        let sb = 1.0 / b.area().sqrt();
-        let quick = ZoomOutOptions { k_end: 50.min(d.zoomout.as_ref().map_or(d.k_fit, |z| z.k_end)), step: 5, subsample: d.zoomout.as_ref().map_or(0, |z| z.subsample) };
-        let mut sample_images: Vec<Vec<usize>> = Vec::new();
-        let mut quick_maps: Vec<Mat<f64>> = Vec::new();
-        let mut sample_rows: Vec<Vec<Vec<f64>>> = Vec::new();
-        // Screened: the landmark-free fit, then each sparse candidate's.
-        let sources: Vec<Option<usize>> = match opts.start {
-            Start::Auto => std::iter::once(None).chain((0..sparse.candidates.len()).map(Some)).collect(),
-            Start::LandmarkFree => vec![None],
-            Start::Sparse => vec![Some(0)],
-        };
-        // The starts are screened independently, in parallel.
-        progress(&format!("dense stage: screening {} starts", sources.len()));
-        let screen = |src: &Option<usize>| -> Result<(Vec<usize>, Mat<f64>, Vec<Vec<f64>>, Screening)> {
-            let landmarks: &[(usize, usize)] = match src {
-                None => &[],
-                Some(ci) => &sparse.candidates[*ci].pairs,
+        // The landmark-free start is taken to the full map beside the rest of the stage when it
+        // is sure to be finished: it is the only start, or (with `free_final`) a direct one. With
+        // no repair rounds the metric depends on how many starts are finished: no guess.
+        let certain = repair_opts.rounds > 0 && free.as_ref().is_some_and(|q| opts.start == Start::LandmarkFree || (opts.free_final && q.screening.orientation_agreement >= 0.5));
+        let free_metric = certain.then(|| SampleMetric { samples: all.samples[..nr].to_vec(), rows: all.rows[..nr].to_vec() });
+        let free_c0 = free.as_ref().filter(|_| certain).map(|q| q.c_ba.clone());
+        std::thread::scope(|scope| -> Result<()> {
+            let (solver, wks_residual, repair_opts, rows_b) = (&solver, &wks_residual, &repair_opts, &rows_b);
+            let mut finished = match (free_c0, &free_metric) {
+                (Some(c0), Some(m)) => Some(scope.spawn(move || finish_start(solver, b, rows_b, Some(m), repair_opts, wks_residual.as_ref(), opts, c0))),
+                _ => None,
             };
-            let c0 = solver.fit(landmarks)?;
-            let z = solver.zoomout(&c0, &quick);
-            let images: Vec<usize> = samples.iter().map(|&s| z.images[s]).collect();
-            let rows_b = b.fm.distances_each(&images)?;
-            let (mut sum, mut cnt) = (0.0, 0usize);
-            for i in 0..ns {
-                for j in i + 1..ns {
-                    let (x, y) = (rows_a[i][samples[j]], rows_b[i][images[j]] * sb);
-                    if x.is_finite() && y.is_finite() {
-                        sum += (x - y).abs();
-                        cnt += 1;
+            let t = Instant::now();
+            let sb = 1.0 / b.area().sqrt();
+            let quick = quick_options(d);
+            let mut sample_images: Vec<Vec<usize>> = Vec::new();
+            let mut quick_maps: Vec<Mat<f64>> = Vec::new();
+            let mut sample_rows: Vec<Vec<Vec<f64>>> = Vec::new();
+            // Screened: the landmark-free fit (already, during the sparse stage), then each sparse
+            // candidate's.
+            let sources: Vec<Option<usize>> = match opts.start {
+                Start::Auto => std::iter::once(None).chain((0..sparse.candidates.len()).map(Some)).collect(),
+                Start::LandmarkFree => vec![None],
+                Start::Sparse => vec![Some(0)],
+            };
+            // The starts are screened independently, in parallel.
+            progress(&format!("dense stage: screening {} starts", sources.len()));
+            let mut free = free;
+            let screen = |src: &Option<usize>| -> Result<Quick> {
+                let landmarks: &[(usize, usize)] = match src {
+                    None => &[],
+                    Some(ci) => &sparse.candidates[*ci].pairs,
+                };
+                screen_start(solver, a, b, rows_b, &all, ns, &quick, landmarks, *src)
+            };
+            use rayon::prelude::*;
+            let todo: Vec<Option<usize>> = sources.iter().copied().filter(|s| s.is_some() || free.is_none()).collect();
+            let mut screened = todo.par_iter().map(screen).collect::<Vec<_>>().into_iter();
+            for src in &sources {
+                let q = match (src, free.take()) {
+                    (None, Some(q)) => q,
+                    (_, f) => {
+                        free = f;
+                        screened.next().expect("one screened map per start")?
+                    }
+                };
+                sample_images.push(q.images);
+                quick_maps.push(q.c_ba);
+                sample_rows.push(q.rows_b);
+                screening.push(q.screening);
+            }
+            // Consensus: maps from independent starts that land on the same correspondence
+            // support each other. For every two screened maps, their mean disagreement at the
+            // samples (geodesic on B, units of sqrt(area)). Only maps that keep the orientation
+            // compete (all of them if none does).
+            let m = screening.len();
+            let mut dis = vec![vec![f64::INFINITY; m]; m];
+            for i in 0..m {
+                for j in 0..m {
+                    if i != j {
+                        let v: f64 = (0..ns).map(|s| 0.5 * (sample_rows[i][s][sample_images[j][s]] + sample_rows[j][s][sample_images[i][s]])).sum::<f64>() / ns as f64;
+                        dis[i][j] = v * sb;
                     }
                 }
             }
-            let sc = Screening {
-                source: *src,
-                orientation_agreement: orientation_agreement(&a.mesh, &b.mesh, &z.images),
-                distortion: if cnt > 0 { sum / cnt as f64 } else { f64::INFINITY },
-                support: f64::INFINITY,
-            };
-            Ok((images, z.c_ba, rows_b, sc))
-        };
-        use rayon::prelude::*;
-        for r in sources.par_iter().map(screen).collect::<Vec<_>>() {
-            let (images, c_ba, rows_b, sc) = r?;
-            sample_images.push(images);
-            quick_maps.push(c_ba);
-            sample_rows.push(rows_b);
-            screening.push(sc);
-        }
-        // Consensus: maps from independent starts that land on the same correspondence
-        // support each other. For every two screened maps, their mean disagreement at the
-        // samples (geodesic on B, units of sqrt(area)). Only maps that keep the orientation
-        // compete (all of them if none does).
-        let m = screening.len();
-        let mut dis = vec![vec![f64::INFINITY; m]; m];
-        for i in 0..m {
-            for j in 0..m {
-                if i != j {
-                    let v: f64 = (0..ns).map(|s| 0.5 * (sample_rows[i][s][sample_images[j][s]] + sample_rows[j][s][sample_images[i][s]])).sum::<f64>() / ns as f64;
-                    dis[i][j] = v * sb;
-                }
+            let direct: Vec<usize> = (0..m).filter(|&i| screening[i].orientation_agreement >= 0.5).collect();
+            let pool: Vec<usize> = if direct.is_empty() { (0..m).collect() } else { direct };
+            let support = |i: usize| pool.iter().filter(|&&j| j != i).map(|&j| dis[i][j]).fold(f64::INFINITY, f64::min);
+            for i in 0..m {
+                screening[i].support = support(i);
             }
-        }
-        let direct: Vec<usize> = (0..m).filter(|&i| screening[i].orientation_agreement >= 0.5).collect();
-        let pool: Vec<usize> = if direct.is_empty() { (0..m).collect() } else { direct };
-        let support = |i: usize| pool.iter().filter(|&&j| j != i).map(|&j| dis[i][j]).fold(f64::INFINITY, f64::min);
-        for i in 0..m {
-            screening[i].support = support(i);
-        }
-        // The order in which starts are taken to the full map.
-        let by_orientation = |pool: &[usize]| pool.iter().copied().min_by(|&x, &y| screening[y].orientation_agreement.total_cmp(&screening[x].orientation_agreement).then(screening[x].distortion.total_cmp(&screening[y].distortion)).then(x.cmp(&y)));
-        let next = |pool: &[usize]| match opts.choice {
-            StartChoice::Orientation => by_orientation(pool),
-            StartChoice::Ranks => best_by_ranks(pool, &screening),
-        };
-        chosen = match opts.choice {
-            // A partly flipped map loses orientation agreement while its distortion at a few
-            // samples barely changes; but on FAUST_r a half turn often keeps as much
-            // orientation as the true map (see the README for the measurements).
-            StartChoice::Orientation => by_orientation(&(0..m).collect::<Vec<_>>()),
-            StartChoice::Ranks => {
-                // A map far less distorted than every other (an exact isometry found) wins
-                // outright; otherwise the best sum of the ranks by support and by distortion.
-                let dominant = pool.iter().copied().find(|&i| pool.iter().all(|&j| j == i || screening[i].distortion < 0.5 * screening[j].distortion));
-                let mut c = dominant.or_else(|| best_by_ranks(&pool, &screening));
-                // The landmark-free start (index 0) is kept unless the chosen landmark start
-                // is much less distorted.
-                if opts.start == Start::Auto {
-                    if let Some(ci) = c {
-                        if ci != 0 && screening[0].orientation_agreement >= 0.5 && screening[ci].distortion >= opts.landmark_ratio * screening[0].distortion {
-                            c = Some(0);
+            // The order in which starts are taken to the full map.
+            let by_orientation = |pool: &[usize]| pool.iter().copied().min_by(|&x, &y| screening[y].orientation_agreement.total_cmp(&screening[x].orientation_agreement).then(screening[x].distortion.total_cmp(&screening[y].distortion)).then(x.cmp(&y)));
+            let next = |pool: &[usize]| match opts.choice {
+                StartChoice::Orientation => by_orientation(pool),
+                StartChoice::Ranks => best_by_ranks(pool, &screening),
+            };
+            chosen = match opts.choice {
+                // A partly flipped map loses orientation agreement while its distortion at a few
+                // samples barely changes; but on FAUST_r a half turn often keeps as much
+                // orientation as the true map (see the README for the measurements).
+                StartChoice::Orientation => by_orientation(&(0..m).collect::<Vec<_>>()),
+                StartChoice::Ranks => {
+                    // A map far less distorted than every other (an exact isometry found) wins
+                    // outright; otherwise the best sum of the ranks by support and by distortion.
+                    let dominant = pool.iter().copied().find(|&i| pool.iter().all(|&j| j == i || screening[i].distortion < 0.5 * screening[j].distortion));
+                    let mut c = dominant.or_else(|| best_by_ranks(&pool, &screening));
+                    // The landmark-free start (index 0) is kept unless the chosen landmark start
+                    // is much less distorted.
+                    if opts.start == Start::Auto {
+                        if let Some(ci) = c {
+                            if ci != 0 && screening[0].orientation_agreement >= 0.5 && screening[ci].distortion >= opts.landmark_ratio * screening[0].distortion {
+                                c = Some(0);
+                            }
                         }
                     }
+                    c
                 }
-                c
+            };
+            timings.push(("dense_screening".to_string(), t.elapsed().as_secs_f64()));
+            // Runners-up: the same rule among the rest, skipping starts that landed where an
+            // earlier one did (mean disagreement below 0.02).
+            let mut starts: Vec<usize> = chosen.into_iter().collect();
+            if opts.free_final && opts.start == Start::Auto && chosen.is_some_and(|c| c != 0) && screening[0].orientation_agreement >= 0.5 {
+                starts.push(0);
             }
-        };
-        timings.push(("dense_screening".to_string(), t.elapsed().as_secs_f64()));
-        // Runners-up: the same rule among the rest, skipping starts that landed where an
-        // earlier one did (mean disagreement below 0.02).
-        let mut starts: Vec<usize> = chosen.into_iter().collect();
-        if opts.free_final && opts.start == Start::Auto && chosen.is_some_and(|c| c != 0) && screening[0].orientation_agreement >= 0.5 {
-            starts.push(0);
-        }
-        let mut rest: Vec<usize> = pool.clone();
-        while starts.len() < opts.final_candidates.max(1) {
-            rest.retain(|&i| starts.iter().all(|&s| i != s && dis[i][s] >= 0.02));
-            if rest.is_empty() {
-                break;
-            }
-            starts.extend(next(&rest));
-        }
-        let repair_opts = opts.repair.clone().unwrap_or(RepairOptions { rounds: 0, ..Default::default() });
-        let metric = (repair_opts.rounds > 0 || starts.len() > 1).then(|| SampleMetric { samples: all.samples[..nr].to_vec(), rows: all.rows[..nr].to_vec() });
-        // Whether each final map's distortion was measured at the repair samples.
-        let metric_used = metric.is_some();
-        let mut best: Option<(f64, usize, DenseMap, Vec<RepairRound>, f64)> = None;
-        // WKS of both shapes for the descriptor residual of each final map.
-        let wks_residual = if opts.final_residual_power != 0.0 { Some(WksResidual::new(a, b)?) } else { None };
-        let residual = |images: &[usize]| wks_residual.as_ref().map_or(f64::NAN, |w| w.of(images));
-        // One start to the full map: ZoomOut, the repair, and the score.
-        let mut finish = |ci: usize, label: String| -> Result<(f64, f64, DenseMap, Vec<RepairRound>)> {
-            let t = Instant::now();
-            let mut dm = solver.dense_map_from(quick_maps[ci].clone());
-            let mut rounds = Vec::new();
-            let mut distortion = 0.0;
-            if let Some(metric) = &metric {
-                let (m, rr, dist) = repair(&solver, &b.fm, b.area(), metric, dm, &repair_opts)?;
-                (dm, rounds, distortion) = (m, rr, dist);
-            }
-            timings.push((label, t.elapsed().as_secs_f64()));
-            // Less distortion wins; a map that turns faces over pays for it.
-            let descriptor_residual = residual(&dm.map.images);
-            let mut score = distortion / dm.orientation_agreement.max(1e-3).powi(opts.final_orientation_power);
-            if descriptor_residual.is_finite() {
-                score *= descriptor_residual.max(1e-300).powf(opts.final_residual_power);
-            }
-            finals.push(FinalMap { start: ci, map: dm.map.clone(), distortion, orientation_agreement: dm.orientation_agreement, descriptor_residual, score, kept: false });
-            Ok((score, descriptor_residual, dm, rounds))
-        };
-        for (n, &ci) in starts.iter().enumerate() {
-            progress(&format!("dense stage: full map from start {} of {}", n + 1, starts.len()));
-            let (score, res, dm, rounds) = finish(ci, format!("dense_final_{}", n + 1))?;
-            if best.as_ref().is_none_or(|b| score < b.0) {
-                best = Some((score, ci, dm, rounds, res));
-            }
-        }
-        // A kept map that turns many faces over is often a partial flip (an arm or the upper
-        // body sent onto its mirror image) whose right version is among the other screened
-        // starts: those are finished too, and one replaces it only when it is clearly more
-        // direct, has no higher descriptor residual and scores lower.
-        if let Some(kept_o) = best.as_ref().map(|b| b.2.orientation_agreement).filter(|&o| o < opts.retry_orientation) {
-            let kept_r = best.as_ref().map_or(f64::NAN, |b| b.4);
-            let mut taken = starts.clone();
             let mut rest: Vec<usize> = pool.clone();
-            loop {
-                rest.retain(|&i| taken.iter().all(|&s| i != s && dis[i][s] >= 0.02));
-                let Some(ci) = next(&rest) else { break };
-                taken.push(ci);
-                progress(&format!("dense stage: kept map turns {:.0}% of the area over; full map from start {}", 100.0 * (1.0 - kept_o), taken.len()));
-                let (score, res, dm, rounds) = finish(ci, format!("dense_final_{}", taken.len()))?;
-                // A half turn of a body can be more direct than a partly flipped map and less
-                // distorted; its WKS residual gives it away.
-                let residual_ok = !(res > kept_r);
-                if dm.orientation_agreement > kept_o + opts.retry_margin && residual_ok && best.as_ref().is_none_or(|b| score < b.0) {
+            while starts.len() < opts.final_candidates.max(1) {
+                rest.retain(|&i| starts.iter().all(|&s| i != s && dis[i][s] >= 0.02));
+                if rest.is_empty() {
+                    break;
+                }
+                starts.extend(next(&rest));
+            }
+            let metric = (repair_opts.rounds > 0 || starts.len() > 1).then(|| SampleMetric { samples: all.samples[..nr].to_vec(), rows: all.rows[..nr].to_vec() });
+            // Whether each final map's distortion was measured at the repair samples.
+            let metric_used = metric.is_some();
+            let mut best: Option<(f64, usize, DenseMap, Vec<RepairRound>, f64)> = None;
+            // One start to the full map: ZoomOut, the repair, and the score (the landmark-free
+            // start's may be done already).
+            let mut finish = |ci: usize, label: String| -> Result<(f64, f64, DenseMap, Vec<RepairRound>)> {
+                let f = match (sources[ci], finished.take()) {
+                    (None, Some(h)) => h.join().unwrap_or_else(|e| std::panic::resume_unwind(e))?,
+                    (_, h) => {
+                        finished = h;
+                        finish_start(solver, b, rows_b, metric.as_ref(), repair_opts, wks_residual.as_ref(), opts, quick_maps[ci].clone())?
+                    }
+                };
+                timings.push((label, f.seconds));
+                finals.push(FinalMap { start: ci, map: f.dm.map.clone(), distortion: f.distortion, orientation_agreement: f.dm.orientation_agreement, descriptor_residual: f.residual, score: f.score, kept: false });
+                Ok((f.score, f.residual, f.dm, f.rounds))
+            };
+            for (n, &ci) in starts.iter().enumerate() {
+                progress(&format!("dense stage: full map from start {} of {}", n + 1, starts.len()));
+                let (score, res, dm, rounds) = finish(ci, format!("dense_final_{}", n + 1))?;
+                if best.as_ref().is_none_or(|b| score < b.0) {
                     best = Some((score, ci, dm, rounds, res));
                 }
             }
-        }
-        if let Some((_, ci, dm, rounds, res)) = best {
-            for f in finals.iter_mut() {
-                f.kept = f.start == ci;
-            }
-            if opts.refined_sparse {
-                let t = Instant::now();
-                let metric = SampleMetric { samples: all.samples[..nr].to_vec(), rows: all.rows[..nr].to_vec() };
-                let distortion = match finals.iter().find(|f| f.kept) {
-                    Some(f) if metric_used => f.distortion,
-                    _ => mean_distortion(&metric.distortion(&b.fm, b.area(), &dm.map.images)?.1),
-                };
-                let cand = refined_candidate(a, b, &pa, &pb, &metric.samples, &dm, distortion, opts.sparse.alpha, res, screening[ci].source.is_none())?;
-                sparse.candidates.insert(0, cand);
-                if let Some(pos) = sparse.candidates.iter().skip(1).position(|c| c.orientation != sparse.candidates[0].orientation) {
-                    let other = sparse.candidates.remove(pos + 1);
-                    sparse.candidates.insert(1, other);
+            // A kept map that turns many faces over is often a partial flip (an arm or the upper
+            // body sent onto its mirror image) whose right version is among the other screened
+            // starts: those are finished too, and one replaces it only when it is clearly more
+            // direct, has no higher descriptor residual and scores lower.
+            if let Some(kept_o) = best.as_ref().map(|b| b.2.orientation_agreement).filter(|&o| o < opts.retry_orientation) {
+                let kept_r = best.as_ref().map_or(f64::NAN, |b| b.4);
+                let mut taken = starts.clone();
+                let mut rest: Vec<usize> = pool.clone();
+                loop {
+                    rest.retain(|&i| taken.iter().all(|&s| i != s && dis[i][s] >= 0.02));
+                    let Some(ci) = next(&rest) else { break };
+                    taken.push(ci);
+                    progress(&format!("dense stage: kept map turns {:.0}% of the area over; full map from start {}", 100.0 * (1.0 - kept_o), taken.len()));
+                    let (score, res, dm, rounds) = finish(ci, format!("dense_final_{}", taken.len()))?;
+                    // A half turn of a body can be more direct than a partly flipped map and less
+                    // distorted; its WKS residual gives it away.
+                    let residual_ok = !(res > kept_r);
+                    if dm.orientation_agreement > kept_o + opts.retry_margin && residual_ok && best.as_ref().is_none_or(|b| score < b.0) {
+                        best = Some((score, ci, dm, rounds, res));
+                    }
                 }
-                timings.push(("refined_sparse".to_string(), t.elapsed().as_secs_f64()));
             }
-            chosen = Some(ci);
-            dense = Some(dm);
-            repair_rounds = rounds;
-        }
+            if let Some((_, ci, dm, rounds, res)) = best {
+                for f in finals.iter_mut() {
+                    f.kept = f.start == ci;
+                }
+                if opts.refined_sparse {
+                    let t = Instant::now();
+                    let metric = SampleMetric { samples: all.samples[..nr].to_vec(), rows: all.rows[..nr].to_vec() };
+                    let distortion = match finals.iter().find(|f| f.kept) {
+                        Some(f) if metric_used => f.distortion,
+                        _ => mean_distortion(&metric.distortion(rows_b, b.area(), &dm.map.images)?.1),
+                    };
+                    let cand = refined_candidate(a, b, &pa, &pb, &metric.samples, &dm, distortion, opts.sparse.alpha, res, screening[ci].source.is_none())?;
+                    sparse.candidates.insert(0, cand);
+                    if let Some(pos) = sparse.candidates.iter().skip(1).position(|c| c.orientation != sparse.candidates[0].orientation) {
+                        let other = sparse.candidates.remove(pos + 1);
+                        sparse.candidates.insert(1, other);
+                    }
+                    timings.push(("refined_sparse".to_string(), t.elapsed().as_secs_f64()));
+                }
+                chosen = Some(ci);
+                dense = Some(dm);
+                repair_rounds = rounds;
+            }
+            Ok(())
+        })?;
     }
     Ok(Correspondence { sparse, screening, dense, chosen, repair: repair_rounds, finals, timings })
+}
+
+/// Distances kept per shape by [`correspond`]'s row caches.
+const ROW_CACHE_LIMIT: usize = 1 << 25;
+
+/// What the dense set-up thread prepares while the sparse stage runs.
+struct Setup<'a> {
+    solver: DenseSolver<'a>,
+    /// Farthest points of A (the screening's first, the repair's first) and their rows.
+    all: SampleMetric,
+    /// Seconds to set up the solver and the samples.
+    seconds: f64,
+    wks: Option<WksResidual<'a>>,
+    /// The landmark-free start, screened (None with [`Start::Sparse`]).
+    free: Option<Quick>,
+}
+
+/// A screened start: its quick map's images of the screening samples, its functional map,
+/// the distance rows on B from those images (mesh units) and its screening figures.
+struct Quick {
+    images: Vec<usize>,
+    c_ba: Mat<f64>,
+    rows_b: Vec<Vec<f64>>,
+    screening: Screening,
+}
+
+/// A start taken to the full map: its score terms, the map and its repair rounds.
+struct Finished {
+    score: f64,
+    residual: f64,
+    distortion: f64,
+    dm: DenseMap,
+    rounds: Vec<RepairRound>,
+    seconds: f64,
+}
+
+/// The screening's quick ZoomOut: to 50 functions (at most the final basis) in steps of 5, on
+/// the final ZoomOut's subsample.
+fn quick_options(d: &DenseOptions) -> ZoomOutOptions {
+    ZoomOutOptions { k_end: 50.min(d.zoomout.as_ref().map_or(d.k_fit, |z| z.k_end)), step: 5, subsample: d.zoomout.as_ref().map_or(0, |z| z.subsample) }
+}
+
+/// Screens one start: the fit from `landmarks`, the quick ZoomOut, its orientation agreement
+/// and its distortion at the first `ns` samples of `all` (see [`Screening`]).
+#[allow(clippy::too_many_arguments)]
+fn screen_start(solver: &DenseSolver<'_>, a: &Prepared, b: &Prepared, rows: &dyn DistanceRows, all: &SampleMetric, ns: usize, quick: &ZoomOutOptions, landmarks: &[(usize, usize)], source: Option<usize>) -> Result<Quick> {
+    let (samples, rows_a) = (&all.samples[..ns], &all.rows[..ns]);
+    let sb = 1.0 / b.area().sqrt();
+    let c0 = solver.fit(landmarks)?;
+    let z = solver.zoomout(&c0, quick);
+    let images: Vec<usize> = samples.iter().map(|&s| z.images[s]).collect();
+    let rows_b = rows.rows_each(&images)?;
+    let (mut sum, mut cnt) = (0.0, 0usize);
+    for i in 0..ns {
+        for j in i + 1..ns {
+            let (x, y) = (rows_a[i][samples[j]], rows_b[i][images[j]] * sb);
+            if x.is_finite() && y.is_finite() {
+                sum += (x - y).abs();
+                cnt += 1;
+            }
+        }
+    }
+    let screening = Screening {
+        source,
+        orientation_agreement: orientation_agreement(&a.mesh, &b.mesh, &z.images),
+        distortion: if cnt > 0 { sum / cnt as f64 } else { f64::INFINITY },
+        support: f64::INFINITY,
+    };
+    Ok(Quick { images, c_ba: z.c_ba, rows_b, screening })
+}
+
+/// One start to the full map from its quick functional map `c0`: ZoomOut, the repair (with
+/// `metric`), and the final score (see [`Correspondence::chosen`]).
+#[allow(clippy::too_many_arguments)]
+fn finish_start(solver: &DenseSolver<'_>, b: &Prepared, rows: &dyn DistanceRows, metric: Option<&SampleMetric>, repair_opts: &RepairOptions, wks: Option<&WksResidual<'_>>, opts: &CorrespondOptions, c0: Mat<f64>) -> Result<Finished> {
+    let t = Instant::now();
+    let mut dm = solver.dense_map_from(c0);
+    let mut rounds = Vec::new();
+    let mut distortion = 0.0;
+    if let Some(metric) = metric {
+        (dm, rounds, distortion) = repair(solver, rows, b.area(), metric, dm, repair_opts)?;
+    }
+    let seconds = t.elapsed().as_secs_f64();
+    // Less distortion wins; a map that turns faces over pays for it.
+    let residual = wks.map_or(f64::NAN, |w| w.of(&dm.map.images));
+    let mut score = distortion / dm.orientation_agreement.max(1e-3).powi(opts.final_orientation_power);
+    if residual.is_finite() {
+        score *= residual.max(1e-300).powf(opts.final_residual_power);
+    }
+    Ok(Finished { score, residual, distortion, dm, rounds, seconds })
 }
 
 /// Mean of `d[i][j]` over `i != j` (0 below two samples).

@@ -619,6 +619,71 @@ impl FastMarching {
     }
 }
 
+/// Distance rows from single source vertices: `rows[s][v]` is the geodesic distance (mesh
+/// units) from `sources[s]` to vertex `v` (`S x V`; unreachable vertices `inf`).
+pub trait DistanceRows: Sync {
+    fn rows_each(&self, sources: &[usize]) -> Result<Vec<Vec<f64>>>;
+}
+
+impl DistanceRows for FastMarching {
+    /// [`FastMarching::distances_each`].
+    fn rows_each(&self, sources: &[usize]) -> Result<Vec<Vec<f64>>> {
+        self.distances_each(sources)
+    }
+}
+
+/// Fast-marching rows kept for reuse: each source vertex is marched from once, while the rows
+/// kept hold at most `limit` distances in all (beyond, new rows are marched and not kept). The
+/// rows equal [`FastMarching::distances_each`]'s. Thread-safe; the missing rows of one request
+/// are marched in parallel.
+pub struct CachedRows<'a> {
+    fm: &'a FastMarching,
+    rows: std::sync::Mutex<HashMap<usize, std::sync::Arc<Vec<f64>>>>,
+    limit: usize,
+}
+
+impl<'a> CachedRows<'a> {
+    pub fn new(fm: &'a FastMarching, limit: usize) -> CachedRows<'a> {
+        CachedRows { fm, rows: Default::default(), limit }
+    }
+
+    /// Rows marched so far and kept.
+    pub fn len(&self) -> usize {
+        self.rows.lock().unwrap_or_else(|e| e.into_inner()).len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+}
+
+impl DistanceRows for CachedRows<'_> {
+    fn rows_each(&self, sources: &[usize]) -> Result<Vec<Vec<f64>>> {
+        let n = self.fm.num_vertices();
+        for &s in sources {
+            check_vertex(s, n)?;
+        }
+        let mut missing: Vec<usize> = {
+            let rows = self.rows.lock().unwrap_or_else(|e| e.into_inner());
+            sources.iter().copied().filter(|s| !rows.contains_key(s)).collect()
+        };
+        missing.sort_unstable();
+        missing.dedup();
+        // Marched without holding the lock.
+        let fresh = self.fm.distances_each(&missing)?;
+        let mut rows = self.rows.lock().unwrap_or_else(|e| e.into_inner());
+        let mut fresh_of: HashMap<usize, Vec<f64>> = HashMap::new();
+        for (s, r) in missing.into_iter().zip(fresh) {
+            if (rows.len() + 1) * n <= self.limit {
+                rows.insert(s, std::sync::Arc::new(r));
+            } else {
+                fresh_of.insert(s, r);
+            }
+        }
+        Ok(sources.iter().map(|s| rows.get(s).map(|r| r.as_ref().clone()).or_else(|| fresh_of.get(s).cloned()).expect("every source marched")).collect())
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::FrontHeap;

@@ -85,8 +85,8 @@ fn prepare(mesh: Mesh) -> Prepared {
 
 fn run(a: &Prepared, b: &Prepared, opts: &MatchOptions) -> MatchResult {
     match_shapes(
-        &MatchShape { mesh: &a.mesh, fm: &a.fm, lb: &a.lb, pairs: &a.pairs },
-        &MatchShape { mesh: &b.mesh, fm: &b.fm, lb: &b.lb, pairs: &b.pairs },
+        &MatchShape { mesh: &a.mesh, fm: &a.fm, rows: None, lb: &a.lb, pairs: &a.pairs },
+        &MatchShape { mesh: &b.mesh, fm: &b.fm, rows: None, lb: &b.lb, pairs: &b.pairs },
         opts,
         &mut |_| {},
     )

@@ -131,6 +131,9 @@ pub struct DenseSolver<'a> {
     ma: Vec<f64>,
     /// Unit-norm WKS coefficient columns (length k) on A and B.
     wks: Vec<(Vec<f64>, Vec<f64>)>,
+    /// The last Euclidean farthest-point subsample of A that ZoomOut asked for (its count and
+    /// vertices): every ZoomOut of a pair uses the same one.
+    subsample_cache: std::sync::Mutex<Option<(usize, std::sync::Arc<Vec<usize>>)>>,
     /// Hessians of the orientation and descriptor-commutativity terms (unweighted), with
     /// their normalising sums (`k (|op_a|^2 + |op_b|^2)`, minus `2 tr tr` for the latter).
     h_orient: Option<(Mat<f64>, f64)>,
@@ -224,7 +227,7 @@ impl<'a> DenseSolver<'a> {
         let (h_orient, h_dcomm) = rayon::join(|| hess(true), || hess(false));
         let (h_orient, h_dcomm) = (h_orient?, h_dcomm?);
         let orient_ops = ops.into_iter().filter(|o| o.0).map(|o| (o.1, o.2)).collect();
-        Ok(DenseSolver { a, b, opts: opts.clone(), k, la, lb, pa, pb, ma, wks, h_orient, h_dcomm, orient_ops, setup_seconds: t.elapsed().as_secs_f64() })
+        Ok(DenseSolver { a, b, opts: opts.clone(), k, la, lb, pa, pb, ma, wks, subsample_cache: Default::default(), h_orient, h_dcomm, orient_ops, setup_seconds: t.elapsed().as_secs_f64() })
     }
 
     /// The initial functional map (`k_fit x k_fit`, B to A coefficients) from `landmarks`
@@ -325,8 +328,8 @@ impl<'a> DenseSolver<'a> {
 
     /// ZoomOut from `c0` with `z`.
     pub fn zoomout(&self, c0: &Mat<f64>, z: &ZoomOutOptions) -> zoomout::ZoomOut {
-        let sample = (z.subsample > 0 && z.subsample < self.pa.nrows()).then(|| euclidean_fps(&self.a.mesh.positions, z.subsample));
-        zoomout::zoomout(self.pa.as_ref(), &self.ma, self.pb.as_ref(), c0, z, sample.as_deref())
+        let sample = self.cached_subsample(z.subsample);
+        zoomout::zoomout(self.pa.as_ref(), &self.ma, self.pb.as_ref(), c0, z, sample.as_ref().map(|s| s.as_slice()))
     }
 
     /// ZoomOut from `c0` with `z`, the final pointwise map only at the vertices `rows` of A
@@ -339,7 +342,23 @@ impl<'a> DenseSolver<'a> {
     /// The `count` farthest vertices of A in space (None when `count` is 0 or not below the
     /// vertex count): ZoomOut's subsample.
     pub fn subsample(&self, count: usize) -> Option<Vec<usize>> {
-        (count > 0 && count < self.pa.nrows()).then(|| euclidean_fps(&self.a.mesh.positions, count))
+        self.cached_subsample(count).map(|s| s.to_vec())
+    }
+
+    /// [`DenseSolver::subsample`], computed once per count in a row.
+    fn cached_subsample(&self, count: usize) -> Option<std::sync::Arc<Vec<usize>>> {
+        if count == 0 || count >= self.pa.nrows() {
+            return None;
+        }
+        let mut cache = self.subsample_cache.lock().unwrap_or_else(|e| e.into_inner());
+        match cache.as_ref() {
+            Some((c, s)) if *c == count => Some(s.clone()),
+            _ => {
+                let s = std::sync::Arc::new(euclidean_fps(&self.a.mesh.positions, count));
+                *cache = Some((count, s.clone()));
+                Some(s)
+            }
+        }
     }
 
     /// The whole dense stage from `landmarks`: fit, then ZoomOut (if enabled).

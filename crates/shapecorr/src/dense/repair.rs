@@ -20,7 +20,7 @@
 use super::nn::nearest_rows;
 use super::{face_orientation, DenseMap, DenseSolver};
 use crate::error::Result;
-use crate::geodesic::FastMarching;
+use crate::geodesic::DistanceRows;
 use faer::Mat;
 
 /// Options of [`repair`].
@@ -71,18 +71,18 @@ pub struct SampleMetric {
 }
 
 impl SampleMetric {
-    pub fn new(fm_a: &FastMarching, area_a: f64, samples: Vec<usize>) -> Result<SampleMetric> {
+    pub fn new(fm_a: &dyn DistanceRows, area_a: f64, samples: Vec<usize>) -> Result<SampleMetric> {
         let s = 1.0 / area_a.sqrt();
-        let rows = fm_a.distances_each(&samples)?.into_iter().map(|r| r.into_iter().map(|d| d * s).collect()).collect();
+        let rows = fm_a.rows_each(&samples)?.into_iter().map(|r| r.into_iter().map(|d| d * s).collect()).collect();
         Ok(SampleMetric { samples, rows })
     }
 
     /// Distances on B (over sqrt(area of B)) from the images of the samples, and the matrix
     /// `D[i][j] = |d_A(s_i, s_j) - d_B(T s_i, T s_j)|` (symmetrised; unreachable pairs 0).
-    pub fn distortion(&self, fm_b: &FastMarching, area_b: f64, images: &[usize]) -> Result<(Vec<Vec<f64>>, Vec<Vec<f64>>)> {
+    pub fn distortion(&self, fm_b: &dyn DistanceRows, area_b: f64, images: &[usize]) -> Result<(Vec<Vec<f64>>, Vec<Vec<f64>>)> {
         let s = 1.0 / area_b.sqrt();
         let img: Vec<usize> = self.samples.iter().map(|&v| images[v]).collect();
-        let rows_b: Vec<Vec<f64>> = fm_b.distances_each(&img)?.into_iter().map(|r| r.into_iter().map(|d| d * s).collect()).collect();
+        let rows_b: Vec<Vec<f64>> = fm_b.rows_each(&img)?.into_iter().map(|r| r.into_iter().map(|d| d * s).collect()).collect();
         let n = self.samples.len();
         let mut d = vec![vec![0.0; n]; n];
         for i in 0..n {
@@ -173,7 +173,7 @@ pub fn landmark_distance_map(rows_a: &[&[f64]], rows_b: &[&[f64]]) -> Vec<usize>
 /// map kept, what each round did and the kept map's mean distortion at the samples.
 pub fn repair(
     solver: &DenseSolver<'_>,
-    fm_b: &FastMarching,
+    fm_b: &dyn DistanceRows,
     area_b: f64,
     metric: &SampleMetric,
     mut dense: DenseMap,

@@ -11,7 +11,7 @@ use crate::descriptors::signs::{sign_sequences, SignInput, SignOptions};
 use crate::dense::{DenseOptions, DenseShape, DenseSolver, ZoomOutOptions};
 use crate::descriptors::{self as desc, DescriptorNorm};
 use crate::error::{Error, Result};
-use crate::geodesic::FastMarching;
+use crate::geodesic::{DistanceRows, FastMarching};
 use crate::laplacian::LaplaceBeltrami;
 use crate::mesh::{cross, dot, sub, Mesh};
 use crate::sampling::{farthest_point_sampling, FpsOptions};
@@ -24,6 +24,9 @@ use std::time::Instant;
 pub struct MatchShape<'a> {
     pub mesh: &'a Mesh,
     pub fm: &'a FastMarching,
+    /// Where distance rows come from when other stages share them (e.g. a
+    /// [`crate::geodesic::CachedRows`] over `fm`); None: marched with `fm`.
+    pub rows: Option<&'a dyn DistanceRows>,
     pub lb: &'a LaplaceBeltrami,
     pub pairs: &'a Eigenpairs,
 }
@@ -238,7 +241,7 @@ fn side(shape: &MatchShape<'_>, count: usize, metric: Metric) -> Result<Side> {
     let area: f64 = shape.lb.mass.iter().sum();
     let scale = 1.0 / area.sqrt();
     let rows: Vec<Vec<f64>> =
-        shape.fm.distances_each(&s)?.into_iter().map(|r| r.into_iter().map(|d| d * scale).collect()).collect();
+        shape.rows.unwrap_or(shape.fm).rows_each(&s)?.into_iter().map(|r| r.into_iter().map(|d| d * scale).collect()).collect();
     let n = s.len();
     let dist = match metric {
         Metric::Geodesic => {
@@ -503,6 +506,7 @@ pub fn match_shapes(
     let mut results: Vec<Found> = Vec::new();
     // At most 64M distances (512 MB) of cached rows.
     let row_cache = RowCache::new(&sb, 1 << 26);
+    let fm_b: &dyn DistanceRows = b.rows.unwrap_or(b.fm);
     let mut t_polish = 0.0;
     for (set_index, ((set, (bmat, mean)), starts)) in sets.iter().zip(&bmats).zip(refined_starts).enumerate() {
         let signs = &set.signs;
@@ -530,7 +534,7 @@ pub fn match_shapes(
                 Ok((images[..nf].to_vec(), score, residual(&images[nf..])))
             };
             let (mut images, mut orientation_score, mut dres) = spectral_fit(landmarks)?;
-            let (mut cost, mut rows_b) = final_cost(&row_cache, b.fm, &sa, &images, opts.alpha, &linear)?;
+            let (mut cost, mut rows_b) = final_cost(&row_cache, fm_b, &sa, &images, opts.alpha, &linear)?;
             // Repair: matches whose distances disagree with the rest are dropped, the map
             // is refitted to the others, and kept when `dis` decreases.
             let mut repaired = 0usize;
@@ -542,7 +546,7 @@ pub fn match_shapes(
                 }
                 let kept: Vec<(usize, usize)> = (0..nf).filter(|&i| keep[i]).map(|i| (sa.samples[i], images[i])).collect();
                 let (im, sc, r) = spectral_fit(&kept)?;
-                let (c2, rows2) = final_cost(&row_cache, b.fm, &sa, &im, opts.alpha, &linear)?;
+                let (c2, rows2) = final_cost(&row_cache, fm_b, &sa, &im, opts.alpha, &linear)?;
                 if c2 >= cost {
                     break;
                 }
@@ -556,8 +560,8 @@ pub fn match_shapes(
             let linear = |i: usize, v: usize| vertex_linear(set, &sb, &bcost, mean, i, v);
             let signs = if is_spectral { None } else { signs.clone() };
             if !spectral_polish {
-                let images = polish(b.fm, &row_cache, &sa, &sb, ny, &assignment, opts, set, mean)?;
-                let (cost, _) = final_cost(&row_cache, b.fm, &sa, &images, opts.alpha, &linear)?;
+                let images = polish(fm_b, &row_cache, &sa, &sb, ny, &assignment, opts, set, mean)?;
+                let (cost, _) = final_cost(&row_cache, fm_b, &sa, &images, opts.alpha, &linear)?;
                 return Ok(Found { repaired: 0, descriptor_residual: f64::NAN, cost, orientation_score: None, images, signs, assignment, spectral: is_spectral });
             }
             let landmarks: Vec<(usize, usize)> = (0..nf).map(|i| (sa.samples[i], sb.samples[assignment[i]])).collect();
@@ -592,7 +596,7 @@ pub fn match_shapes(
                     for _ in 0..opts.unflip_rounds {
                         let src = out.last().unwrap_or(p);
                         let both: Vec<usize> = src.images.iter().chain(&r.images).copied().collect();
-                        let d = row_cache.pairwise(b.fm, &both)?;
+                        let d = row_cache.pairwise(fm_b, &both)?;
                         let Some(near) = partial_flip(&(0..nf).map(|i| d[i][nf + i]).collect::<Vec<_>>(), opts.unflip_radius) else {
                             break;
                         };
@@ -746,14 +750,14 @@ impl<'s> RowCache<'s> {
     /// `d[i][m]`: the scaled geodesic distance on B from `images[i]` to `images[m]`
     /// (`n x n`, from `images[i]`'s row). The cache is locked only to look up and insert rows,
     /// never while marching.
-    fn pairwise(&self, fm: &FastMarching, images: &[usize]) -> Result<Vec<Vec<f64>>> {
+    fn pairwise(&self, fm: &dyn DistanceRows, images: &[usize]) -> Result<Vec<Vec<f64>>> {
         let rows = self.rows(fm, images)?;
         Ok(images.iter().map(|&v| images.iter().map(|&w| rows.get(v)[w]).collect()).collect())
     }
 
     /// The scaled distance rows on B from each of `vertices` (B's samples and cached rows
     /// reused, the others marched in parallel and cached).
-    fn rows(&self, fm: &FastMarching, vertices: &[usize]) -> Result<Rows<'_>> {
+    fn rows(&self, fm: &dyn DistanceRows, vertices: &[usize]) -> Result<Rows<'_>> {
         use std::sync::Arc;
         let mut known: HashMap<usize, Arc<Vec<f64>>> = HashMap::new();
         let mut missing = Vec::new();
@@ -774,7 +778,7 @@ impl<'s> RowCache<'s> {
         missing.sort_unstable();
         missing.dedup();
         let scale = self.sb.scale;
-        let fresh = fm.distances_each(&missing)?;
+        let fresh = fm.rows_each(&missing)?;
         {
             let mut rows = self.rows.lock().unwrap_or_else(|e| e.into_inner());
             for (&v, r) in missing.iter().zip(fresh) {
@@ -808,7 +812,7 @@ impl Rows<'_> {
 /// `dis` of final matches `images` (vertices of B for A's samples), with exact geodesic
 /// distances between the images: `sum_i linear(i, images[i]) + alpha sum_{i != m} |d_A(i, m)
 /// - d_B(images[i], images[m])|`. Also returns those distances (`n x n`, scaled as `d_A`).
-fn final_cost(cache: &RowCache<'_>, fm: &FastMarching, sa: &Side, images: &[usize], alpha: f64, linear: &dyn Fn(usize, usize) -> f64) -> Result<(f64, Vec<Vec<f64>>)> {
+fn final_cost(cache: &RowCache<'_>, fm: &dyn DistanceRows, sa: &Side, images: &[usize], alpha: f64, linear: &dyn Fn(usize, usize) -> f64) -> Result<(f64, Vec<Vec<f64>>)> {
     let n = images.len();
     let d = cache.pairwise(fm, images)?;
     let mut cost: f64 = (0..n).map(|i| linear(i, images[i])).sum();
@@ -872,7 +876,7 @@ fn triple_orientation(ma: &Mesh, mb: &Mesh, nra: &[[f64; 3]], nrb: &[[f64; 3]], 
 /// images (one fast march per point, through `cache`: points that did not move reuse their
 /// rows). Returns vertices of B.
 #[allow(clippy::too_many_arguments)]
-fn polish(fm: &FastMarching, cache: &RowCache<'_>, sa: &Side, sb: &Side, ny: usize, a: &[usize], opts: &MatchOptions, set: &DescriptorSet, mean: f64) -> Result<Vec<usize>> {
+fn polish(fm: &dyn DistanceRows, cache: &RowCache<'_>, sa: &Side, sb: &Side, ny: usize, a: &[usize], opts: &MatchOptions, set: &DescriptorSet, mean: f64) -> Result<Vec<usize>> {
     let (nf, rounds) = (opts.fine, opts.polish_rounds);
     // Without a descriptor at every vertex, only the distances count.
     let no_b = |_: usize, _: usize| 0.0;
