@@ -5,7 +5,7 @@
 //!
 //! Map direction: A to B throughout (see [`crate::dense`]).
 
-use crate::dense::repair::{repair, RepairOptions, RepairRound, SampleMetric};
+use crate::dense::repair::{mean_distortion, repair, RepairOptions, RepairRound, SampleMetric};
 use crate::dense::{orientation_agreement, DenseMap, DenseOptions, DenseShape, DenseSolver, ZoomOutOptions};
 use crate::sampling::{farthest_point_sampling, FpsOptions};
 use crate::error::{Error, Result};
@@ -587,15 +587,6 @@ fn finish_start(solver: &DenseSolver<'_>, b: &Prepared, rows: &dyn DistanceRows,
         score *= residual.max(1e-300).powf(opts.final_residual_power);
     }
     Ok(Finished { score, residual, distortion, dm, rounds, seconds })
-}
-
-/// Mean of `d[i][j]` over `i != j` (0 below two samples).
-fn mean_distortion(d: &[Vec<f64>]) -> f64 {
-    let n = d.len();
-    if n < 2 {
-        return 0.0;
-    }
-    d.iter().flatten().sum::<f64>() / (n * (n - 1)) as f64
 }
 
 /// The dense map `dm` (A to B) as a sparse candidate at `samples` (vertices of A): pairs

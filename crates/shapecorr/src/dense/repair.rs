@@ -105,7 +105,8 @@ pub fn score(distortion: f64, orientation_agreement: f64) -> f64 {
     distortion / orientation_agreement.max(1e-3).powi(2)
 }
 
-fn mean_distortion(d: &[Vec<f64>]) -> f64 {
+/// Mean of `d[i][j]` over `i != j` (0 below two samples).
+pub(crate) fn mean_distortion(d: &[Vec<f64>]) -> f64 {
     let n = d.len();
     if n < 2 {
         return 0.0;
