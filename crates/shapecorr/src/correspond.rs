@@ -454,19 +454,38 @@ pub fn correspond(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progress
             // direct, has no higher descriptor residual and scores lower.
             if let Some(kept_o) = best.as_ref().map(|b| b.2.orientation_agreement).filter(|&o| o < opts.retry_orientation) {
                 let kept_r = best.as_ref().map_or(f64::NAN, |b| b.4);
+                // The starts to try follow from the screening alone, so they are finished in
+                // parallel, then judged in order.
                 let mut taken = starts.clone();
                 let mut rest: Vec<usize> = pool.clone();
+                let mut more = Vec::new();
                 loop {
                     rest.retain(|&i| taken.iter().all(|&s| i != s && dis[i][s] >= 0.02));
                     let Some(ci) = next(&rest) else { break };
                     taken.push(ci);
-                    progress(&format!("dense stage: kept map turns {:.0}% of the area over; full map from start {}", 100.0 * (1.0 - kept_o), taken.len()));
-                    let (score, res, dm, rounds) = finish(ci, format!("dense_final_{}", taken.len()))?;
+                    more.push(ci);
+                }
+                if !more.is_empty() {
+                    progress(&format!("dense stage: kept map turns {:.0}% of the area over; full maps from {} more starts", 100.0 * (1.0 - kept_o), more.len()));
+                }
+                let done: Vec<Result<Finished>> = more
+                    .par_iter()
+                    .map(|&ci| match (sources[ci], finished.is_some()) {
+                        // The landmark-free start's own thread (not reached with the defaults,
+                        // which finish it first).
+                        (None, true) => Err(Error::InvalidArgument("internal: the landmark-free start is finished twice".into())),
+                        _ => finish_start(solver, b, rows_b, metric.as_ref(), repair_opts, wks_residual.as_ref(), opts, quick_maps[ci].clone()),
+                    })
+                    .collect();
+                for (n, (&ci, f)) in more.iter().zip(done).enumerate() {
+                    let f = f?;
+                    timings.push((format!("dense_final_{}", starts.len() + n + 1), f.seconds));
+                    finals.push(FinalMap { start: ci, map: f.dm.map.clone(), distortion: f.distortion, orientation_agreement: f.dm.orientation_agreement, descriptor_residual: f.residual, score: f.score, kept: false });
                     // A half turn of a body can be more direct than a partly flipped map and less
                     // distorted; its WKS residual gives it away.
-                    let residual_ok = !(res > kept_r);
-                    if dm.orientation_agreement > kept_o + opts.retry_margin && residual_ok && best.as_ref().is_none_or(|b| score < b.0) {
-                        best = Some((score, ci, dm, rounds, res));
+                    let residual_ok = !(f.residual > kept_r);
+                    if f.dm.orientation_agreement > kept_o + opts.retry_margin && residual_ok && best.as_ref().is_none_or(|b| f.score < b.0) {
+                        best = Some((f.score, ci, f.dm, f.rounds, f.residual));
                     }
                 }
             }
