@@ -267,8 +267,8 @@ pub fn correspond(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progress
     // The dense solver and the screening's samples of A are set up while the sparse stage runs;
     // then the landmark-free start, which needs no sparse candidate, is screened there too.
     let repair_opts = opts.repair.clone().unwrap_or(RepairOptions { rounds: 0, ..Default::default() });
-    // Each source vertex is marched from once for all stages (rows of up to 2^25 distances
-    // per shape are kept: 256 MB).
+    // Each source vertex is marched from once for all stages (rows of up to 2^24 distances
+    // per shape are kept: 128 MB, about 670 rows of a 25k-vertex mesh).
     let (rows_a, rows_b) = (CachedRows::new(&a.fm, ROW_CACHE_LIMIT), CachedRows::new(&b.fm, ROW_CACHE_LIMIT));
     let (sparse, dense_setup) = std::thread::scope(|scope| {
         let setup = opts.dense.as_ref().map(|d| {
@@ -519,7 +519,7 @@ pub fn correspond(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progress
 }
 
 /// Distances kept per shape by [`correspond`]'s row caches.
-const ROW_CACHE_LIMIT: usize = 1 << 25;
+const ROW_CACHE_LIMIT: usize = 1 << 24;
 
 /// What the dense set-up thread prepares while the sparse stage runs.
 struct Setup<'a> {

@@ -1,6 +1,6 @@
 //! Fast marching and Dijkstra against exact distances on generated meshes.
 
-use shapecorr::geodesic::{dijkstra, fast_marching, FastMarching, Source};
+use shapecorr::geodesic::{dijkstra, fast_marching, CachedRows, DistanceRows, FastMarching, Source};
 use shapecorr::{shapes, Mesh};
 
 /// Flat grid sheared by `shear` cells per row: with a positive shear, half of its triangles
@@ -262,4 +262,22 @@ mod heat_and_sampling {
             }
         }
     }
+}
+
+#[test]
+fn cached_rows_equal_fresh_marches_and_respect_their_limit() {
+    let m = shapes::icosphere(2, 1.0);
+    let fm = FastMarching::new(&m);
+    let n = m.num_vertices();
+    // Room for 3 rows: the rest are marched and not kept.
+    let cache = CachedRows::new(&fm, 3 * n);
+    let sources = [5, 17, 5, 40, 17, 99, 3];
+    let fresh = fm.distances_each(&sources).unwrap();
+    assert_eq!(cache.rows_each(&sources).unwrap(), fresh);
+    assert_eq!(cache.len(), 3);
+    // Again, half from the cache: the same rows.
+    assert_eq!(cache.rows_each(&[99, 5, 17]).unwrap(), fm.distances_each(&[99, 5, 17]).unwrap());
+    assert_eq!(cache.len(), 3);
+    assert!(cache.rows_each(&[n]).is_err());
+    assert!(cache.rows_each(&[]).unwrap().is_empty());
 }
