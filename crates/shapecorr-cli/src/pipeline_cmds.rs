@@ -834,11 +834,12 @@ pub fn bench_cmd(dataset: PathBuf, pairs: Option<String>, out: PathBuf, limit: u
             "timings": c.timings.iter().map(|(k, v)| (k.clone(), json!(v))).collect::<serde_json::Map<_, _>>(),
             "sparse": evaluation_json(&es),
             "dense": ed.as_ref().map(evaluation_json),
-            "candidates": c.sparse.candidates.iter().map(|k| -> Result<serde_json::Value> { Ok(json!({
+            "candidates": c.sparse.candidates.iter().enumerate().map(|(r, k)| -> Result<serde_json::Value> { Ok(json!({
                 "orientation": orientation_name(k.orientation), "cost": k.cost,
                 "orientation_agreement": k.orientation_agreement, "dense_refined": k.dense_refined, "points": k.pairs.len(),
                 "descriptor_residual": k.descriptor_residual, "spectral_start": k.spectral_start,
-                "direct_mean": eval::evaluate_sparse(&b.fm, b.area(), &k.pairs, &gt, Some(&a.mesh))?.direct.mean,
+                // The first candidate is the one scored above.
+                "direct_mean": if r == 0 { es.direct.mean } else { eval::evaluate_sparse(&b.fm, b.area(), &k.pairs, &gt, Some(&a.mesh))?.direct.mean },
             })) }).collect::<Result<Vec<_>>>()?,
             "screening": screening_json(&c),
             "repair": repair_json(&c),

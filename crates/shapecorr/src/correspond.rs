@@ -11,6 +11,7 @@ use crate::sampling::{farthest_point_sampling, FpsOptions};
 use crate::error::{Error, Result};
 use crate::geodesic::{CachedRows, DistanceRows, FastMarching};
 use crate::laplacian::{LaplaceBeltrami, MassKind};
+use crate::matching::pipeline::reflected_second;
 use crate::matching::{match_shapes, MatchCandidate, MatchOptions, MatchResult, MatchShape, Orientation};
 use crate::mesh::Mesh;
 use crate::spectral::{smallest_eigenpairs, EigenInfo, EigenOptions, Eigenpairs};
@@ -313,14 +314,12 @@ pub fn correspond(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progress
         // is sure to be finished: it is the only start, or (with `free_final`) a direct one. With
         // no repair rounds the metric depends on how many starts are finished: no guess.
         let certain = repair_opts.rounds > 0 && free.as_ref().is_some_and(|q| opts.start == Start::LandmarkFree || (opts.free_final && q.screening.orientation_agreement >= 0.5));
-        let free_metric = certain.then(|| SampleMetric { samples: all.samples[..nr].to_vec(), rows: all.rows[..nr].to_vec() });
         let free_c0 = free.as_ref().filter(|_| certain).map(|q| q.c_ba.clone());
+        // The repair's samples: the first `nr` of `all`.
+        let repair_metric = SampleMetric { samples: all.samples[..nr].to_vec(), rows: all.rows[..nr].to_vec() };
         std::thread::scope(|scope| -> Result<()> {
-            let (solver, wks_residual, repair_opts, rows_b) = (&solver, &wks_residual, &repair_opts, &rows_b);
-            let mut finished = match (free_c0, &free_metric) {
-                (Some(c0), Some(m)) => Some(scope.spawn(move || finish_start(solver, b, rows_b, Some(m), repair_opts, wks_residual.as_ref(), opts, c0))),
-                _ => None,
-            };
+            let (solver, wks_residual, repair_opts, rows_b, repair_metric) = (&solver, &wks_residual, &repair_opts, &rows_b, &repair_metric);
+            let mut finished = free_c0.map(|c0| scope.spawn(move || finish_start(solver, b, rows_b, Some(repair_metric), repair_opts, wks_residual.as_ref(), opts, c0)));
             let t = Instant::now();
             let sb = 1.0 / b.area().sqrt();
             let quick = quick_options(d);
@@ -348,12 +347,9 @@ pub fn correspond(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progress
             let todo: Vec<Option<usize>> = sources.iter().copied().filter(|s| s.is_some() || free.is_none()).collect();
             let mut screened = todo.par_iter().map(screen).collect::<Vec<_>>().into_iter();
             for src in &sources {
-                let q = match (src, free.take()) {
-                    (None, Some(q)) => q,
-                    (_, f) => {
-                        free = f;
-                        screened.next().expect("one screened map per start")?
-                    }
+                let q = match free.take_if(|_| src.is_none()) {
+                    Some(q) => q,
+                    None => screened.next().expect("one screened map per start")?,
                 };
                 sample_images.push(q.images);
                 quick_maps.push(q.c_ba);
@@ -423,22 +419,18 @@ pub fn correspond(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progress
                 }
                 starts.extend(next(&rest));
             }
-            let metric = (repair_opts.rounds > 0 || starts.len() > 1).then(|| SampleMetric { samples: all.samples[..nr].to_vec(), rows: all.rows[..nr].to_vec() });
-            // Whether each final map's distortion was measured at the repair samples.
-            let metric_used = metric.is_some();
+            // Without repair rounds, a single final map needs no distortion.
+            let metric = (repair_opts.rounds > 0 || starts.len() > 1).then_some(repair_metric);
             let mut best: Option<(f64, usize, DenseMap, Vec<RepairRound>, f64)> = None;
             // One start to the full map: ZoomOut, the repair, and the score (the landmark-free
             // start's may be done already).
             let mut finish = |ci: usize, label: String| -> Result<(f64, f64, DenseMap, Vec<RepairRound>)> {
-                let f = match (sources[ci], finished.take()) {
-                    (None, Some(h)) => h.join().unwrap_or_else(|e| std::panic::resume_unwind(e))?,
-                    (_, h) => {
-                        finished = h;
-                        finish_start(solver, b, rows_b, metric.as_ref(), repair_opts, wks_residual.as_ref(), opts, quick_maps[ci].clone())?
-                    }
+                let f = match finished.take_if(|_| sources[ci].is_none()) {
+                    Some(h) => h.join().unwrap_or_else(|e| std::panic::resume_unwind(e))?,
+                    None => finish_start(solver, b, rows_b, metric, repair_opts, wks_residual.as_ref(), opts, quick_maps[ci].clone())?,
                 };
                 timings.push((label, f.seconds));
-                finals.push(FinalMap { start: ci, map: f.dm.map.clone(), distortion: f.distortion, orientation_agreement: f.dm.orientation_agreement, descriptor_residual: f.residual, score: f.score, kept: false });
+                finals.push(f.final_map(ci));
                 Ok((f.score, f.residual, f.dm, f.rounds))
             };
             for (n, &ci) in starts.iter().enumerate() {
@@ -468,19 +460,12 @@ pub fn correspond(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progress
                 if !more.is_empty() {
                     progress(&format!("dense stage: kept map turns {:.0}% of the area over; full maps from {} more starts", 100.0 * (1.0 - kept_o), more.len()));
                 }
-                let done: Vec<Result<Finished>> = more
-                    .par_iter()
-                    .map(|&ci| match (sources[ci], finished.is_some()) {
-                        // The landmark-free start's own thread (not reached with the defaults,
-                        // which finish it first).
-                        (None, true) => Err(Error::InvalidArgument("internal: the landmark-free start is finished twice".into())),
-                        _ => finish_start(solver, b, rows_b, metric.as_ref(), repair_opts, wks_residual.as_ref(), opts, quick_maps[ci].clone()),
-                    })
-                    .collect();
+                // (A landmark-free start finished in its own thread is among `starts`, so not here.)
+                let done: Vec<Result<Finished>> = more.par_iter().map(|&ci| finish_start(solver, b, rows_b, metric, repair_opts, wks_residual.as_ref(), opts, quick_maps[ci].clone())).collect();
                 for (n, (&ci, f)) in more.iter().zip(done).enumerate() {
                     let f = f?;
                     timings.push((format!("dense_final_{}", starts.len() + n + 1), f.seconds));
-                    finals.push(FinalMap { start: ci, map: f.dm.map.clone(), distortion: f.distortion, orientation_agreement: f.dm.orientation_agreement, descriptor_residual: f.residual, score: f.score, kept: false });
+                    finals.push(f.final_map(ci));
                     // A half turn of a body can be more direct than a partly flipped map and less
                     // distorted; its WKS residual gives it away.
                     let residual_ok = !(f.residual > kept_r);
@@ -495,17 +480,14 @@ pub fn correspond(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progress
                 }
                 if opts.refined_sparse {
                     let t = Instant::now();
-                    let metric = SampleMetric { samples: all.samples[..nr].to_vec(), rows: all.rows[..nr].to_vec() };
+                    // The kept map's distortion at the repair samples, unless it was not measured.
                     let distortion = match finals.iter().find(|f| f.kept) {
-                        Some(f) if metric_used => f.distortion,
-                        _ => mean_distortion(&metric.distortion(rows_b, b.area(), &dm.map.images)?.1),
+                        Some(f) if metric.is_some() => f.distortion,
+                        _ => mean_distortion(&repair_metric.distortion(rows_b, b.area(), &dm.map.images)?.1),
                     };
-                    let cand = refined_candidate(a, b, &pa, &pb, &metric.samples, &dm, distortion, opts.sparse.alpha, res, screening[ci].source.is_none())?;
+                    let cand = refined_candidate(a, b, &pa, &pb, &repair_metric.samples, &dm, distortion, opts.sparse.alpha, res, screening[ci].source.is_none())?;
                     sparse.candidates.insert(0, cand);
-                    if let Some(pos) = sparse.candidates.iter().skip(1).position(|c| c.orientation != sparse.candidates[0].orientation) {
-                        let other = sparse.candidates.remove(pos + 1);
-                        sparse.candidates.insert(1, other);
-                    }
+                    reflected_second(&mut sparse.candidates);
                     timings.push(("refined_sparse".to_string(), t.elapsed().as_secs_f64()));
                 }
                 chosen = Some(ci);
@@ -550,6 +532,13 @@ struct Finished {
     dm: DenseMap,
     rounds: Vec<RepairRound>,
     seconds: f64,
+}
+
+impl Finished {
+    /// The report of this map as the final of start `start` (not yet marked kept).
+    fn final_map(&self, start: usize) -> FinalMap {
+        FinalMap { start, map: self.dm.map.clone(), distortion: self.distortion, orientation_agreement: self.dm.orientation_agreement, descriptor_residual: self.residual, score: self.score, kept: false }
+    }
 }
 
 /// The screening's quick ZoomOut: to 50 functions (at most the final basis) in steps of 5, on

@@ -705,8 +705,14 @@ pub(crate) fn rank_candidates(c: &mut Vec<MatchCandidate>, switch: f64, slack: f
         }
     }
     let head = c.remove(first);
-    let orientation = head.orientation;
     c.insert(0, head);
+    reflected_second(c);
+}
+
+/// Moves the first candidate (after the head) whose orientation differs from the head's to
+/// rank 2; the others keep their order.
+pub(crate) fn reflected_second(c: &mut Vec<MatchCandidate>) {
+    let Some(orientation) = c.first().map(|h| h.orientation) else { return };
     if let Some(pos) = c.iter().skip(1).position(|x| x.orientation != orientation) {
         let other = c.remove(pos + 1);
         c.insert(1, other);
