@@ -83,13 +83,17 @@ pub struct CorrespondOptions {
     /// Power of the descriptor residual (see [`FinalMap::descriptor_residual`]) in the final
     /// score (0: not used).
     pub final_residual_power: f64,
-    /// When the kept final map's orientation agreement is below this, the other screened
-    /// starts are finished too (0: never); one replaces the kept map when its orientation
-    /// agreement is above the kept one's by more than `retry_margin`, its WKS residual is not
-    /// higher and its score is lower.
+    /// When the kept final map's orientation agreement is below this, up to `retry_starts`
+    /// more screened starts are finished too (0: never); one replaces the kept map when its
+    /// orientation agreement is above the kept one's by more than `retry_margin`, its WKS
+    /// residual is not higher and its score is lower.
     pub retry_orientation: f64,
     /// See [`CorrespondOptions::retry_orientation`] (a share of the area, like the agreement).
     pub retry_margin: f64,
+    /// The most starts the retry finishes, in parallel: of the distinct screened starts not
+    /// finished yet, those with the lowest screened score (distortion at the screening samples
+    /// over orientation agreement to `final_orientation_power`). 0: all of them.
+    pub retry_starts: usize,
     /// Let the sparse stage use its spectral start, spectral polish, repair and residual
     /// ranking (`sparse` as given); otherwise its candidates are the seed's (metric polish).
     pub spectral_sparse: bool,
@@ -115,6 +119,12 @@ pub enum StartChoice {
 /// Default of [`CorrespondOptions::landmark_ratio`] (see the README for the measurements).
 pub const LANDMARK_RATIO: f64 = 0.6;
 
+/// Defaults of [`CorrespondOptions::retry_orientation`], [`CorrespondOptions::retry_margin`]
+/// and [`CorrespondOptions::retry_starts`] (see the README for the measurements).
+pub const RETRY_ORIENTATION: f64 = 0.85;
+pub const RETRY_MARGIN: f64 = 0.02;
+pub const RETRY_STARTS: usize = 2;
+
 /// The start of the dense map.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
 pub enum Start {
@@ -130,7 +140,7 @@ pub enum Start {
 
 impl Default for CorrespondOptions {
     fn default() -> Self {
-        CorrespondOptions { sparse: MatchOptions::default(), k_sparse: 50, dense: Some(DenseOptions::default()), screen_candidates: 4, screen_samples: 32, start: Start::Auto, landmark_ratio: LANDMARK_RATIO, repair: Some(RepairOptions::default()), repair_samples: 64, final_candidates: 1, free_final: true, choice: StartChoice::Ranks, final_orientation_power: 4, final_residual_power: 3.0, retry_orientation: 0.85, retry_margin: 0.06, spectral_sparse: false, refined_sparse: true }
+        CorrespondOptions { sparse: MatchOptions::default(), k_sparse: 50, dense: Some(DenseOptions::default()), screen_candidates: 4, screen_samples: 32, start: Start::Auto, landmark_ratio: LANDMARK_RATIO, repair: Some(RepairOptions::default()), repair_samples: 64, final_candidates: 1, free_final: true, choice: StartChoice::Ranks, final_orientation_power: 4, final_residual_power: 3.0, retry_orientation: RETRY_ORIENTATION, retry_margin: RETRY_MARGIN, retry_starts: RETRY_STARTS, spectral_sparse: false, refined_sparse: true }
     }
 }
 
@@ -164,9 +174,10 @@ pub struct Correspondence {
     /// starts, follow. Each is taken to the full map and repaired; the final map with the least
     /// sample distortion over orientation agreement to the power
     /// `final_orientation_power`, times the WKS residual to `final_residual_power`, is kept.
-    /// When that map's orientation agreement is below `retry_orientation`, the remaining
-    /// screened starts are finished too, and one replaces it if it is more direct by more than
-    /// `retry_margin`, has no higher WKS residual and scores lower.
+    /// When that map's orientation agreement is below `retry_orientation`, up to
+    /// `retry_starts` of the remaining screened starts are finished too, and one replaces it if
+    /// it is more direct by more than `retry_margin`, has no higher WKS residual and scores
+    /// lower.
     pub chosen: Option<usize>,
     /// What each round of the repair did (empty when off).
     pub repair: Vec<RepairRound>,
@@ -456,6 +467,14 @@ pub fn correspond(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progress
                     let Some(ci) = next(&rest) else { break };
                     taken.push(ci);
                     more.push(ci);
+                }
+                // The first `retry_starts` of them by their screened score: distortion over
+                // orientation agreement to the final score's power (stable: ties keep the
+                // order of the start choice).
+                let screened = |i: usize| screening[i].distortion / screening[i].orientation_agreement.max(1e-3).powi(opts.final_orientation_power);
+                more.sort_by(|&x, &y| screened(x).total_cmp(&screened(y)));
+                if opts.retry_starts > 0 {
+                    more.truncate(opts.retry_starts);
                 }
                 if !more.is_empty() {
                     progress(&format!("dense stage: kept map turns {:.0}% of the area over; full maps from {} more starts", 100.0 * (1.0 - kept_o), more.len()));

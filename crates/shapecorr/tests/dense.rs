@@ -123,6 +123,7 @@ fn a_retry_replaces_the_kept_map_only_by_a_more_direct_one() {
     o.free_final = false;
     // Always retry: every distinct screened start is finished.
     o.retry_orientation = 2.0;
+    o.retry_starts = 0;
     let c = correspond(&pa, &pb, &o, &mut |_| {}).unwrap();
     let first = &c.finals[0];
     let kept = c.finals.iter().find(|f| f.kept).expect("one kept");
@@ -135,7 +136,15 @@ fn a_retry_replaces_the_kept_map_only_by_a_more_direct_one() {
     s.sort_unstable();
     s.dedup();
     assert_eq!(s.len(), c.finals.len());
-    assert_eq!(c.dense.unwrap().map.images, kept.map.images);
+    assert_eq!(c.dense.as_ref().unwrap().map.images, kept.map.images);
+    // A cap on the retry finishes the first starts of the same order, with the same maps.
+    assert!(c.finals.len() >= 3, "the test needs at least two retried starts, has {}", c.finals.len() - 1);
+    o.retry_starts = 1;
+    let capped = correspond(&pa, &pb, &o, &mut |_| {}).unwrap();
+    assert_eq!(capped.finals.len(), 2);
+    for (x, y) in capped.finals.iter().zip(&c.finals) {
+        assert_eq!((x.start, &x.map.images), (y.start, &y.map.images));
+    }
 }
 
 #[test]
