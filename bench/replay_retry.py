@@ -75,7 +75,7 @@ def main():
     ap.add_argument("--rule", action="append", default=None,
                     help="THRESHOLD,MARGIN,STARTS,ORDER (ORDER: choice or score); repeatable")
     a = ap.parse_args()
-    rules = a.rule or ["0.85,0.06,0,choice", "0.85,0.02,2,score", "0.88,0.02,2,score"]
+    rules = a.rule or ["0.85,0.06,0,choice", "0.85,0,2,score", "0.88,0,2,score"]
     for run in a.runs:
         pairs = load(run)
         missing = [p["a"] + "-" + p["b"] for p in pairs if any("direct_mean" not in f for f in p["finals"])]

@@ -122,7 +122,7 @@ pub const LANDMARK_RATIO: f64 = 0.6;
 /// Defaults of [`CorrespondOptions::retry_orientation`], [`CorrespondOptions::retry_margin`]
 /// and [`CorrespondOptions::retry_starts`] (see the README for the measurements).
 pub const RETRY_ORIENTATION: f64 = 0.85;
-pub const RETRY_MARGIN: f64 = 0.02;
+pub const RETRY_MARGIN: f64 = 0.0;
 pub const RETRY_STARTS: usize = 2;
 
 /// The start of the dense map.
