@@ -471,7 +471,7 @@ pub fn correspond(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progress
                 // The first `retry_starts` of them by their screened score: distortion over
                 // orientation agreement to the final score's power (stable: ties keep the
                 // order of the start choice).
-                let screened = |i: usize| screening[i].distortion / screening[i].orientation_agreement.max(1e-3).powi(opts.final_orientation_power);
+                let screened = |i: usize| oriented_distortion(screening[i].distortion, screening[i].orientation_agreement, opts.final_orientation_power);
                 more.sort_by(|&x, &y| screened(x).total_cmp(&screened(y)));
                 if opts.retry_starts > 0 {
                     more.truncate(opts.retry_starts);
@@ -595,6 +595,12 @@ fn screen_start(solver: &DenseSolver<'_>, a: &Prepared, b: &Prepared, rows: &dyn
     Ok(Quick { images, c_ba: z.c_ba, rows_b, screening })
 }
 
+/// Sample distortion over orientation agreement to `power`: the final score without the
+/// residual, and the order of the retry's starts (from their screening figures).
+fn oriented_distortion(distortion: f64, orientation_agreement: f64, power: i32) -> f64 {
+    distortion / orientation_agreement.max(1e-3).powi(power)
+}
+
 /// One start to the full map from its quick functional map `c0`: ZoomOut, the repair (with
 /// `metric`), and the final score (see [`Correspondence::chosen`]).
 #[allow(clippy::too_many_arguments)]
@@ -609,7 +615,7 @@ fn finish_start(solver: &DenseSolver<'_>, b: &Prepared, rows: &dyn DistanceRows,
     let seconds = t.elapsed().as_secs_f64();
     // Less distortion wins; a map that turns faces over pays for it.
     let residual = wks.map_or(f64::NAN, |w| w.of(&dm.map.images));
-    let mut score = distortion / dm.orientation_agreement.max(1e-3).powi(opts.final_orientation_power);
+    let mut score = oriented_distortion(distortion, dm.orientation_agreement, opts.final_orientation_power);
     if residual.is_finite() {
         score *= residual.max(1e-300).powf(opts.final_residual_power);
     }
