@@ -27,6 +27,9 @@ use faer::Mat;
 #[derive(Clone, Debug)]
 pub struct RepairOptions {
     /// Rounds of repair (0: off). A round whose candidate does not lower the score ends it.
+    /// The default is 1: a second round changed the mean error of the full benchmarks by
+    /// -0.04 (TOSCA_r) and +0.06 (FAUST_r), both ways on single pairs, for about 15% more time
+    /// (see the README).
     pub rounds: usize,
     /// A sample is an outlier when its mean distortion against the consistent samples is above
     /// `outlier_factor` times their median (and above `min_outlier`).
@@ -42,7 +45,7 @@ pub struct RepairOptions {
 
 impl Default for RepairOptions {
     fn default() -> Self {
-        RepairOptions { rounds: 2, outlier_factor: 2.0, min_outlier: 0.01, k_start: 20, orientation_radius: 0.08 }
+        RepairOptions { rounds: 1, outlier_factor: 2.0, min_outlier: 0.01, k_start: 20, orientation_radius: 0.08 }
     }
 }
 
