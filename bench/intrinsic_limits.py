@@ -21,7 +21,8 @@ the .vts rows keep our image, and are not scored). Then prints, each error score
 - the mean geodesic distortion `|d_A(s_i, s_j) - d_B(T s_i, T s_j)|` at 64 farthest points of
   A among the .vts vertices (potpourri3d's heat method, units of sqrt(area));
 - with --smooth: the map smoothed 5 times (B's coordinates pulled back to A, smoothed by
-  `(M + t L)^-1 M` with t = 1e-4, then the nearest vertex of B in space).
+  `(M + t L)^-1 M` with t = 1e-4, then the nearest vertex of B in space), and 12 ZoomOut steps
+  at k = 100 whose embedding also holds those smoothed coordinates (weight 300), from each map.
 None of these measures uses the truth; they show whether an intrinsic criterion prefers the
 true map to ours (see "What is left" in the README). Needs numpy, scipy and potpourri3d (the
 peers' venv of bench/setup-peers.sh).
@@ -176,6 +177,17 @@ def main():
                 ys = np.column_stack([solve(m_a @ y[:, c]) for c in range(3)])
                 t = tree.query(ys)[1]
             print(f"  smoothed 5 times (t = 1e-4): {err(t):.2f}")
+            # ZoomOut at k = 100 with the smoothed coordinates in its embedding (weight 300
+            # against eigenfunctions of unit mean square), 12 steps from each map.
+            emb_b = cKDTree(np.hstack([pb[:, :100], 300 * xb]))
+            for name, m in (("ground truth", truth), ("ours", ours)):
+                t = m
+                for _ in range(12):
+                    c = pa[:, :100].T @ (ma[:, None] * pb[t, :100])
+                    y = xb[t]
+                    ys = np.column_stack([solve(m_a @ y[:, c2]) for c2 in range(3)])
+                    t = emb_b.query(np.hstack([pa[:, :100] @ c, 300 * ys]))[1]
+                print(f"  ZoomOut with smoothed coordinates, 12 steps from {name}: {err(t):.2f}")
 
 
 if __name__ == "__main__":
