@@ -239,6 +239,11 @@ pub enum Command {
         /// At most N pairs, evenly spread over the list (0: all).
         #[arg(long, default_value_t = 0)]
         limit: usize,
+        /// Pairs (and spectra) computed at the same time. Each match is itself parallel, so on
+        /// a machine with few cores 1 is as fast; with more than 1 the per-pair times include
+        /// the contention (time with 1 for the speed tables).
+        #[arg(long, default_value_t = 1)]
+        jobs: usize,
         #[command(flatten)]
         pipeline: crate::pipeline_cmds::PipelineArgs,
         #[command(flatten)]
@@ -282,7 +287,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Eval { map, target, source, source_vts, target_vts, target_sym, json, plot } => {
             crate::pipeline_cmds::eval_cmd(map, target, source, source_vts, target_vts, target_sym, json, plot)
         }
-        Command::Bench { dataset, pairs, out, limit, pipeline, flags } => crate::pipeline_cmds::bench_cmd(dataset, pairs, out, limit, pipeline, flags),
+        Command::Bench { dataset, pairs, out, limit, jobs, pipeline, flags } => crate::pipeline_cmds::bench_cmd(dataset, pairs, out, limit, jobs, pipeline, flags),
         Command::Descriptors { mesh, kind, k, times, count, no_scale, sources, samples, bins, dmax, diffusion_time, out } => {
             descriptors(DescriptorArgs { mesh, kind, k, times, count, scaled: !no_scale, sources, samples, bins, dmax, diffusion_time, out })
         }

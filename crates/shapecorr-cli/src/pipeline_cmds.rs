@@ -706,8 +706,11 @@ pub fn progress_bar(done: usize, total: usize, width: usize) -> String {
 }
 
 /// `shapecorr bench`.
-pub fn bench_cmd(dataset: PathBuf, pairs: Option<String>, out: PathBuf, limit: usize, p: PipelineArgs, flags: RunFlags) -> Result<()> {
+pub fn bench_cmd(dataset: PathBuf, pairs: Option<String>, out: PathBuf, limit: usize, jobs: usize, p: PipelineArgs, flags: RunFlags) -> Result<()> {
     let RunFlags { force, quiet, json: as_json } = flags;
+    if jobs == 0 {
+        bail!("--jobs must be at least 1");
+    }
     let opts = p.options()?;
     let ds = Dataset::open(&dataset)?;
     let present = |n: &str| ds.mesh(n).is_file();
@@ -770,105 +773,69 @@ pub fn bench_cmd(dataset: PathBuf, pairs: Option<String>, out: PathBuf, limit: u
     prepare_output_dir(&out, force)?;
     std::fs::create_dir_all(out.join("pairs")).with_context(|| out.display().to_string())?;
     let t0 = Instant::now();
-    let mut cache: BTreeMap<String, Prepared> = BTreeMap::new();
-    struct Row {
-        class: String,
-        direct: f64,
-        sym: f64,
-        sparse_direct: f64,
-        seconds: f64,
+    // Each shape's spectrum once, before the matches; a pair reports the spectra of the shapes
+    // it is the first to use (`spectra_seconds`), as if they were computed on the way.
+    let mut names: Vec<&String> = Vec::new();
+    for (a, b) in &list {
+        for n in [a, b] {
+            if !names.contains(&n) {
+                names.push(n);
+            }
+        }
     }
-    let mut rows: Vec<Row> = Vec::new();
+    if !quiet {
+        eprintln!("bench: spectra of {} shapes ({} eigenpairs each), then {} pairs", names.len(), p.eigenpairs(), list.len());
+    }
+    let prepared = run_jobs(jobs, names.len(), |i| prepare(&ds.mesh(names[i]), p.eigenpairs()), |_, _: &Prepared| {})?;
+    let cache: BTreeMap<&str, &Prepared> = names.iter().map(|n| n.as_str()).zip(&prepared).collect();
+    let mut first_use = vec![0.0; list.len()];
+    let mut seen: std::collections::BTreeSet<&str> = Default::default();
+    for (n, (xa, xb)) in list.iter().enumerate() {
+        for name in [xa, xb] {
+            if seen.insert(name) {
+                first_use[n] += cache[name.as_str()].seconds;
+            }
+        }
+    }
+    let total = list.len();
+    let mut done = 0;
+    let results = run_jobs(
+        jobs,
+        total,
+        |n| bench_pair(&ds, &list[n].0, &list[n].1, cache[list[n].0.as_str()], cache[list[n].1.as_str()], &opts, first_use[n]),
+        |n, r: &BenchPair| {
+            done += 1;
+            if !quiet {
+                let elapsed = t0.elapsed().as_secs_f64();
+                let eta = elapsed / done as f64 * (total - done) as f64;
+                let (xa, xb) = &list[n];
+                eprintln!(
+                    "{} {:4}/{} {xa} -> {xb}: mean x100 {:.2} (sym {:.2}, sparse {:.2}), {:.2} s  [{:.0} s elapsed, ~{eta:.0} s left]",
+                    progress_bar(done, total, 24),
+                    done,
+                    total,
+                    100.0 * r.row.direct,
+                    100.0 * r.row.sym,
+                    100.0 * r.row.sparse_direct,
+                    r.row.seconds,
+                    elapsed
+                );
+            }
+        },
+    )?;
+    let mut rows: Vec<BenchRow> = Vec::new();
     let mut all_errors = Vec::new();
     let mut all_sym = Vec::new();
-    for (n, (xa, xb)) in list.iter().enumerate() {
-        let mut spectra = 0.0;
-        for name in [xa, xb] {
-            if !cache.contains_key(name) {
-                let t = Instant::now();
-                let s = prepare(&ds.mesh(name), p.eigenpairs())?;
-                spectra += t.elapsed().as_secs_f64();
-                cache.insert(name.clone(), s);
-            }
+    for (r, (xa, xb)) in results.into_iter().zip(&list) {
+        write_text(&out.join("pairs").join(format!("{xa}-{xb}.json")), &serde_json::to_string_pretty(&r.json)?)?;
+        all_errors.extend(r.errors);
+        if let Some(s) = r.sym_errors {
+            all_sym.extend(s);
         }
-        let (a, b) = (&cache[xa], &cache[xb]);
-        let t = Instant::now();
-        let c = correspond(a, b, &opts, &mut |_| {})?;
-        let secs = t.elapsed().as_secs_f64();
-        let sv = eval::read_vts(&ds.corres.join(format!("{xa}.vts")), a.mesh.num_vertices())?;
-        let tv = eval::read_vts(&ds.corres.join(format!("{xb}.vts")), b.mesh.num_vertices())?;
-        let symf = ds.corres.join(format!("{xb}.sym.vts"));
-        let sym = if symf.is_file() { Some(eval::read_vts(&symf, b.mesh.num_vertices())?) } else { None };
-        let gt = GroundTruth { source_vts: &sv, target_vts: &tv, target_sym: sym.as_deref() };
-        let best = &c.sparse.candidates[0];
-        let es = eval::evaluate_sparse(&b.fm, b.area(), &best.pairs, &gt, Some(&a.mesh))?;
-        let ed = match c.dense.as_ref() {
-            Some(d) => Some(eval::evaluate_map(&b.fm, b.area(), &d.map, &gt)?),
-            None => None,
-        };
-        let e = ed.as_ref().unwrap_or(&es);
-        // With several finished starts, each one's error too (which the final score chose);
-        // the kept one is the dense map scored above.
-        let mut finals = Vec::new();
-        if c.finals.len() > 1 {
-            let serde_json::Value::Array(rows) = finals_json(&c) else { unreachable!("finals_json is a list") };
-            for (mut row, f) in rows.into_iter().zip(&c.finals) {
-                let direct = match (&ed, f.kept) {
-                    (Some(e), true) => e.direct.mean,
-                    _ => eval::evaluate_map(&b.fm, b.area(), &f.map, &gt)?.direct.mean,
-                };
-                row["direct_mean"] = json!(direct);
-                finals.push(row);
-            }
-        }
-        let row = Row {
-            class: class_of(xa),
-            direct: e.direct.mean,
-            sym: e.symmetric.as_ref().map(|s| s.mean).unwrap_or(f64::NAN),
-            sparse_direct: es.direct.mean,
-            seconds: secs,
-        };
-        all_errors.extend_from_slice(&e.errors);
-        if let Some(s) = &e.sym_errors {
-            all_sym.extend_from_slice(s);
-        }
-        let pj = json!({
-            "a": xa, "b": xb, "seconds": secs, "spectra_seconds": spectra,
-            "end_to_end_seconds": secs + a.seconds + b.seconds,
-            "timings": c.timings.iter().map(|(k, v)| (k.clone(), json!(v))).collect::<serde_json::Map<_, _>>(),
-            "sparse": evaluation_json(&es),
-            "dense": ed.as_ref().map(evaluation_json),
-            "candidates": c.sparse.candidates.iter().enumerate().map(|(r, k)| -> Result<serde_json::Value> { Ok(json!({
-                "orientation": orientation_name(k.orientation), "cost": k.cost,
-                "orientation_agreement": k.orientation_agreement, "dense_refined": k.dense_refined, "points": k.pairs.len(),
-                "descriptor_residual": k.descriptor_residual, "spectral_start": k.spectral_start,
-                // The first candidate is the one scored above.
-                "direct_mean": if r == 0 { es.direct.mean } else { eval::evaluate_sparse(&b.fm, b.area(), &k.pairs, &gt, Some(&a.mesh))?.direct.mean },
-            })) }).collect::<Result<Vec<_>>>()?,
-            "screening": screening_json(&c),
-            "repair": repair_json(&c),
-            "finals": finals,
-        });
-        write_text(&out.join("pairs").join(format!("{xa}-{xb}.json")), &serde_json::to_string_pretty(&pj)?)?;
-        if !quiet {
-            let elapsed = t0.elapsed().as_secs_f64();
-            let eta = elapsed / (n + 1) as f64 * (list.len() - n - 1) as f64;
-            eprintln!(
-                "{} {:4}/{} {xa} -> {xb}: mean x100 {:.2} (sym {:.2}, sparse {:.2}), {:.2} s  [{:.0} s elapsed, ~{eta:.0} s left]",
-                progress_bar(n + 1, list.len(), 24),
-                n + 1,
-                list.len(),
-                100.0 * row.direct,
-                100.0 * row.sym,
-                100.0 * row.sparse_direct,
-                secs,
-                elapsed
-            );
-        }
-        rows.push(row);
+        rows.push(r.row);
     }
     // Summary table per class.
-    let mut classes: BTreeMap<String, Vec<&Row>> = BTreeMap::new();
+    let mut classes: BTreeMap<String, Vec<&BenchRow>> = BTreeMap::new();
     for r in &rows {
         classes.entry(r.class.clone()).or_default().push(r);
     }
@@ -877,9 +844,9 @@ pub fn bench_cmd(dataset: PathBuf, pairs: Option<String>, out: PathBuf, limit: u
         "| class | pairs | mean x100 ({stage}) | max pair x100 | mean x100 (sym) | sparse mean x100 | s/pair |\n|---|---|---|---|---|---|---|\n"
     );
     let mut table = Vec::new();
-    let line = |name: &str, rs: &[&Row]| -> (String, serde_json::Value) {
+    let line = |name: &str, rs: &[&BenchRow]| -> (String, serde_json::Value) {
         let n = rs.len() as f64;
-        let mean = |f: &dyn Fn(&Row) -> f64| rs.iter().map(|r| f(r)).sum::<f64>() / n;
+        let mean = |f: &dyn Fn(&BenchRow) -> f64| rs.iter().map(|r| f(r)).sum::<f64>() / n;
         let (d, s, sp, t) = (mean(&|r| r.direct), mean(&|r| r.sym), mean(&|r| r.sparse_direct), mean(&|r| r.seconds));
         let mx = rs.iter().map(|r| r.direct).fold(0.0, f64::max);
         (
@@ -892,7 +859,7 @@ pub fn bench_cmd(dataset: PathBuf, pairs: Option<String>, out: PathBuf, limit: u
         md.push_str(&l);
         table.push(j);
     }
-    let all: Vec<&Row> = rows.iter().collect();
+    let all: Vec<&BenchRow> = rows.iter().collect();
     let (l, j) = line("all", &all);
     md.push_str(&l);
     table.push(j);
@@ -915,6 +882,126 @@ pub fn bench_cmd(dataset: PathBuf, pairs: Option<String>, out: PathBuf, limit: u
         print!("{md}");
     }
     Ok(())
+}
+
+/// One pair's figures in `shapecorr bench`'s summary.
+struct BenchRow {
+    class: String,
+    direct: f64,
+    sym: f64,
+    sparse_direct: f64,
+    seconds: f64,
+}
+
+/// What `shapecorr bench` keeps of one pair: its summary row, its per-point errors (direct
+/// and with symmetric credit) and its JSON (OUT/pairs/A-B.json).
+struct BenchPair {
+    row: BenchRow,
+    errors: Vec<f64>,
+    sym_errors: Option<Vec<f64>>,
+    json: serde_json::Value,
+}
+
+/// Matches `xa` to `xb` (prepared as `a`, `b`) and evaluates the result against the dataset's
+/// ground truth; `spectra` is the spectrum time charged to this pair.
+fn bench_pair(ds: &Dataset, xa: &str, xb: &str, a: &Prepared, b: &Prepared, opts: &CorrespondOptions, spectra: f64) -> Result<BenchPair> {
+    let t = Instant::now();
+    let c = correspond(a, b, opts, &mut |_| {}).with_context(|| format!("{xa} -> {xb}"))?;
+    let secs = t.elapsed().as_secs_f64();
+    let sv = eval::read_vts(&ds.corres.join(format!("{xa}.vts")), a.mesh.num_vertices())?;
+    let tv = eval::read_vts(&ds.corres.join(format!("{xb}.vts")), b.mesh.num_vertices())?;
+    let symf = ds.corres.join(format!("{xb}.sym.vts"));
+    let sym = if symf.is_file() { Some(eval::read_vts(&symf, b.mesh.num_vertices())?) } else { None };
+    let gt = GroundTruth { source_vts: &sv, target_vts: &tv, target_sym: sym.as_deref() };
+    let best = &c.sparse.candidates[0];
+    let es = eval::evaluate_sparse(&b.fm, b.area(), &best.pairs, &gt, Some(&a.mesh))?;
+    let ed = match c.dense.as_ref() {
+        Some(d) => Some(eval::evaluate_map(&b.fm, b.area(), &d.map, &gt)?),
+        None => None,
+    };
+    // With several finished starts, each one's error too (which the final score chose);
+    // the kept one is the dense map scored above.
+    let mut finals = Vec::new();
+    if c.finals.len() > 1 {
+        let serde_json::Value::Array(rows) = finals_json(&c) else { unreachable!("finals_json is a list") };
+        for (mut row, f) in rows.into_iter().zip(&c.finals) {
+            let direct = match (&ed, f.kept) {
+                (Some(e), true) => e.direct.mean,
+                _ => eval::evaluate_map(&b.fm, b.area(), &f.map, &gt)?.direct.mean,
+            };
+            row["direct_mean"] = json!(direct);
+            finals.push(row);
+        }
+    }
+    let json = json!({
+        "a": xa, "b": xb, "seconds": secs, "spectra_seconds": spectra,
+        "end_to_end_seconds": secs + a.seconds + b.seconds,
+        "timings": c.timings.iter().map(|(k, v)| (k.clone(), json!(v))).collect::<serde_json::Map<_, _>>(),
+        "sparse": evaluation_json(&es),
+        "dense": ed.as_ref().map(evaluation_json),
+        "candidates": c.sparse.candidates.iter().enumerate().map(|(r, k)| -> Result<serde_json::Value> { Ok(json!({
+            "orientation": orientation_name(k.orientation), "cost": k.cost,
+            "orientation_agreement": k.orientation_agreement, "dense_refined": k.dense_refined, "points": k.pairs.len(),
+            "descriptor_residual": k.descriptor_residual, "spectral_start": k.spectral_start,
+            // The first candidate is the one scored above.
+            "direct_mean": if r == 0 { es.direct.mean } else { eval::evaluate_sparse(&b.fm, b.area(), &k.pairs, &gt, Some(&a.mesh))?.direct.mean },
+        })) }).collect::<Result<Vec<_>>>()?,
+        "screening": screening_json(&c),
+        "repair": repair_json(&c),
+        "finals": finals,
+    });
+    let e = ed.unwrap_or(es.clone());
+    let row = BenchRow {
+        class: class_of(xa),
+        direct: e.direct.mean,
+        sym: e.symmetric.as_ref().map(|s| s.mean).unwrap_or(f64::NAN),
+        sparse_direct: es.direct.mean,
+        seconds: secs,
+    };
+    Ok(BenchPair { row, errors: e.errors, sym_errors: e.sym_errors, json })
+}
+
+/// `f(0) .. f(n - 1)` on `jobs` threads (in order when `jobs` is 1), returned in index order.
+/// `done(i, &result)` is called as each finishes, one call at a time. The first error stops
+/// the threads from starting further items and is returned.
+fn run_jobs<T: Send>(jobs: usize, n: usize, f: impl Fn(usize) -> Result<T> + Sync, mut done: impl FnMut(usize, &T) + Send) -> Result<Vec<T>> {
+    use std::sync::atomic::{AtomicUsize, Ordering};
+    use std::sync::Mutex;
+    let next = AtomicUsize::new(0);
+    struct State<T, D> {
+        results: Vec<Option<T>>,
+        error: Option<anyhow::Error>,
+        done: D,
+    }
+    let state = Mutex::new(State { results: (0..n).map(|_| None).collect(), error: None, done: &mut done });
+    std::thread::scope(|scope| {
+        for _ in 0..jobs.clamp(1, n.max(1)) {
+            scope.spawn(|| loop {
+                let i = next.fetch_add(1, Ordering::Relaxed);
+                if i >= n || state.lock().unwrap_or_else(|e| e.into_inner()).error.is_some() {
+                    break;
+                }
+                let r = f(i);
+                let mut st = state.lock().unwrap_or_else(|e| e.into_inner());
+                match r {
+                    Ok(v) => {
+                        (st.done)(i, &v);
+                        st.results[i] = Some(v);
+                    }
+                    Err(e) => {
+                        if st.error.is_none() {
+                            st.error = Some(e);
+                        }
+                    }
+                }
+            });
+        }
+    });
+    let st = state.into_inner().unwrap_or_else(|e| e.into_inner());
+    if let Some(e) = st.error {
+        return Err(e);
+    }
+    Ok(st.results.into_iter().map(|r| r.expect("every item ran")).collect())
 }
 
 /// Reads "r g b" lines (0-255), one per vertex.

@@ -262,14 +262,28 @@ fn dense_match_eval_and_bench() {
     let o = bin().args(["eval", "--map"]).arg(out.join("map.txt")).arg("--target").arg(&b).arg("--source-vts").arg(data.join("corres/flat.vts")).arg("--target-vts").arg(data.join("corres/bent.vts")).arg("--json").arg(d.join("e.json")).arg("--plot").arg(&png).output().unwrap();
     assert!(o.status.success());
     assert_eq!(&std::fs::read(&png).unwrap()[..8], b"\x89PNG\r\n\x1a\n");
-    // Bench over the two-shape dataset: one pair, its JSON, the table and the plot.
-    std::fs::write(data.join("pairs.txt"), "flat bent\n").unwrap();
+    // Bench over the two-shape dataset: both directions, each pair's JSON, the table and the
+    // plot; two jobs give the same matches as one.
+    std::fs::write(data.join("pairs.txt"), "flat bent\nbent flat\n").unwrap();
+    let bench = |out: &std::path::Path, jobs: &str| {
+        let o = bin().arg("bench").arg("--dataset").arg(&data).arg("--pairs").arg(data.join("pairs.txt")).arg("--out").arg(out).args(["--fine", "20", "--quiet", "--jobs", jobs]).output().unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let pair = |name: &str| -> serde_json::Value { serde_json::from_str(&std::fs::read_to_string(out.join("pairs").join(name)).unwrap()).unwrap() };
+        (pair("flat-bent.json"), pair("bent-flat.json"))
+    };
     let bo = d.join("bench");
-    let o = bin().arg("bench").arg("--dataset").arg(&data).arg("--pairs").arg(data.join("pairs.txt")).arg("--out").arg(&bo).args(["--fine", "20", "--quiet"]).output().unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    assert!(bo.join("pairs/flat-bent.json").is_file() && bo.join("curve.png").is_file());
+    let one = bench(&bo, "1");
+    assert!(bo.join("curve.png").is_file());
     let table = std::fs::read_to_string(bo.join("summary.md")).unwrap();
-    assert!(table.contains("| all | 1 |"), "{table}");
+    assert!(table.contains("| all | 2 |"), "{table}");
+    let two = bench(&d.join("bench2"), "2");
+    for (x, y) in [(&one.0, &two.0), (&one.1, &two.1)] {
+        assert_eq!(x["dense"], y["dense"]);
+        assert_eq!(x["candidates"], y["candidates"]);
+    }
+    let o = bin().arg("bench").arg("--dataset").arg(&data).arg("--out").arg(d.join("b0")).args(["--jobs", "0"]).output().unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--jobs"));
     // A missing dataset is a clear error.
     let o = bin().arg("bench").arg("--dataset").arg(d.join("nope")).arg("--out").arg(d.join("b2")).output().unwrap();
     assert_eq!(o.status.code(), Some(2));
