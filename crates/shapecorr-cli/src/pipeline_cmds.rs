@@ -786,7 +786,7 @@ pub fn bench_cmd(dataset: PathBuf, pairs: Option<String>, out: PathBuf, limit: u
     if !quiet {
         eprintln!("bench: spectra of {} shapes ({} eigenpairs each), then {} pairs", names.len(), p.eigenpairs(), list.len());
     }
-    let prepared = run_jobs(jobs, names.len(), |i| prepare(&ds.mesh(names[i]), p.eigenpairs()), |_, _: &Prepared| {})?;
+    let prepared = run_jobs(jobs, names.len(), |i| prepare(&ds.mesh(names[i]), p.eigenpairs()), |_, _: &Prepared| Ok(()))?;
     let cache: BTreeMap<&str, &Prepared> = names.iter().map(|n| n.as_str()).zip(&prepared).collect();
     let mut first_use = vec![0.0; list.len()];
     let mut seen: std::collections::BTreeSet<&str> = Default::default();
@@ -803,12 +803,14 @@ pub fn bench_cmd(dataset: PathBuf, pairs: Option<String>, out: PathBuf, limit: u
         jobs,
         total,
         |n| bench_pair(&ds, &list[n].0, &list[n].1, cache[list[n].0.as_str()], cache[list[n].1.as_str()], &opts, first_use[n]),
-        |n, r: &BenchPair| {
+        |n, r: &BenchPair| -> Result<()> {
+            // Each pair's JSON is written as soon as it is done, so an interrupted run keeps it.
+            let (xa, xb) = &list[n];
+            write_text(&out.join("pairs").join(format!("{xa}-{xb}.json")), &serde_json::to_string_pretty(&r.json)?)?;
             done += 1;
             if !quiet {
                 let elapsed = t0.elapsed().as_secs_f64();
                 let eta = elapsed / done as f64 * (total - done) as f64;
-                let (xa, xb) = &list[n];
                 eprintln!(
                     "{} {:4}/{} {xa} -> {xb}: mean x100 {:.2} (sym {:.2}, sparse {:.2}), {:.2} s  [{:.0} s elapsed, ~{eta:.0} s left]",
                     progress_bar(done, total, 24),
@@ -821,13 +823,13 @@ pub fn bench_cmd(dataset: PathBuf, pairs: Option<String>, out: PathBuf, limit: u
                     elapsed
                 );
             }
+            Ok(())
         },
     )?;
     let mut rows: Vec<BenchRow> = Vec::new();
     let mut all_errors = Vec::new();
     let mut all_sym = Vec::new();
-    for (r, (xa, xb)) in results.into_iter().zip(&list) {
-        write_text(&out.join("pairs").join(format!("{xa}-{xb}.json")), &serde_json::to_string_pretty(&r.json)?)?;
+    for r in results {
         all_errors.extend(r.errors);
         if let Some(s) = r.sym_errors {
             all_sym.extend(s);
@@ -962,9 +964,9 @@ fn bench_pair(ds: &Dataset, xa: &str, xb: &str, a: &Prepared, b: &Prepared, opts
 }
 
 /// `f(0) .. f(n - 1)` on `jobs` threads (in order when `jobs` is 1), returned in index order.
-/// `done(i, &result)` is called as each finishes, one call at a time. The first error stops
-/// the threads from starting further items and is returned.
-fn run_jobs<T: Send>(jobs: usize, n: usize, f: impl Fn(usize) -> Result<T> + Sync, mut done: impl FnMut(usize, &T) + Send) -> Result<Vec<T>> {
+/// `done(i, &result)` is called as each finishes, one call at a time. The first error (of `f`
+/// or of `done`) stops the threads from starting further items and is returned.
+fn run_jobs<T: Send>(jobs: usize, n: usize, f: impl Fn(usize) -> Result<T> + Sync, mut done: impl FnMut(usize, &T) -> Result<()> + Send) -> Result<Vec<T>> {
     use std::sync::atomic::{AtomicUsize, Ordering};
     use std::sync::Mutex;
     let next = AtomicUsize::new(0);
@@ -983,11 +985,8 @@ fn run_jobs<T: Send>(jobs: usize, n: usize, f: impl Fn(usize) -> Result<T> + Syn
                 }
                 let r = f(i);
                 let mut st = state.lock().unwrap_or_else(|e| e.into_inner());
-                match r {
-                    Ok(v) => {
-                        (st.done)(i, &v);
-                        st.results[i] = Some(v);
-                    }
+                match r.and_then(|v| (st.done)(i, &v).map(|()| v)) {
+                    Ok(v) => st.results[i] = Some(v),
                     Err(e) => {
                         if st.error.is_none() {
                             st.error = Some(e);
