@@ -757,7 +757,8 @@ pub fn bench_cmd(dataset: PathBuf, pairs: Option<String>, out: PathBuf, limit: u
             if list.is_empty() {
                 list = all_present()?;
                 if !quiet {
-                    eprintln!("bench: the shapes of {} are not all present; using all {} pairs of the shapes present", default_file.display(), list.len());
+                    let why = if default_file.is_file() { "the shapes of {} are not all present" } else { "no {}" }.replace("{}", &default_file.display().to_string());
+                    eprintln!("bench: {why}; using all {} pairs of the shapes present", list.len());
                 }
             }
         }
