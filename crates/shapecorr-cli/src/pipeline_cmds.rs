@@ -777,10 +777,13 @@ pub fn bench_cmd(dataset: PathBuf, pairs: Option<String>, out: PathBuf, limit: u
     // Each shape's spectrum once, before the matches; a pair reports the spectra of the shapes
     // it is the first to use (`spectra_seconds`), as if they were computed on the way.
     let mut names: Vec<&String> = Vec::new();
-    for (a, b) in &list {
-        for n in [a, b] {
-            if !names.contains(&n) {
-                names.push(n);
+    // `first[s]`: the pair that first uses shape `names[s]`.
+    let mut first: Vec<usize> = Vec::new();
+    for (n, (a, b)) in list.iter().enumerate() {
+        for name in [a, b] {
+            if !names.contains(&name) {
+                names.push(name);
+                first.push(n);
             }
         }
     }
@@ -790,24 +793,17 @@ pub fn bench_cmd(dataset: PathBuf, pairs: Option<String>, out: PathBuf, limit: u
     let prepared = run_jobs(jobs, names.len(), |i| prepare(&ds.mesh(names[i]), p.eigenpairs()), |_, _: &Prepared| Ok(()))?;
     let cache: BTreeMap<&str, &Prepared> = names.iter().map(|n| n.as_str()).zip(&prepared).collect();
     let mut first_use = vec![0.0; list.len()];
-    let mut seen: std::collections::BTreeSet<&str> = Default::default();
-    for (n, (xa, xb)) in list.iter().enumerate() {
-        for name in [xa, xb] {
-            if seen.insert(name) {
-                first_use[n] += cache[name.as_str()].seconds;
-            }
-        }
+    for (&n, s) in first.iter().zip(&prepared) {
+        first_use[n] += s.seconds;
     }
     let total = list.len();
     let mut done = 0;
     let results = run_jobs(
         jobs,
         total,
-        |n| bench_pair(&ds, &list[n].0, &list[n].1, cache[list[n].0.as_str()], cache[list[n].1.as_str()], &opts, first_use[n]),
+        |n| bench_pair(&ds, &list[n].0, &list[n].1, cache[list[n].0.as_str()], cache[list[n].1.as_str()], &opts, first_use[n], &out.join("pairs")),
         |n, r: &BenchPair| -> Result<()> {
-            // Each pair's JSON is written as soon as it is done, so an interrupted run keeps it.
             let (xa, xb) = &list[n];
-            write_text(&out.join("pairs").join(format!("{xa}-{xb}.json")), &serde_json::to_string_pretty(&r.json)?)?;
             done += 1;
             if !quiet {
                 let elapsed = t0.elapsed().as_secs_f64();
@@ -896,18 +892,19 @@ struct BenchRow {
     seconds: f64,
 }
 
-/// What `shapecorr bench` keeps of one pair: its summary row, its per-point errors (direct
-/// and with symmetric credit) and its JSON (OUT/pairs/A-B.json).
+/// What `shapecorr bench` keeps of one pair for its summary: its row and its per-point errors
+/// (direct and with symmetric credit).
 struct BenchPair {
     row: BenchRow,
     errors: Vec<f64>,
     sym_errors: Option<Vec<f64>>,
-    json: serde_json::Value,
 }
 
-/// Matches `xa` to `xb` (prepared as `a`, `b`) and evaluates the result against the dataset's
-/// ground truth; `spectra` is the spectrum time charged to this pair.
-fn bench_pair(ds: &Dataset, xa: &str, xb: &str, a: &Prepared, b: &Prepared, opts: &CorrespondOptions, spectra: f64) -> Result<BenchPair> {
+/// Matches `xa` to `xb` (prepared as `a`, `b`), evaluates the result against the dataset's
+/// ground truth and writes the pair's JSON to `pairs_dir/xa-xb.json` at once (so an
+/// interrupted run keeps it); `spectra` is the spectrum time charged to this pair.
+#[allow(clippy::too_many_arguments)]
+fn bench_pair(ds: &Dataset, xa: &str, xb: &str, a: &Prepared, b: &Prepared, opts: &CorrespondOptions, spectra: f64, pairs_dir: &Path) -> Result<BenchPair> {
     let t = Instant::now();
     let c = correspond(a, b, opts, &mut |_| {}).with_context(|| format!("{xa} -> {xb}"))?;
     let secs = t.elapsed().as_secs_f64();
@@ -953,15 +950,17 @@ fn bench_pair(ds: &Dataset, xa: &str, xb: &str, a: &Prepared, b: &Prepared, opts
         "repair": repair_json(&c),
         "finals": finals,
     });
-    let e = ed.unwrap_or(es.clone());
+    write_text(&pairs_dir.join(format!("{xa}-{xb}.json")), &serde_json::to_string_pretty(&json)?)?;
+    let sparse_direct = es.direct.mean;
+    let e = ed.unwrap_or(es);
     let row = BenchRow {
         class: class_of(xa),
         direct: e.direct.mean,
         sym: e.symmetric.as_ref().map(|s| s.mean).unwrap_or(f64::NAN),
-        sparse_direct: es.direct.mean,
+        sparse_direct,
         seconds: secs,
     };
-    Ok(BenchPair { row, errors: e.errors, sym_errors: e.sym_errors, json })
+    Ok(BenchPair { row, errors: e.errors, sym_errors: e.sym_errors })
 }
 
 /// `f(0) .. f(n - 1)` on `jobs` threads (in order when `jobs` is 1), returned in index order.

@@ -5,7 +5,7 @@
 //!
 //! Map direction: A to B throughout (see [`crate::dense`]).
 
-use crate::dense::repair::{mean_distortion, repair, RepairOptions, RepairRound, SampleMetric};
+use crate::dense::repair::{mean_distortion, oriented_distortion, repair, RepairOptions, RepairRound, SampleMetric};
 use crate::dense::{orientation_agreement, DenseMap, DenseOptions, DenseShape, DenseSolver, ZoomOutOptions};
 use crate::sampling::{farthest_point_sampling, FpsOptions};
 use crate::error::{Error, Result};
@@ -593,12 +593,6 @@ fn screen_start(solver: &DenseSolver<'_>, a: &Prepared, b: &Prepared, rows: &dyn
         support: f64::INFINITY,
     };
     Ok(Quick { images, c_ba: z.c_ba, rows_b, screening })
-}
-
-/// Sample distortion over orientation agreement to `power`: the final score without the
-/// residual, and the order of the retry's starts (from their screening figures).
-fn oriented_distortion(distortion: f64, orientation_agreement: f64, power: i32) -> f64 {
-    distortion / orientation_agreement.max(1e-3).powi(power)
 }
 
 /// One start to the full map from its quick functional map `c0`: ZoomOut, the repair (with

@@ -27,9 +27,9 @@ use faer::Mat;
 #[derive(Clone, Debug)]
 pub struct RepairOptions {
     /// Rounds of repair (0: off). A round whose candidate does not lower the score ends it.
-    /// The default is 1: a second round changed the mean error of the full benchmarks by
-    /// -0.04 (TOSCA_r) and +0.06 (FAUST_r), both ways on single pairs, for about 15% more time
-    /// (see the README).
+    /// The default is 1: a second round changed the mean error of the full benchmarks from
+    /// 3.43 to 3.47 (TOSCA_r) and from 2.58 to 2.52 (FAUST_r), both ways on single pairs, for
+    /// about 15% more time (see the README).
     pub rounds: usize,
     /// A sample is an outlier when its mean distortion against the consistent samples is above
     /// `outlier_factor` times their median (and above `min_outlier`).
@@ -105,7 +105,13 @@ impl SampleMetric {
 /// The quality score of a map (lower is better): its mean sample distortion over its
 /// orientation agreement squared.
 pub fn score(distortion: f64, orientation_agreement: f64) -> f64 {
-    distortion / orientation_agreement.max(1e-3).powi(2)
+    oriented_distortion(distortion, orientation_agreement, 2)
+}
+
+/// Mean sample distortion over orientation agreement (floored at 1e-3) to `power`: [`score`]
+/// with power 2, and the final score's first terms in [`crate::correspond`].
+pub fn oriented_distortion(distortion: f64, orientation_agreement: f64, power: i32) -> f64 {
+    distortion / orientation_agreement.max(1e-3).powi(power)
 }
 
 /// Mean of `d[i][j]` over `i != j` (0 below two samples).
