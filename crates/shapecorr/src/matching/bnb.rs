@@ -42,11 +42,54 @@ struct Search<'a> {
     opts: &'a BnbOptions,
     /// `lin[i * ny + y]`: [`Qap::linear`] as a table.
     lin: Vec<f64>,
-    /// Per X point, its candidates with a finite linear cost.
-    finite_cand: Vec<Vec<usize>>,
+    /// `finite[m * ny + z]`: whether Y point `z` is a candidate of X point `m` with a finite
+    /// linear cost.
+    finite: Vec<bool>,
+    /// Per Y point `y`, every Y point `z` with `dy[y][z]` (not NaN), ascending: the best pair
+    /// term of the bound is then found by bisection.
+    sorted_dy: Vec<Vec<(f64, usize)>>,
+    /// `split[(i * n + m) * ny + y]`: how many entries of `sorted_dy[y]` are below
+    /// `dx[i][m]` (fixed for the whole search, so found once).
+    split: Vec<u32>,
     nodes: usize,
     best: Vec<(f64, Vec<usize>)>,
     aborted: bool,
+}
+
+impl<'a> Search<'a> {
+    /// The tables of a search of `qap` (nothing searched yet).
+    fn new(qap: &'a Qap, opts: &'a BnbOptions) -> Search<'a> {
+        let mut lin = vec![f64::INFINITY; qap.n * qap.ny];
+        for i in 0..qap.n {
+            for y in 0..qap.ny {
+                lin[i * qap.ny + y] = qap.linear(i, y);
+            }
+        }
+        let mut finite = vec![false; qap.n * qap.ny];
+        for m in 0..qap.n {
+            for &z in &qap.cand[m] {
+                finite[m * qap.ny + z] = lin[m * qap.ny + z].is_finite();
+            }
+        }
+        let sorted_dy = (0..qap.ny)
+            .map(|y| {
+                // NaN terms never lower a minimum, so they are left out.
+                let mut row: Vec<(f64, usize)> = (0..qap.ny).map(|z| (qap.dy[y * qap.ny + z], z)).filter(|(v, _)| !v.is_nan()).collect();
+                row.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+                row
+            })
+            .collect::<Vec<_>>();
+        let mut split = vec![0u32; qap.n * qap.n * qap.ny];
+        for i in 0..qap.n {
+            for m in 0..qap.n {
+                let dxm = qap.dx[i * qap.n + m];
+                for (y, row) in sorted_dy.iter().enumerate() {
+                    split[(i * qap.n + m) * qap.ny + y] = row.partition_point(|&(v, _)| v < dxm) as u32;
+                }
+            }
+        }
+        Search { qap, opts, lin, finite, sorted_dy, split, nodes: 0, best: Vec::new(), aborted: false }
+    }
 }
 
 impl Search<'_> {
@@ -112,15 +155,7 @@ impl Search<'_> {
                     if m == i {
                         continue;
                     }
-                    let mut best = f64::INFINITY;
-                    let dxm = q.dx[i * n + m];
-                    let dyy = &q.dy[y * q.ny..(y + 1) * q.ny];
-                    for &z in &self.finite_cand[m] {
-                        if q.constraint == Constraint::Bijective && (z == y || used[z]) {
-                            continue;
-                        }
-                        best = best.min((dxm - dyy[z]).abs());
-                    }
+                    let best = self.best_pair_term(i, m, y, &used);
                     if best.is_finite() {
                         s += q.alpha * best;
                     }
@@ -136,6 +171,29 @@ impl Search<'_> {
             Constraint::Surjective => (0..unassigned.len()).map(|r| lfin[r * cols..(r + 1) * cols].iter().cloned().fold(big, f64::min)).sum(),
         };
         fixed + lb
+    }
+
+    /// `min |dx[i][m] - dy[y][z]|` over the Y points `z` that are candidates of `m` with a finite
+    /// linear cost (and, for a bijection, `z != y` and `z` not used); infinite when there is
+    /// none. The nearest admissible values below and above `dx[i][m]` in `sorted_dy[y]` decide, so
+    /// this equals the minimum over every `z` (each difference is computed the same way).
+    #[inline]
+    fn best_pair_term(&self, i: usize, m: usize, y: usize, used: &[bool]) -> f64 {
+        let q = self.qap;
+        let dxm = q.dx[i * q.n + m];
+        let row = &self.sorted_dy[y];
+        let fin = &self.finite[m * q.ny..(m + 1) * q.ny];
+        let bij = q.constraint == Constraint::Bijective;
+        let ok = |z: usize| fin[z] && !(bij && (z == y || used[z]));
+        let p = self.split[(i * q.n + m) * q.ny + y] as usize;
+        let mut best = f64::INFINITY;
+        if let Some(&(v, _)) = row[..p].iter().rev().find(|&&(_, z)| ok(z)) {
+            best = best.min((dxm - v).abs());
+        }
+        if let Some(&(v, _)) = row[p..].iter().find(|&&(_, z)| ok(z)) {
+            best = best.min((dxm - v).abs());
+        }
+        best
     }
 
     fn dfs(&mut self, a: &mut Vec<usize>, depth: usize, fixed: f64) {
@@ -182,14 +240,7 @@ impl Search<'_> {
 /// Exact minimisation of `dis` over all feasible assignments (X points assigned in index
 /// order). Cost grows quickly with `n`: meant for about 10 points.
 pub fn branch_and_bound(qap: &Qap, opts: &BnbOptions) -> BnbResult {
-    let mut lin = vec![f64::INFINITY; qap.n * qap.ny];
-    for i in 0..qap.n {
-        for y in 0..qap.ny {
-            lin[i * qap.ny + y] = qap.linear(i, y);
-        }
-    }
-    let finite_cand = (0..qap.n).map(|m| qap.cand[m].iter().copied().filter(|&z| lin[m * qap.ny + z].is_finite()).collect()).collect();
-    let mut s = Search { qap, opts, lin, finite_cand, nodes: 0, best: Vec::new(), aborted: false };
+    let mut s = Search::new(qap, opts);
     let mut a = Vec::with_capacity(qap.n);
     s.dfs(&mut a, 0, 0.0);
     BnbResult { solutions: s.best, nodes: s.nodes, proven_optimal: !s.aborted }
@@ -218,4 +269,61 @@ pub fn brute_force(qap: &Qap) -> (f64, Vec<usize>) {
     let mut best = (f64::INFINITY, Vec::new());
     rec(qap, &mut Vec::new(), &mut best);
     best
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The bound's best pair term by bisection equals the plain minimum over every admissible
+    /// Y point, bit for bit: ties, zeros, infinite and NaN distances, candidate subsets, used
+    /// points, both constraints.
+    #[test]
+    fn best_pair_term_equals_the_plain_scan() {
+        let mut x = 987654321u64;
+        let mut next = || {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            x
+        };
+        for trial in 0..200 {
+            let (n, ny) = (2 + (next() % 5) as usize, 2 + (next() % 9) as usize);
+            // Coarse values so that ties are common.
+            let mut val = |k: u64| -> f64 {
+                match next() % k {
+                    0 => f64::INFINITY,
+                    1 => 0.0,
+                    2 if trial % 3 == 0 => f64::NAN,
+                    r => (r % 6) as f64 * 0.25,
+                }
+            };
+            let dx: Vec<f64> = (0..n * n).map(|_| val(12)).collect();
+            let dy: Vec<f64> = (0..ny * ny).map(|_| val(12)).collect();
+            let cand: Vec<Vec<usize>> = (0..n).map(|_| (0..ny).filter(|_| next() % 4 != 0).collect()).collect();
+            let b: Vec<Vec<f64>> = cand.iter().map(|c| c.iter().map(|_| if next() % 7 == 0 { f64::INFINITY } else { 0.5 }).collect()).collect();
+            for constraint in [Constraint::Bijective, Constraint::Surjective] {
+                let qap = Qap { n, ny, dx: dx.clone(), dy: dy.clone(), cand: cand.clone(), b: b.clone(), alpha: 1.0, constraint };
+                let opts = BnbOptions::default();
+                let lin: Vec<f64> = (0..n * ny).map(|k| qap.linear(k / ny, k % ny)).collect();
+                let s = Search::new(&qap, &opts);
+                let used: Vec<bool> = (0..ny).map(|_| next() % 3 == 0).collect();
+                for i in 0..n {
+                    for m in 0..n {
+                        for y in 0..ny {
+                            let mut plain = f64::INFINITY;
+                            for &z in &qap.cand[m] {
+                                if !lin[m * ny + z].is_finite() || (constraint == Constraint::Bijective && (z == y || used[z])) {
+                                    continue;
+                                }
+                                plain = plain.min((qap.dx[i * n + m] - qap.dy[y * ny + z]).abs());
+                            }
+                            let got = s.best_pair_term(i, m, y, &used);
+                            assert_eq!(got.to_bits(), plain.to_bits(), "trial {trial} {constraint:?} i={i} m={m} y={y}: {got} vs {plain}");
+                        }
+                    }
+                }
+            }
+        }
+    }
 }
