@@ -4,7 +4,7 @@
 Usage:
     shapecorr bench --final-candidates 5 --retry-orientation 0 --out RUN   (and the same with
         --dataset ../shared/data/FAUST_5k)
-    bench/replay_retry.py RUN [RUN ...] [--rule THRESHOLD,MARGIN,STARTS,ORDER ...]
+    bench/replay_retry.py RUN [RUN ...] [--rule THRESHOLD,MARGIN,STARTS,ORDER[,RATIO] ...]
 
 Such a run takes every distinct screened start to the full map in the order of the start
 choice (step 4 of "Dense map" in the README) and scores each against the truth
@@ -13,7 +13,8 @@ are finished and which is kept, so its errors can be computed from them exactly:
 - the first start, plus the landmark-free one when the first has landmarks (`--free-final`);
 - when the kept map's orientation agreement is below THRESHOLD, up to STARTS (0: all) of the
   other starts, in ORDER: `choice` (the start choice's) or `score` (screened distortion over
-  screened orientation agreement to the fourth power);
+  screened orientation agreement to the fourth power), and of those only the ones whose screened
+  score is below RATIO times the kept map's start's (`--retry-screen-ratio`; default inf: all);
 - one of them replaces the kept map when its orientation agreement is above the kept one's
   by more than MARGIN, its WKS residual is not higher and its score is lower.
 This mirrors `correspond` in crates/shapecorr/src/correspond.rs; replaying the rule a run was
@@ -43,7 +44,7 @@ def screened_score(pair, final):
     return s["distortion"] / max(s["orientation_agreement"], 1e-3) ** 4
 
 
-def replay(pair, threshold, margin, starts, order):
+def replay(pair, threshold, margin, starts, order, ratio=float("inf")):
     """(direct error of the kept map, starts finished, retried) for one pair."""
     finals = pair["finals"]
     if not finals:
@@ -54,12 +55,13 @@ def replay(pair, threshold, margin, starts, order):
     kept = best
     used, retried = n0, False
     if kept["orientation_agreement"] < threshold:
-        retried = True
         more = list(finals[n0:])
         if order == "score":
             more.sort(key=lambda f: screened_score(pair, f))
         if starts > 0:
             more = more[:starts]
+        more = [f for f in more if not screened_score(pair, f) >= ratio * screened_score(pair, kept)]
+        retried = bool(more)
         used += len(more)
         for f in more:
             if (f["orientation_agreement"] > kept["orientation_agreement"] + margin
@@ -73,9 +75,9 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("runs", nargs="+")
     ap.add_argument("--rule", action="append", default=None,
-                    help="THRESHOLD,MARGIN,STARTS,ORDER (ORDER: choice or score); repeatable")
+                    help="THRESHOLD,MARGIN,STARTS,ORDER[,RATIO] (ORDER: choice or score); repeatable")
     a = ap.parse_args()
-    rules = a.rule or ["0.85,0.06,0,choice", "0.85,0,2,score", "0.88,0,2,score"]
+    rules = a.rule or ["0.85,0,2,score", "0.85,0,2,score,1", "0.88,0,2,score,1"]
     for run in a.runs:
         pairs = load(run)
         missing = [p["a"] + "-" + p["b"] for p in pairs if any("direct_mean" not in f for f in p["finals"])]
@@ -83,13 +85,17 @@ def main():
             raise SystemExit(f"{run}: finals without ground-truth errors ({missing[0]}, ...): run `shapecorr bench`")
         print(f"{run}: {len(pairs)} pairs")
         for rule in rules:
-            t, m, s, o = rule.split(",")
+            fields = rule.split(",")
+            if len(fields) not in (4, 5):
+                raise SystemExit(f"--rule {rule}: THRESHOLD,MARGIN,STARTS,ORDER[,RATIO]")
+            t, m, s, o = fields[:4]
+            ratio = float(fields[4]) if len(fields) == 5 else float("inf")
             if o not in ("choice", "score"):
                 raise SystemExit(f"--rule {rule}: ORDER must be choice or score")
             by_class = collections.defaultdict(list)
             used, retried = [], 0
             for p in pairs:
-                e, u, r = replay(p, float(t), float(m), int(s), o)
+                e, u, r = replay(p, float(t), float(m), int(s), o, ratio)
                 used.append(u)
                 retried += r
                 cls = re.sub(r"[0-9_]+$", "", p["a"])

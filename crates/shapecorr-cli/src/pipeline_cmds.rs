@@ -152,6 +152,10 @@ pub struct PipelineArgs {
     /// agreement to --final-power), in parallel (0: every distinct screened start).
     #[arg(long, default_value_t = CorrespondOptions::default().retry_starts)]
     pub retry_starts: usize,
+    /// ... and only those whose screened score is below this times the kept map's start's
+    /// (inf: no such test).
+    #[arg(long, default_value_t = CorrespondOptions::default().retry_screen_ratio)]
+    pub retry_screen_ratio: f64,
     /// Skip ZoomOut (use the pointwise map of the fitted functional map).
     #[arg(long)]
     pub no_zoomout: bool,
@@ -274,7 +278,7 @@ impl PipelineArgs {
             o => bail!("unknown --start-choice '{o}': orientation or ranks"),
         };
         let repair = Some(shapecorr::dense::repair::RepairOptions { rounds: self.repair_rounds, outlier_factor: self.repair_factor, k_start: self.repair_k_start, ..Default::default() });
-        Ok(CorrespondOptions { sparse, k_sparse: self.k_sparse, dense, start, landmark_ratio: self.landmark_ratio, repair, final_candidates: self.final_candidates, free_final: !self.no_free_final, choice, final_orientation_power: self.final_power, final_residual_power: self.final_residual_power, retry_orientation: self.retry_orientation, retry_margin: self.retry_margin, retry_starts: self.retry_starts, spectral_sparse: self.spectral_sparse, refined_sparse: !self.no_refined_sparse, ..Default::default() })
+        Ok(CorrespondOptions { sparse, k_sparse: self.k_sparse, dense, start, landmark_ratio: self.landmark_ratio, repair, final_candidates: self.final_candidates, free_final: !self.no_free_final, choice, final_orientation_power: self.final_power, final_residual_power: self.final_residual_power, retry_orientation: self.retry_orientation, retry_margin: self.retry_margin, retry_starts: self.retry_starts, retry_screen_ratio: self.retry_screen_ratio, spectral_sparse: self.spectral_sparse, refined_sparse: !self.no_refined_sparse, ..Default::default() })
     }
 
     fn fine(&self) -> usize {
@@ -291,7 +295,7 @@ impl PipelineArgs {
             "descriptor": self.descriptor, "metric": self.metric, "alpha": self.alpha, "coarse": self.coarse,
             "fine": self.fine(), "constraint": self.constraint, "candidates": self.candidates,
             "k_sparse": self.k_sparse, "k": self.k, "dense": !self.sparse, "k_fit": self.k_fit, "mu_lap": self.mu_lap, "mu_orient": self.mu_orient, "mu_dcomm": self.mu_dcomm, "repair_rounds": self.repair_rounds, "final_candidates": self.final_candidates, "free_final": !self.no_free_final, "repair_factor": self.repair_factor, "repair_k_start": self.repair_k_start,
-            "wks": self.wks, "landmark_times": self.landmark_times, "landmark_weight": self.landmark_weight, "zoomout": !self.no_zoomout, "zoomout_step": self.zoomout_step, "start": self.start, "start_choice": self.start_choice, "final_power": self.final_power, "final_residual_power": self.final_residual_power, "retry_orientation": self.retry_orientation, "retry_margin": self.retry_margin, "retry_starts": self.retry_starts, "refined_sparse": !self.sparse && !self.no_refined_sparse, "landmark_ratio": self.landmark_ratio, "zoomout_subsample": self.zoomout_subsample,
+            "wks": self.wks, "landmark_times": self.landmark_times, "landmark_weight": self.landmark_weight, "zoomout": !self.no_zoomout, "zoomout_step": self.zoomout_step, "start": self.start, "start_choice": self.start_choice, "final_power": self.final_power, "final_residual_power": self.final_residual_power, "retry_orientation": self.retry_orientation, "retry_margin": self.retry_margin, "retry_starts": self.retry_starts, "retry_screen_ratio": self.retry_screen_ratio, "refined_sparse": !self.sparse && !self.no_refined_sparse, "landmark_ratio": self.landmark_ratio, "zoomout_subsample": self.zoomout_subsample,
         })
     }
 }

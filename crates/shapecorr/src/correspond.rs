@@ -94,6 +94,10 @@ pub struct CorrespondOptions {
     /// finished yet, those with the lowest screened score (distortion at the screening samples
     /// over orientation agreement to `final_orientation_power`). 0: all of them.
     pub retry_starts: usize,
+    /// A further start is finished only when its screened score is below this times the
+    /// screened score of the kept map's start (`f64::INFINITY`: no such test). A start whose
+    /// quick map was more distorted or less direct than the kept one's seldom ends better.
+    pub retry_screen_ratio: f64,
     /// Let the sparse stage use its spectral start, spectral polish, repair and residual
     /// ranking (`sparse` as given); otherwise its candidates are the seed's (metric polish).
     pub spectral_sparse: bool,
@@ -124,6 +128,8 @@ pub const LANDMARK_RATIO: f64 = 0.6;
 pub const RETRY_ORIENTATION: f64 = 0.85;
 pub const RETRY_MARGIN: f64 = 0.0;
 pub const RETRY_STARTS: usize = 2;
+/// Default of [`CorrespondOptions::retry_screen_ratio`].
+pub const RETRY_SCREEN_RATIO: f64 = 1.0;
 
 /// The start of the dense map.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
@@ -140,7 +146,7 @@ pub enum Start {
 
 impl Default for CorrespondOptions {
     fn default() -> Self {
-        CorrespondOptions { sparse: MatchOptions::default(), k_sparse: 50, dense: Some(DenseOptions::default()), screen_candidates: 4, screen_samples: 32, start: Start::Auto, landmark_ratio: LANDMARK_RATIO, repair: Some(RepairOptions::default()), repair_samples: 64, final_candidates: 1, free_final: true, choice: StartChoice::Ranks, final_orientation_power: 4, final_residual_power: 3.0, retry_orientation: RETRY_ORIENTATION, retry_margin: RETRY_MARGIN, retry_starts: RETRY_STARTS, spectral_sparse: false, refined_sparse: true }
+        CorrespondOptions { sparse: MatchOptions::default(), k_sparse: 50, dense: Some(DenseOptions::default()), screen_candidates: 4, screen_samples: 32, start: Start::Auto, landmark_ratio: LANDMARK_RATIO, repair: Some(RepairOptions::default()), repair_samples: 64, final_candidates: 1, free_final: true, choice: StartChoice::Ranks, final_orientation_power: 4, final_residual_power: 3.0, retry_orientation: RETRY_ORIENTATION, retry_margin: RETRY_MARGIN, retry_starts: RETRY_STARTS, retry_screen_ratio: RETRY_SCREEN_RATIO, spectral_sparse: false, refined_sparse: true }
     }
 }
 
@@ -476,6 +482,9 @@ pub fn correspond(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progress
                 if opts.retry_starts > 0 {
                     more.truncate(opts.retry_starts);
                 }
+                // (Sorted by the screened score, so those that pass are a prefix.)
+                let kept_screened = best.as_ref().map_or(f64::INFINITY, |b| screened(b.1));
+                more.retain(|&ci| !(screened(ci) >= opts.retry_screen_ratio * kept_screened));
                 if !more.is_empty() {
                     progress(&format!("dense stage: kept map turns {:.0}% of the area over; full maps from {} more starts", 100.0 * (1.0 - kept_o), more.len()));
                 }

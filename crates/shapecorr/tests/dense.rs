@@ -124,6 +124,7 @@ fn a_retry_replaces_the_kept_map_only_by_a_more_direct_one() {
     // Always retry: every distinct screened start is finished.
     o.retry_orientation = 2.0;
     o.retry_starts = 0;
+    o.retry_screen_ratio = f64::INFINITY;
     let c = correspond(&pa, &pb, &o, &mut |_| {}).unwrap();
     let first = &c.finals[0];
     let kept = c.finals.iter().find(|f| f.kept).expect("one kept");
@@ -145,6 +146,52 @@ fn a_retry_replaces_the_kept_map_only_by_a_more_direct_one() {
     for (x, y) in capped.finals.iter().zip(&c.finals) {
         assert_eq!((x.start, &x.map.images), (y.start, &y.map.images));
     }
+}
+
+#[test]
+fn the_retry_finishes_only_starts_screened_below_the_kept_one() {
+    // A permuted copy with its vertices moved a little: no start is exact, so every screened
+    // score is positive.
+    let a = shapes::bumpy_sphere(3, 0.25);
+    let perm = Rng::new(7).permutation(a.num_vertices());
+    let mut b = a.permuted(&perm);
+    let mut rng = Rng::new(5);
+    for p in &mut b.positions {
+        for x in p.iter_mut() {
+            *x += 0.01 * rng.normal();
+        }
+    }
+    let (pa, pb) = (Prepared::new(a, 60).unwrap(), Prepared::new(b, 60).unwrap());
+    let mut o = quick_options();
+    o.free_final = false;
+    o.retry_orientation = 2.0;
+    o.retry_starts = 0;
+    o.retry_screen_ratio = f64::INFINITY;
+    let c = correspond(&pa, &pb, &o, &mut |_| {}).unwrap();
+    let first = &c.finals[0];
+    assert!(c.finals.len() >= 3, "the test needs at least two retried starts, has {}", c.finals.len() - 1);
+    // With a ratio between those of the retried starts, exactly those screened below it
+    // times the first start's are finished, with the same maps.
+    let screened = |i: usize| shapecorr::dense::repair::oriented_distortion(c.screening[i].distortion, c.screening[i].orientation_agreement, o.final_orientation_power);
+    let mut ratios: Vec<f64> = c.finals[1..].iter().map(|f| screened(f.start) / screened(first.start)).collect();
+    ratios.sort_by(f64::total_cmp);
+    assert!(ratios.iter().all(|r| r.is_finite()) && ratios[0] < ratios[ratios.len() - 1], "ratios {ratios:?}");
+    let ratio = 0.5 * (ratios[0] + ratios[ratios.len() - 1]);
+    o.retry_screen_ratio = ratio;
+    let gated = correspond(&pa, &pb, &o, &mut |_| {}).unwrap();
+    let mut want: Vec<usize> = c.finals[1..].iter().filter(|f| screened(f.start) < ratio * screened(first.start)).map(|f| f.start).collect();
+    let mut got: Vec<usize> = gated.finals[1..].iter().map(|f| f.start).collect();
+    assert!(!want.is_empty() && want.len() < c.finals.len() - 1);
+    assert_eq!(gated.finals[0].start, first.start);
+    got.sort_unstable();
+    want.sort_unstable();
+    assert_eq!(got, want);
+    for g in &gated.finals {
+        assert_eq!(g.map.images, c.finals.iter().find(|f| f.start == g.start).unwrap().map.images);
+    }
+    // A ratio of 0 finishes no further start.
+    o.retry_screen_ratio = 0.0;
+    assert_eq!(correspond(&pa, &pb, &o, &mut |_| {}).unwrap().finals.len(), 1);
 }
 
 #[test]
