@@ -84,9 +84,10 @@ pub struct CorrespondOptions {
     /// score (0: not used).
     pub final_residual_power: f64,
     /// When the kept final map's orientation agreement is below this, up to `retry_starts`
-    /// more screened starts are finished too (0: never); one replaces the kept map when its
-    /// orientation agreement is above the kept one's by more than `retry_margin`, its WKS
-    /// residual is not higher and its score is lower.
+    /// more screened starts (those that pass `retry_screen_ratio`) are finished too (0:
+    /// never); one replaces the kept map when its orientation agreement is above the kept
+    /// one's by more than `retry_margin`, its WKS residual is not higher and its score is
+    /// lower.
     pub retry_orientation: f64,
     /// See [`CorrespondOptions::retry_orientation`] (a share of the area, like the agreement).
     pub retry_margin: f64,
@@ -181,9 +182,9 @@ pub struct Correspondence {
     /// sample distortion over orientation agreement to the power
     /// `final_orientation_power`, times the WKS residual to `final_residual_power`, is kept.
     /// When that map's orientation agreement is below `retry_orientation`, up to
-    /// `retry_starts` of the remaining screened starts are finished too, and one replaces it if
-    /// it is more direct by more than `retry_margin`, has no higher WKS residual and scores
-    /// lower.
+    /// `retry_starts` of the remaining screened starts are finished too (those screened below
+    /// `retry_screen_ratio` times its start), and one replaces it if it is more direct by more
+    /// than `retry_margin`, has no higher WKS residual and scores lower.
     pub chosen: Option<usize>,
     /// What each round of the repair did (empty when off).
     pub repair: Vec<RepairRound>,
