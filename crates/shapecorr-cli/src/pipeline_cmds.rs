@@ -198,6 +198,28 @@ impl PipelineArgs {
     }
 
     fn options(&self) -> Result<CorrespondOptions> {
+        // Numbers the user gives: never NaN; weights, ratios and radii not negative (infinity
+        // is allowed where it means "no limit").
+        let numbers = [
+            ("--alpha", self.alpha, true),
+            ("--unflip-radius", self.unflip_radius, true),
+            ("--residual-switch", self.residual_switch, true),
+            ("--mu-lap", self.mu_lap, true),
+            ("--mu-orient", self.mu_orient, true),
+            ("--mu-dcomm", self.mu_dcomm, true),
+            ("--landmark-weight", self.landmark_weight, true),
+            ("--landmark-ratio", self.landmark_ratio, true),
+            ("--final-residual-power", self.final_residual_power, false),
+            ("--retry-orientation", self.retry_orientation, false),
+            ("--retry-margin", self.retry_margin, false),
+            ("--retry-screen-ratio", self.retry_screen_ratio, true),
+            ("--repair-factor", self.repair_factor, true),
+        ];
+        for (name, v, nonnegative) in numbers {
+            if v.is_nan() || (nonnegative && v < 0.0) {
+                bail!("{name} must be a number{}, got {v}", if nonnegative { " >= 0" } else { "" });
+            }
+        }
         let descriptor = match self.descriptor.as_str() {
             "hks" => DescriptorKind::Hks,
             "wks" => DescriptorKind::Wks,

@@ -82,6 +82,14 @@ fn errors_exit_2_with_a_message_naming_the_file() {
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("only 9 vertices"));
     assert!(!d.join("x.json").exists());
+    // A number that is not one, or a negative weight, is refused before any work.
+    for (flag, value) in [("--retry-screen-ratio", "nan"), ("--alpha", "-1"), ("--mu-orient", "NaN")] {
+        let out = bin().arg("match").arg(&mesh).arg(&mesh).args(["--out"]).arg(d.join("m")).arg(format!("{flag}={value}")).output().unwrap();
+        assert_eq!(out.status.code(), Some(2), "{flag} {value}");
+        let msg = String::from_utf8_lossy(&out.stderr);
+        assert!(msg.contains(flag) && msg.contains("must be a number"), "{msg}");
+    }
+    assert!(!d.join("m").join("summary.json").exists());
 }
 
 #[test]
