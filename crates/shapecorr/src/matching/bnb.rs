@@ -45,10 +45,10 @@ struct Search<'a> {
     /// `finite[m * ny + z]`: whether Y point `z` is a candidate of X point `m` with a finite
     /// linear cost.
     finite: Vec<bool>,
-    /// Per Y point `y`, every Y point `z` with `dy[y][z]` (not NaN), ascending: the best pair
-    /// term of the bound is then found by bisection.
-    sorted_dy: Vec<Vec<(f64, usize)>>,
-    /// `split[(i * n + m) * ny + y]`: how many entries of `sorted_dy[y]` are below
+    /// Per Y point `y`, the Y points `z` whose `dy[y][z]` is not NaN, by ascending `dy[y][z]`:
+    /// the best pair term of the bound is then found by bisection.
+    order_dy: Vec<Vec<u32>>,
+    /// `split[(i * n + m) * ny + y]`: how many entries of `order_dy[y]` are below
     /// `dx[i][m]` (fixed for the whole search, so found once).
     split: Vec<u32>,
     nodes: usize,
@@ -71,11 +71,13 @@ impl<'a> Search<'a> {
                 finite[m * qap.ny + z] = lin[m * qap.ny + z].is_finite();
             }
         }
-        let sorted_dy = (0..qap.ny)
+        let ny = qap.ny;
+        let order_dy = (0..ny)
             .map(|y| {
+                let d = &qap.dy[y * ny..(y + 1) * ny];
                 // NaN terms never lower a minimum, so they are left out.
-                let mut row: Vec<(f64, usize)> = (0..qap.ny).map(|z| (qap.dy[y * qap.ny + z], z)).filter(|(v, _)| !v.is_nan()).collect();
-                row.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+                let mut row: Vec<u32> = (0..ny as u32).filter(|&z| !d[z as usize].is_nan()).collect();
+                row.sort_by(|&a, &b| d[a as usize].total_cmp(&d[b as usize]).then(a.cmp(&b)));
                 row
             })
             .collect::<Vec<_>>();
@@ -83,12 +85,12 @@ impl<'a> Search<'a> {
         for i in 0..qap.n {
             for m in 0..qap.n {
                 let dxm = qap.dx[i * qap.n + m];
-                for (y, row) in sorted_dy.iter().enumerate() {
-                    split[(i * qap.n + m) * qap.ny + y] = row.partition_point(|&(v, _)| v < dxm) as u32;
+                for (y, row) in order_dy.iter().enumerate() {
+                    split[(i * qap.n + m) * ny + y] = row.partition_point(|&z| qap.dy[y * ny + z as usize] < dxm) as u32;
                 }
             }
         }
-        Search { qap, opts, lin, finite, sorted_dy, split, nodes: 0, best: Vec::new(), aborted: false }
+        Search { qap, opts, lin, finite, order_dy, split, nodes: 0, best: Vec::new(), aborted: false }
     }
 }
 
@@ -175,23 +177,27 @@ impl Search<'_> {
 
     /// `min |dx[i][m] - dy[y][z]|` over the Y points `z` that are candidates of `m` with a finite
     /// linear cost (and, for a bijection, `z != y` and `z` not used); infinite when there is
-    /// none. The nearest admissible values below and above `dx[i][m]` in `sorted_dy[y]` decide, so
+    /// none. The nearest admissible values below and above `dx[i][m]` in `order_dy[y]` decide, so
     /// this equals the minimum over every `z` (each difference is computed the same way).
     #[inline]
     fn best_pair_term(&self, i: usize, m: usize, y: usize, used: &[bool]) -> f64 {
         let q = self.qap;
         let dxm = q.dx[i * q.n + m];
-        let row = &self.sorted_dy[y];
+        let row = &self.order_dy[y];
+        let d = &q.dy[y * q.ny..(y + 1) * q.ny];
         let fin = &self.finite[m * q.ny..(m + 1) * q.ny];
         let bij = q.constraint == Constraint::Bijective;
-        let ok = |z: usize| fin[z] && !(bij && (z == y || used[z]));
+        let ok = |z: &&u32| {
+            let z = **z as usize;
+            fin[z] && !(bij && (z == y || used[z]))
+        };
         let p = self.split[(i * q.n + m) * q.ny + y] as usize;
         let mut best = f64::INFINITY;
-        if let Some(&(v, _)) = row[..p].iter().rev().find(|&&(_, z)| ok(z)) {
-            best = best.min((dxm - v).abs());
+        if let Some(&z) = row[..p].iter().rev().find(ok) {
+            best = best.min((dxm - d[z as usize]).abs());
         }
-        if let Some(&(v, _)) = row[p..].iter().find(|&&(_, z)| ok(z)) {
-            best = best.min((dxm - v).abs());
+        if let Some(&z) = row[p..].iter().find(ok) {
+            best = best.min((dxm - d[z as usize]).abs());
         }
         best
     }
