@@ -110,21 +110,42 @@ fn pipeline_recovers_a_vertex_permuted_copy() {
 
 /// A bumpy sphere and its copy with vertices permuted by `seed`, prepared with 60 eigenpairs.
 fn permuted_sphere(seed: u64) -> (Prepared, Prepared) {
+    perturbed_sphere(seed, 0.0)
+}
+
+/// As [`permuted_sphere`], with every coordinate of the copy moved by `jitter` times a normal
+/// sample (none when 0).
+fn perturbed_sphere(seed: u64, jitter: f64) -> (Prepared, Prepared) {
     let a = shapes::bumpy_sphere(3, 0.25);
     let perm = Rng::new(seed).permutation(a.num_vertices());
-    let b = a.permuted(&perm);
+    let mut b = a.permuted(&perm);
+    if jitter != 0.0 {
+        let mut rng = Rng::new(5);
+        for p in &mut b.positions {
+            for x in p.iter_mut() {
+                *x += jitter * rng.normal();
+            }
+        }
+    }
     (Prepared::new(a, 60).unwrap(), Prepared::new(b, 60).unwrap())
+}
+
+/// [`quick_options`] where the retry always runs and finishes every distinct screened start
+/// (no landmark-free final beside the first).
+fn retry_everything() -> CorrespondOptions {
+    let mut o = quick_options();
+    o.free_final = false;
+    o.retry_orientation = 2.0;
+    o.retry_starts = 0;
+    o.retry_screen_ratio = f64::INFINITY;
+    o
 }
 
 #[test]
 fn a_retry_replaces_the_kept_map_only_by_a_more_direct_one() {
     let (pa, pb) = permuted_sphere(7);
-    let mut o = quick_options();
-    o.free_final = false;
     // Always retry: every distinct screened start is finished.
-    o.retry_orientation = 2.0;
-    o.retry_starts = 0;
-    o.retry_screen_ratio = f64::INFINITY;
+    let mut o = retry_everything();
     let c = correspond(&pa, &pb, &o, &mut |_| {}).unwrap();
     let first = &c.finals[0];
     let kept = c.finals.iter().find(|f| f.kept).expect("one kept");
@@ -152,21 +173,8 @@ fn a_retry_replaces_the_kept_map_only_by_a_more_direct_one() {
 fn the_retry_finishes_only_starts_screened_below_the_kept_one() {
     // A permuted copy with its vertices moved a little: no start is exact, so every screened
     // score is positive.
-    let a = shapes::bumpy_sphere(3, 0.25);
-    let perm = Rng::new(7).permutation(a.num_vertices());
-    let mut b = a.permuted(&perm);
-    let mut rng = Rng::new(5);
-    for p in &mut b.positions {
-        for x in p.iter_mut() {
-            *x += 0.01 * rng.normal();
-        }
-    }
-    let (pa, pb) = (Prepared::new(a, 60).unwrap(), Prepared::new(b, 60).unwrap());
-    let mut o = quick_options();
-    o.free_final = false;
-    o.retry_orientation = 2.0;
-    o.retry_starts = 0;
-    o.retry_screen_ratio = f64::INFINITY;
+    let (pa, pb) = perturbed_sphere(7, 0.01);
+    let mut o = retry_everything();
     let c = correspond(&pa, &pb, &o, &mut |_| {}).unwrap();
     let first = &c.finals[0];
     assert!(c.finals.len() >= 3, "the test needs at least two retried starts, has {}", c.finals.len() - 1);

@@ -286,13 +286,8 @@ mod tests {
     /// points, both constraints.
     #[test]
     fn best_pair_term_equals_the_plain_scan() {
-        let mut x = 987654321u64;
-        let mut next = || {
-            x ^= x << 13;
-            x ^= x >> 7;
-            x ^= x << 17;
-            x
-        };
+        let mut rng = crate::util::Rng::new(987654321);
+        let mut next = || rng.next_u64();
         for trial in 0..200 {
             let (n, ny) = (2 + (next() % 5) as usize, 2 + (next() % 9) as usize);
             // Coarse values so that ties are common.
