@@ -294,6 +294,12 @@ impl FastMarching {
             if bound.is_some_and(|b| d >= b[u]) {
                 continue;
             }
+            // The next vertex to accept is most likely the heap's top now: fetch the start of
+            // its corners while this one's are processed (a vertex's corners are one
+            // contiguous run, but the runs of successive vertices are far apart in memory).
+            if let Some(&(_, next)) = heap.heap.first() {
+                prefetch(self.incident[self.incident_start[next as usize]..].as_ptr());
+            }
             let inc = &self.incident[self.incident_start[u]..self.incident_start[u + 1]];
             let mut k = 0;
             while k < inc.len() {
@@ -322,6 +328,24 @@ impl FastMarching {
         }
         t
     }
+}
+
+/// Hints the CPU to load the cache lines of the two entries at `p` (a hint only: no effect on
+/// results, and none on other architectures).
+#[inline(always)]
+fn prefetch<T>(p: *const T) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        use std::arch::x86_64::{_mm_prefetch, _MM_HINT_T0};
+        let b = p as *const i8;
+        // SAFETY: prefetching never faults, whatever the address; SSE is part of x86-64.
+        unsafe {
+            _mm_prefetch(b, _MM_HINT_T0);
+            _mm_prefetch(b.wrapping_add(64), _MM_HINT_T0);
+        }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = p;
 }
 
 /// The front of a march: a 4-ary min-heap of `(key, vertex)` with one entry per vertex, whose

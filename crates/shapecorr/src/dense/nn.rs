@@ -90,12 +90,24 @@ pub fn nearest_rows(points: MatRef<'_, f64>, queries: MatRef<'_, f64>) -> Vec<us
     if np == 0 {
         return Vec::new();
     }
-    let p32 = Mat::<f32>::from_fn(np, d, |i, j| points[(i, j)] as f32);
-    let norms: Vec<f64> = (0..np).map(|j| (0..d).map(|c| points[(j, c)].powi(2)).sum::<f64>()).collect();
+    // The single-precision points with their squared norms (summed over the coordinates in
+    // order, column by column: walking a row of a column-major matrix would touch a page per
+    // coordinate), and a row-major copy of the points for the double-precision checks.
+    let ((p32, norms), rows) = rayon::join(
+        || {
+            let p32 = Mat::<f32>::from_fn(np, d, |i, j| points[(i, j)] as f32);
+            let mut norms = vec![0.0f64; np];
+            for c in 0..d {
+                for (j, n) in norms.iter_mut().enumerate() {
+                    *n += points[(j, c)].powi(2);
+                }
+            }
+            (p32, norms)
+        },
+        || row_major(points),
+    );
     let norms32: Vec<f32> = norms.iter().map(|&x| x as f32).collect();
     let max_norm = norms.iter().copied().fold(0.0f64, f64::max) as f32;
-    // Row-major copy of the points for the double-precision checks.
-    let rows: Vec<f64> = (0..np).flat_map(|j| (0..d).map(move |c| points[(j, c)])).collect();
     let rel_tol = screen_tol(d);
     // Blocks of queries small enough that a block of products stays around 256K entries
     // (1 MB: 32 MB blocks went to mmap and page faults every time).
@@ -105,12 +117,16 @@ pub fn nearest_rows(points: MatRef<'_, f64>, queries: MatRef<'_, f64>) -> Vec<us
     let parts: Vec<Vec<usize>> = starts
         .par_iter()
         .map_init(
-            || (Mat::<f32>::zeros(np, block.min(nq)), Mat::<f32>::zeros(block.min(nq), d), Vec::with_capacity(np / CHUNK + 1), vec![0.0f64; d]),
-            |(g, qb, chunks, qv), &s| {
+            || (Mat::<f32>::zeros(np, block.min(nq)), Mat::<f32>::zeros(block.min(nq), d), Vec::with_capacity(np / CHUNK + 1), vec![0.0f64; block.min(nq) * d]),
+            |(g, qb, chunks, qrows), &s| {
                 let e = (s + block).min(nq);
+                // The block of queries in single precision (column-major, for the product) and
+                // in double precision (row-major, for the checks).
                 for j in 0..d {
                     for i in 0..e - s {
-                        qb[(i, j)] = queries[(s + i, j)] as f32;
+                        let x = queries[(s + i, j)];
+                        qb[(i, j)] = x as f32;
+                        qrows[i * d + j] = x;
                     }
                 }
                 matmul(g.subcols_mut(0, e - s), Accum::Replace, p32.as_ref(), qb.subrows(0, e - s).transpose(), 1.0f32, Par::Seq);
@@ -118,9 +134,7 @@ pub fn nearest_rows(points: MatRef<'_, f64>, queries: MatRef<'_, f64>) -> Vec<us
                     .map(|q| {
                         let col = g.col(q).try_as_col_major().expect("an owned matrix is column-major").as_slice();
                         let lo = min_shifted(&norms32, col, chunks);
-                        for (c, x) in qv.iter_mut().enumerate() {
-                            *x = queries[(s + q, c)];
-                        }
+                        let qv = &qrows[q * d..(q + 1) * d];
                         let qn: f64 = qv.iter().map(|x| x * x).sum();
                         let tol = rel_tol * (qn as f32 + max_norm) + f32::MIN_POSITIVE;
                         let mut best = (f64::INFINITY, 0usize);
@@ -145,9 +159,36 @@ pub fn nearest_rows(points: MatRef<'_, f64>, queries: MatRef<'_, f64>) -> Vec<us
     parts.into_iter().flatten().collect()
 }
 
+/// The rows of `m` (`n x d`) one after the other (`n * d` values), copied by blocks of rows so
+/// that both the reads down the columns and the writes along the rows stay in cache.
+fn row_major(m: MatRef<'_, f64>) -> Vec<f64> {
+    const BLOCK: usize = 64;
+    let (n, d) = (m.nrows(), m.ncols());
+    let mut rows = vec![0.0f64; n * d];
+    for j0 in (0..n).step_by(BLOCK) {
+        let j1 = (j0 + BLOCK).min(n);
+        for c in 0..d {
+            for j in j0..j1 {
+                rows[j * d + c] = m[(j, c)];
+            }
+        }
+    }
+    rows
+}
+
 #[cfg(test)]
 mod tests {
     use super::min_shifted;
+
+    /// The blocked copy equals a plain walk along the rows, for row counts around the block size.
+    #[test]
+    fn row_major_copy_equals_the_plain_walk() {
+        for n in [0usize, 1, 63, 64, 65, 130] {
+            let m = faer::Mat::from_fn(n, 7, |i, j| (i * 31 + j * 7) as f64 * 0.5 - 3.0);
+            let plain: Vec<f64> = (0..n).flat_map(|i| (0..7).map(move |j| (i * 31 + j * 7) as f64 * 0.5 - 3.0)).collect();
+            assert_eq!(super::row_major(m.as_ref()), plain, "n = {n}");
+        }
+    }
 
     /// The lane-wise minima (overall and per chunk) equal a plain scan's, for every length around the lane width,
     /// with NaN and infinite entries.
