@@ -86,6 +86,11 @@ pub(crate) fn solve_spd(a: &Mat<f64>, b: &[f64]) -> Option<Vec<f64>> {
     Some(y)
 }
 
+/// Column `j` of an owned (column-major) matrix as a slice.
+fn column(m: &Mat<f64>, j: usize) -> &[f64] {
+    m.col(j).try_as_col_major().expect("an owned matrix is column-major").as_slice()
+}
+
 /// The Hessian (`ka kb x ka kb`, unknowns `vec(C)` column-major) of
 /// `sum_ops ||C op_b - op_a C||_F^2` over `ops` (`op_a` `ka x ka` on A, `op_b` `kb x kb` on B):
 /// with `K = (op_b^T (x) I) - (I (x) op_a)`, the sum of
@@ -100,18 +105,26 @@ pub fn operator_hessian(ka: usize, kb: usize, ops: &[(&Mat<f64>, &Mat<f64>)]) ->
     for (a, b) in ops {
         let bbt = Mat::from_fn(kb, kb, |j, q| (0..kb).map(|r| b[(j, r)] * b[(q, r)]).sum::<f64>());
         let ata = Mat::from_fn(ka, ka, |i, p| (0..ka).map(|r| a[(r, i)] * a[(r, p)]).sum::<f64>());
+        // Entry (idx(i, j), idx(p, q)) gets `bbt[j, q]` (when p == i), then
+        // `-b[j, q] a[i, p] - b[q, j] a[p, i]` (plus `ata[i, p]` when j == q); the innermost
+        // loop runs down a column of `h` (column-major), one (j, q) block at a time.
+        let at = a.transpose().to_owned();
         for j in 0..kb {
             for q in 0..kb {
                 let (x1, x2, x3) = (bbt[(j, q)], b[(j, q)], b[(q, j)]);
-                for i in 0..ka {
-                    let row = idx(i, j);
-                    h[(row, idx(i, q))] += x1;
-                    for p in 0..ka {
-                        let mut v = -x2 * a[(i, p)] - x3 * a[(p, i)];
-                        if j == q {
-                            v += ata[(i, p)];
+                for p in 0..ka {
+                    let col = h.col_mut(idx(p, q)).try_as_col_major_mut().expect("an owned matrix is column-major").as_slice_mut();
+                    let block = &mut col[idx(0, j)..idx(0, j) + ka];
+                    let (a_ip, a_pi, ata_ip) = (column(a, p), column(&at, p), column(&ata, p));
+                    block[p] += x1;
+                    if j == q {
+                        for i in 0..ka {
+                            block[i] += (-x2 * a_ip[i] - x3 * a_pi[i]) + ata_ip[i];
                         }
-                        h[(row, idx(p, q))] += v;
+                    } else {
+                        for i in 0..ka {
+                            block[i] += -x2 * a_ip[i] - x3 * a_pi[i];
+                        }
                     }
                 }
             }
@@ -195,4 +208,44 @@ pub fn effective_count(f: &Mat<f64>) -> f64 {
     let tr: f64 = (0..p).map(|a| g[(a, a)]).sum();
     let fro: f64 = (0..p).flat_map(|a| (0..p).map(move |b| (a, b))).map(|(a, b)| g[(a, b)].powi(2)).sum();
     if fro > 0.0 { tr * tr / fro } else { 1.0 }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::operator_hessian;
+    use crate::util::Rng;
+    use faer::Mat;
+
+    /// The Hessian equals `sum K^T K` with `K` built entry by entry from its definition:
+    /// `(K x)` is `vec(C op_b - op_a C)` for `x = vec(C)` (column-major), on non-square maps.
+    #[test]
+    fn operator_hessian_is_the_sum_of_k_transpose_k() {
+        let mut rng = Rng::new(11);
+        let (ka, kb) = (3, 4);
+        let ops: Vec<(Mat<f64>, Mat<f64>)> = (0..2).map(|_| (Mat::from_fn(ka, ka, |_, _| rng.normal()), Mat::from_fn(kb, kb, |_, _| rng.normal()))).collect();
+        let refs: Vec<(&Mat<f64>, &Mat<f64>)> = ops.iter().map(|(a, b)| (a, b)).collect();
+        let h = operator_hessian(ka, kb, &refs).unwrap();
+        let n = ka * kb;
+        let mut expect = Mat::<f64>::zeros(n, n);
+        for (a, b) in &ops {
+            // Column x of K: K e_x, with e_x = vec(E_ip) for x = i + ka p.
+            let k = Mat::from_fn(n, n, |row, x| {
+                let (r, s) = (row % ka, row / ka);
+                let (i, p) = (x % ka, x / ka);
+                // (E_ip op_b)[r, s] = [r == i] op_b[p, s]; (op_a E_ip)[r, s] = op_a[r, i] [s == p].
+                (if r == i { b[(p, s)] } else { 0.0 }) - (if s == p { a[(r, i)] } else { 0.0 })
+            });
+            for x in 0..n {
+                for y in 0..n {
+                    expect[(x, y)] += (0..n).map(|r| k[(r, x)] * k[(r, y)]).sum::<f64>();
+                }
+            }
+        }
+        for x in 0..n {
+            for y in 0..n {
+                assert!((h[(x, y)] - expect[(x, y)]).abs() < 1e-12, "entry ({x}, {y}): {} against {}", h[(x, y)], expect[(x, y)]);
+            }
+        }
+        assert!(operator_hessian(ka, kb + 1, &refs).is_err());
+    }
 }
