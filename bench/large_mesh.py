@@ -2,7 +2,7 @@
 """The whole pipeline on a pair of meshes of more than 100k vertices (issue: "meshes of 100k+
 vertices must work"), with time, peak memory and error.
 
-Usage: bench/large_mesh.py [--data DIR] [--out DIR] [--levels 1] [--every 28]
+Usage: bench/large_mesh.py [--data DIR] [--out DIR] [--levels 1] [--every 28] [-- MATCH_OPTIONS...]
 
 Takes TOSCA cat0 and cat6 at full resolution (DATA/TOSCA_cat_fullres, 27,894 vertices, the same
 vertex order), splits every triangle into four at its edge midpoints `--levels` times (1:
@@ -10,7 +10,9 @@ vertex order), splits every triangle into four at its edge midpoints `--levels` 
 them to OUT (never into the repository), runs `shapecorr match A B --out OUT/match` (default
 options) under `/usr/bin/time -v` when it exists, and scores the map on every `--every`-th
 original vertex, whose true image is the same vertex (`shapecorr eval`, fast-marching
-geodesics on B over sqrt(area of B)). Pure Python; needs no numpy.
+geodesics on B over sqrt(area of B)). Options after `--` go to `shapecorr match` (e.g.
+`-- --exact-nn-max 18446744073709551615` for the exact nearest neighbours everywhere). Pure
+Python; needs no numpy.
 """
 import argparse
 import json
@@ -68,7 +70,9 @@ def main():
     ap.add_argument("--out", default=None, help="working folder (default: a new temporary one)")
     ap.add_argument("--levels", type=int, default=1)
     ap.add_argument("--every", type=int, default=28)
-    a = ap.parse_args()
+    argv = sys.argv[1:]
+    extra = argv[argv.index("--") + 1:] if "--" in argv else []
+    a = ap.parse_args(argv[:argv.index("--")] if "--" in argv else argv)
     src = os.path.join(a.data, "TOSCA_cat_fullres")
     names = ["cat0", "cat6"]
     if not all(os.path.isfile(os.path.join(src, n + ".off")) for n in names):
@@ -87,7 +91,7 @@ def main():
         paths.append(p)
         print(f"{n}: {n0} -> {len(v)} vertices, {len(f)} faces ({p})")
     match_dir = os.path.join(out, "match")
-    cmd = [exe, "match", paths[0], paths[1], "--out", match_dir, "--force"]
+    cmd = [exe, "match", paths[0], paths[1], "--out", match_dir, "--force"] + extra
     timer = shutil.which("time") or ("/usr/bin/time" if os.path.exists("/usr/bin/time") else None)
     t0 = time.time()
     r = subprocess.run(([timer, "-v"] if timer else []) + cmd, capture_output=True, text=True)

@@ -183,6 +183,11 @@ pub struct PipelineArgs {
     /// Vertices of A (farthest points) that estimate ZoomOut's intermediate maps (0: all).
     #[arg(long, default_value_t = ZoomOutOptions::default().subsample)]
     pub zoomout_subsample: usize,
+    /// Pairs whose vertex counts multiply to more than this take the maps of every vertex from
+    /// a search in mesh neighbourhoods (cells of A, balls on B around the cells' images)
+    /// instead of the exact search over all of B; see "Meshes of 100k+ vertices" in the README.
+    #[arg(long, default_value_t = DenseOptions::default().exact_nn_max)]
+    pub exact_nn_max: usize,
 }
 
 impl PipelineArgs {
@@ -286,6 +291,7 @@ impl PipelineArgs {
             landmark_weight: self.landmark_weight,
             mu_dcomm: self.mu_dcomm,
             zoomout: (!self.no_zoomout).then(|| ZoomOutOptions { k_end: self.k, step: self.zoomout_step, subsample: self.zoomout_subsample }),
+            exact_nn_max: self.exact_nn_max,
             ..Default::default()
         });
         let start = match self.start.as_str() {
@@ -317,7 +323,7 @@ impl PipelineArgs {
             "descriptor": self.descriptor, "metric": self.metric, "alpha": self.alpha, "coarse": self.coarse,
             "fine": self.fine(), "constraint": self.constraint, "candidates": self.candidates,
             "k_sparse": self.k_sparse, "k": self.k, "dense": !self.sparse, "k_fit": self.k_fit, "mu_lap": self.mu_lap, "mu_orient": self.mu_orient, "mu_dcomm": self.mu_dcomm, "repair_rounds": self.repair_rounds, "final_candidates": self.final_candidates, "free_final": !self.no_free_final, "repair_factor": self.repair_factor, "repair_k_start": self.repair_k_start,
-            "wks": self.wks, "landmark_times": self.landmark_times, "landmark_weight": self.landmark_weight, "zoomout": !self.no_zoomout, "zoomout_step": self.zoomout_step, "start": self.start, "start_choice": self.start_choice, "final_power": self.final_power, "final_residual_power": self.final_residual_power, "retry_orientation": self.retry_orientation, "retry_margin": self.retry_margin, "retry_starts": self.retry_starts, "retry_screen_ratio": self.retry_screen_ratio, "refined_sparse": !self.sparse && !self.no_refined_sparse, "landmark_ratio": self.landmark_ratio, "zoomout_subsample": self.zoomout_subsample,
+            "wks": self.wks, "landmark_times": self.landmark_times, "landmark_weight": self.landmark_weight, "zoomout": !self.no_zoomout, "zoomout_step": self.zoomout_step, "start": self.start, "start_choice": self.start_choice, "final_power": self.final_power, "final_residual_power": self.final_residual_power, "retry_orientation": self.retry_orientation, "retry_margin": self.retry_margin, "retry_starts": self.retry_starts, "retry_screen_ratio": self.retry_screen_ratio, "refined_sparse": !self.sparse && !self.no_refined_sparse, "landmark_ratio": self.landmark_ratio, "zoomout_subsample": self.zoomout_subsample, "exact_nn_max": self.exact_nn_max,
         })
     }
 }

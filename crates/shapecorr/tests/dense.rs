@@ -302,6 +302,38 @@ fn map_direction_with_different_vertex_counts() {
     assert!(orientation_agreement(&a, &b, &d.map.images) > 0.95);
 }
 
+/// The neighbourhood search that large pairs use (forced here with `exact_nn_max: 0`) keeps the
+/// pipeline's exact recoveries: the bent strip, and a map between different vertex counts.
+#[test]
+fn neighbourhood_search_keeps_the_recoveries() {
+    let (nx, ny) = (48, 12);
+    let a = shapes::grid(nx, ny, 4.0, 1.0);
+    let b = shapes::bent_strip(nx, ny, 4.0, 1.0, 1.2);
+    let n = a.num_vertices();
+    let id: Vec<usize> = (0..n).collect();
+    let half: Vec<usize> = (0..n).map(|v| n - 1 - v).collect();
+    let (pa, pb) = (Prepared::new(a, 100).unwrap(), Prepared::new(b.clone(), 100).unwrap());
+    let mut o = quick_options();
+    o.dense.as_mut().unwrap().exact_nn_max = 0;
+    let d = correspond(&pa, &pb, &o, &mut |_| {}).unwrap().dense.expect("dense map");
+    let e = errors(&b, &d.map.images, &id).mean.min(errors(&b, &d.map.images, &half).mean);
+    assert!(e < 0.02 && d.orientation_agreement > 0.9, "mean error {e}, orientation {}", d.orientation_agreement);
+
+    let a = shapes::bumpy_sphere(3, 0.25);
+    let b = shapes::bumpy_sphere(4, 0.25);
+    let d2 = |p: [f64; 3], q: [f64; 3]| (0..3).map(|c| (p[c] - q[c]).powi(2)).sum::<f64>();
+    let near = |p: [f64; 3]| (0..b.num_vertices()).min_by(|&x, &y| d2(b.positions[x], p).total_cmp(&d2(b.positions[y], p))).unwrap();
+    let landmarks: Vec<(usize, usize)> = (0..30).map(|i| i * a.num_vertices() / 30).map(|v| (v, near(a.positions[v]))).collect();
+    let (pa, pb) = (Prepared::new(a.clone(), 80).unwrap(), Prepared::new(b.clone(), 80).unwrap());
+    let opts = DenseOptions { zoomout: Some(shapecorr::dense::ZoomOutOptions { k_end: 80, step: 5, subsample: 0 }), exact_nn_max: 0, ..Default::default() };
+    let (sa, sb) = (DenseShape { mesh: &pa.mesh, mass: &pa.lb.mass, pairs: &pa.pairs }, DenseShape { mesh: &pb.mesh, mass: &pb.lb.mass, pairs: &pb.pairs });
+    let d = dense_map(&sa, &sb, &landmarks, &opts).unwrap();
+    assert!(d.map.images.len() == a.num_vertices() && d.map.images.iter().all(|&j| j < b.num_vertices()));
+    let truth: Vec<usize> = a.positions.iter().map(|&p| near(p)).collect();
+    let e = errors(&b, &d.map.images, &truth);
+    assert!(e.mean < 0.02, "mean error {}", e.mean);
+}
+
 #[test]
 fn map_files_and_vts_are_checked() {
     let dir = std::env::temp_dir().join(format!("shapecorr-dense-{}", std::process::id()));

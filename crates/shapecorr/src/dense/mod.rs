@@ -16,6 +16,7 @@
 pub mod fmap;
 pub mod nn;
 pub mod operators;
+pub mod local_nn;
 pub mod repair;
 pub mod symmetry;
 pub mod zoomout;
@@ -74,7 +75,15 @@ pub struct DenseOptions {
     pub reversing: bool,
     /// ZoomOut upsampling (None: the pointwise map of the fitted map).
     pub zoomout: Option<ZoomOutOptions>,
+    /// Pairs with `nA nB` above this take their maps of every vertex from the neighbourhood
+    /// search of [`local_nn`] instead of the exact one ([`nn::nearest_rows`], `O(nA nB k)`);
+    /// `usize::MAX`: always exact. The default, 10^9, keeps every pair of the 5k benchmarks
+    /// (and up to about 31,600 vertices each) exact.
+    pub exact_nn_max: usize,
 }
+
+/// Edges of the cells of A in [`local_nn::LocalSearch`].
+const LOCAL_CELL_EDGES: usize = 3;
 
 impl Default for DenseOptions {
     fn default() -> Self {
@@ -91,6 +100,7 @@ impl Default for DenseOptions {
             operator_descriptors: 20,
             reversing: false,
             zoomout: Some(ZoomOutOptions::default()),
+            exact_nn_max: 1_000_000_000,
         }
     }
 }
@@ -140,6 +150,9 @@ pub struct DenseSolver<'a> {
     h_dcomm: Option<(Mat<f64>, f64)>,
     /// The orientation operators `(O_A, O_B)` (`k x k`; `O_B` negated when `reversing`).
     orient_ops: Vec<(Mat<f64>, Mat<f64>)>,
+    /// The neighbourhood search for pairs above `DenseOptions::exact_nn_max` (built on
+    /// first use).
+    local: std::sync::OnceLock<Option<local_nn::LocalSearch>>,
     /// Seconds spent in `new`.
     pub setup_seconds: f64,
 }
@@ -227,7 +240,7 @@ impl<'a> DenseSolver<'a> {
         let (h_orient, h_dcomm) = rayon::join(|| hess(true), || hess(false));
         let (h_orient, h_dcomm) = (h_orient?, h_dcomm?);
         let orient_ops = ops.into_iter().filter(|o| o.0).map(|o| (o.1, o.2)).collect();
-        Ok(DenseSolver { a, b, opts: opts.clone(), k, la, lb, pa, pb, ma, wks, subsample_cache: Default::default(), h_orient, h_dcomm, orient_ops, setup_seconds: t.elapsed().as_secs_f64() })
+        Ok(DenseSolver { a, b, opts: opts.clone(), k, la, lb, pa, pb, ma, wks, subsample_cache: Default::default(), h_orient, h_dcomm, orient_ops, local: Default::default(), setup_seconds: t.elapsed().as_secs_f64() })
     }
 
     /// The initial functional map (`k_fit x k_fit`, B to A coefficients) from `landmarks`
@@ -321,15 +334,24 @@ impl<'a> DenseSolver<'a> {
         fmap::fit_fmap_with_operators(&da, &db, 1.0 / tau_d, &mask, &hs)
     }
 
+    /// The neighbourhood search of [`local_nn`] when `nA nB` is above
+    /// [`DenseOptions::exact_nn_max`] (None: maps of every vertex use the exact search).
+    pub fn local_search(&self) -> Option<&local_nn::LocalSearch> {
+        let (na, nb) = (self.a.mesh.num_vertices(), self.b.mesh.num_vertices());
+        self.local
+            .get_or_init(|| (na.saturating_mul(nb) > self.opts.exact_nn_max).then(|| local_nn::LocalSearch::new(self.a.mesh, self.b.mesh, LOCAL_CELL_EDGES)))
+            .as_ref()
+    }
+
     /// The map from A to B that `c_ba` encodes (see [`zoomout::pointwise_from_fmap`]).
     pub fn pointwise(&self, c_ba: &Mat<f64>) -> Vec<usize> {
-        zoomout::pointwise_from_fmap(self.pa.as_ref(), self.pb.as_ref(), c_ba)
+        zoomout::pointwise_from_fmap_with(self.pa.as_ref(), self.pb.as_ref(), c_ba, self.local_search())
     }
 
     /// ZoomOut from `c0` with `z`.
     pub fn zoomout(&self, c0: &Mat<f64>, z: &ZoomOutOptions) -> zoomout::ZoomOut {
         let sample = self.cached_subsample(z.subsample);
-        zoomout::zoomout(self.pa.as_ref(), &self.ma, self.pb.as_ref(), c0, z, sample.as_ref().map(|s| s.as_slice()))
+        zoomout::zoomout_with(self.pa.as_ref(), &self.ma, self.pb.as_ref(), c0, z, sample.as_ref().map(|s| s.as_slice()), self.local_search())
     }
 
     /// ZoomOut from `c0` with `z`, the final pointwise map only at the vertices `rows` of A

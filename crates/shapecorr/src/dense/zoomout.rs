@@ -5,6 +5,7 @@
 //! coefficients on A: the pull-back of functions by a map from A to B. A map from A to B is a
 //! vector `images` of length `nA` with `images[i]` the vertex of B matched to vertex `i` of A.
 
+use super::local_nn::LocalSearch;
 use super::nn::nearest_rows;
 use faer::linalg::matmul::matmul;
 use faer::{Accum, Mat, MatRef, Par};
@@ -17,10 +18,19 @@ use faer::{Accum, Mat, MatRef, Par};
 /// `c_ba` shrinks, which measurably matters (TOSCA cat0 -> cat1: mean error x100 7.3 with
 /// the other form, see the README).
 pub fn pointwise_from_fmap(phi_a: MatRef<'_, f64>, phi_b: MatRef<'_, f64>, c_ba: &Mat<f64>) -> Vec<usize> {
+    pointwise_from_fmap_with(phi_a, phi_b, c_ba, None)
+}
+
+/// [`pointwise_from_fmap`], with the nearest neighbours of [`LocalSearch`] when `local` is
+/// given (`phi_a` and `phi_b` then hold every vertex of its meshes).
+pub fn pointwise_from_fmap_with(phi_a: MatRef<'_, f64>, phi_b: MatRef<'_, f64>, c_ba: &Mat<f64>, local: Option<&LocalSearch>) -> Vec<usize> {
     let (ka, kb) = (c_ba.nrows(), c_ba.ncols());
     let mut p = Mat::<f64>::zeros(phi_b.nrows(), ka);
     matmul(p.as_mut(), Accum::Replace, phi_b.subcols(0, kb), c_ba.transpose(), 1.0, Par::Seq);
-    nearest_rows(p.as_ref(), phi_a.subcols(0, ka))
+    match local {
+        Some(l) => l.nearest_rows(p.as_ref(), phi_a.subcols(0, ka)),
+        None => nearest_rows(p.as_ref(), phi_a.subcols(0, ka)),
+    }
 }
 
 /// The functional map (`ka x kb`, B to A coefficients) of the pull-back by `images` (A to B):
@@ -67,8 +77,14 @@ pub struct ZoomOut {
 /// and the functional map of that pointwise map in a basis `step` larger, up to `k_end`. With
 /// `sample` (vertices of A), the intermediate maps are computed for those vertices only.
 pub fn zoomout(phi_a: MatRef<'_, f64>, mass_a: &[f64], phi_b: MatRef<'_, f64>, c0: &Mat<f64>, opts: &ZoomOutOptions, sample: Option<&[usize]>) -> ZoomOut {
+    zoomout_with(phi_a, mass_a, phi_b, c0, opts, sample, None)
+}
+
+/// [`zoomout`] whose final map (every vertex of A) uses `local` (see
+/// [`pointwise_from_fmap_with`]); the intermediate maps, on the subsample, stay exact.
+pub fn zoomout_with(phi_a: MatRef<'_, f64>, mass_a: &[f64], phi_b: MatRef<'_, f64>, c0: &Mat<f64>, opts: &ZoomOutOptions, sample: Option<&[usize]>, local: Option<&LocalSearch>) -> ZoomOut {
     let (c, iterations) = zoomout_fmap(phi_a, mass_a, phi_b, c0, opts, sample);
-    let images = pointwise_from_fmap(phi_a, phi_b, &c);
+    let images = pointwise_from_fmap_with(phi_a, phi_b, &c, local);
     ZoomOut { c_ba: c, images, iterations }
 }
 
