@@ -185,7 +185,8 @@ pub struct PipelineArgs {
     pub zoomout_subsample: usize,
     /// Pairs whose vertex counts multiply to more than this take the maps of every vertex from
     /// a search in mesh neighbourhoods (cells of A, balls on B around the cells' images)
-    /// instead of the exact search over all of B; see "Meshes of 100k+ vertices" in the README.
+    /// instead of the exact search over all of B; see "Meshes of more than 100k vertices" in the
+    /// README.
     #[arg(long, default_value_t = DenseOptions::default().exact_nn_max)]
     pub exact_nn_max: usize,
 }

@@ -10,7 +10,7 @@
 //! beyond) is searched again among all of B. The result is not guaranteed to be the exact
 //! nearest neighbour: a vertex whose nearest neighbour jumps far from its cell's image (at the
 //! seam of a flipped part) keeps the best one near it. The README reports the effect on the
-//! full-resolution TOSCA cats.
+//! full-resolution TOSCA cats split to 111,500 vertices.
 //!
 //! Conventions: rows are vertices; queries are the vertices of A (`nA x d`), points those of B
 //! (`nB x d`); the result has length `nA`, entry `i` the row of B nearest to row `i` of A.
@@ -31,6 +31,7 @@ pub struct LocalSearch {
     adj_b: Vec<Vec<u32>>,
     /// Radius of the candidate balls on B, in edges.
     radius_b: usize,
+    na: usize,
     nb: usize,
 }
 
@@ -92,7 +93,7 @@ impl LocalSearch {
         }
         let scale = if na > 0 { (nb as f64 / na as f64).sqrt() } else { 1.0 };
         let radius_b = (((2 * cell_edges + 4) as f64) * scale).ceil().max(2.0) as usize;
-        LocalSearch { seeds, cells, adj_b: adjacency(b), radius_b, nb }
+        LocalSearch { seeds, cells, adj_b: adjacency(b), radius_b, na, nb }
     }
 
     /// Number of cells of A.
@@ -104,7 +105,7 @@ impl LocalSearch {
     /// (the vertices of B, `nB x d`); see the module docs. Panics when the row counts do not
     /// match the meshes or the column counts differ (programming errors).
     pub fn nearest_rows(&self, points: MatRef<'_, f64>, queries: MatRef<'_, f64>) -> Vec<usize> {
-        let na: usize = self.cells.iter().map(|c| c.len()).sum();
+        let na = self.na;
         assert_eq!(queries.nrows(), na, "LocalSearch: queries must be the vertices of A");
         assert_eq!(points.nrows(), self.nb, "LocalSearch: points must be the vertices of B");
         assert_eq!(points.ncols(), queries.ncols(), "LocalSearch: dimension mismatch");
