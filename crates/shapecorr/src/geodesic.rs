@@ -330,8 +330,8 @@ impl FastMarching {
     }
 }
 
-/// Hints the CPU to load the cache lines of the two entries at `p` (a hint only: no effect on
-/// results, and none on other architectures).
+/// Hints the CPU to load the two cache lines from `p` (one corner entry each). A hint only: no
+/// effect on results, and none on other architectures.
 #[inline(always)]
 fn prefetch<T>(p: *const T) {
     #[cfg(target_arch = "x86_64")]
