@@ -219,8 +219,7 @@ impl FastMarching {
         if targets.is_empty() {
             return Ok(f64::INFINITY);
         }
-        let d = self.march_from(&[Source::Vertex(source)], f64::INFINITY, None, Some(targets))?;
-        Ok(targets.iter().map(|&t| d[t]).fold(f64::INFINITY, f64::min))
+        Ok(self.march_to_nearest(check_vertex(source, self.positions.len())?, targets))
     }
 
     /// Distances from `sources`, where the front stops spreading wherever it reaches a vertex
@@ -294,32 +293,7 @@ impl FastMarching {
             if bound.is_some_and(|b| d >= b[u]) {
                 continue;
             }
-            // The next vertex to accept is most likely the heap's top now: fetch the start of
-            // its corners while this one's are processed (a vertex's corners are one
-            // contiguous run, but the runs of successive vertices are far apart in memory).
-            if let Some(&(_, next)) = heap.heap.first() {
-                prefetch(self.incident[self.incident_start[next as usize]..].as_ptr());
-            }
-            let inc = &self.incident[self.incident_start[u]..self.incident_start[u + 1]];
-            let mut k = 0;
-            while k < inc.len() {
-                let v = inc[k].v as usize;
-                let mut end = k + 1;
-                while end < inc.len() && inc[end].v as usize == v {
-                    end += 1;
-                }
-                if !accepted[v] {
-                    let mut nt = f64::INFINITY;
-                    for c in &inc[k..end] {
-                        nt = nt.min(Self::corner_update(c, &known));
-                    }
-                    if nt < t[v] {
-                        t[v] = nt;
-                        heap.set(nt.to_bits(), v as u32);
-                    }
-                }
-                k = end;
-            }
+            self.relax_from(u, &known, &accepted, &mut t, &mut heap, |_| {});
         }
         for v in 0..n {
             if !accepted[v] {
@@ -328,6 +302,95 @@ impl FastMarching {
         }
         t
     }
+
+    /// One step of a march after `u` was accepted: each vertex `v` with a corner that uses `u`
+    /// gets the best update through those corners, and is (re)queued when it improves;
+    /// `first` is called for each vertex whose time was infinite until then.
+    #[inline(always)]
+    fn relax_from(&self, u: usize, known: &[f64], accepted: &[bool], t: &mut [f64], heap: &mut FrontHeap, mut first: impl FnMut(usize)) {
+        // The next vertex to accept is most likely the heap's top now: fetch the start of
+        // its corners while this one's are processed (a vertex's corners are one
+        // contiguous run, but the runs of successive vertices are far apart in memory).
+        if let Some(&(_, next)) = heap.heap.first() {
+            prefetch(self.incident[self.incident_start[next as usize]..].as_ptr());
+        }
+        let inc = &self.incident[self.incident_start[u]..self.incident_start[u + 1]];
+        let mut k = 0;
+        while k < inc.len() {
+            let v = inc[k].v as usize;
+            let mut end = k + 1;
+            while end < inc.len() && inc[end].v as usize == v {
+                end += 1;
+            }
+            if !accepted[v] {
+                let mut nt = f64::INFINITY;
+                for c in &inc[k..end] {
+                    nt = nt.min(Self::corner_update(c, known));
+                }
+                if nt < t[v] {
+                    if t[v] == f64::INFINITY {
+                        first(v);
+                    }
+                    t[v] = nt;
+                    heap.set(nt.to_bits(), v as u32);
+                }
+            }
+            k = end;
+        }
+    }
+
+    /// The march of [`FastMarching::distance_to_nearest`] from vertex `source` (checked): the
+    /// same steps as [`Self::march`] with `stop_at = targets`, on buffers kept per thread and
+    /// reset only where the front went, so that a short march costs what it visits and not
+    /// `O(V)` (the evaluation marches once per ground-truth row, mostly a few edges).
+    fn march_to_nearest(&self, source: usize, targets: &[usize]) -> f64 {
+        thread_local! {
+            static SCRATCH: std::cell::RefCell<Option<MarchScratch>> = const { std::cell::RefCell::new(None) };
+        }
+        let n = self.positions.len();
+        SCRATCH.with(|cell| {
+            let mut cell = cell.borrow_mut();
+            if cell.as_ref().is_none_or(|s| s.t.len() != n) {
+                *cell = Some(MarchScratch { t: vec![f64::INFINITY; n], known: vec![f64::INFINITY; n], accepted: vec![false; n], heap: FrontHeap::new(n), touched: Vec::new() });
+            }
+            let s = cell.as_mut().expect("just set");
+            let MarchScratch { t, known, accepted, heap, touched } = s;
+            t[source] = 0.0;
+            touched.push(source);
+            heap.set(0.0f64.to_bits(), source as u32);
+            let mut found = f64::INFINITY;
+            while let Some((bits, u)) = heap.pop() {
+                let (d, u) = (f64::from_bits(bits), u as usize);
+                accepted[u] = true;
+                known[u] = d;
+                if targets.contains(&u) {
+                    found = d;
+                    break;
+                }
+                self.relax_from(u, known, accepted, t, heap, |v| touched.push(v));
+            }
+            for &v in touched.iter() {
+                t[v] = f64::INFINITY;
+                known[v] = f64::INFINITY;
+                accepted[v] = false;
+                heap.pos[v] = u32::MAX;
+            }
+            heap.heap.clear();
+            touched.clear();
+            found
+        })
+    }
+}
+
+/// Buffers of one thread's [`FastMarching::march_to_nearest`], all at their initial state
+/// between marches.
+struct MarchScratch {
+    t: Vec<f64>,
+    known: Vec<f64>,
+    accepted: Vec<bool>,
+    heap: FrontHeap,
+    /// Vertices whose time became finite in this march.
+    touched: Vec<usize>,
 }
 
 /// Hints the CPU to load the two cache lines from `p` (one corner entry each). A hint only: no

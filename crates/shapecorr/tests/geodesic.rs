@@ -281,3 +281,37 @@ fn cached_rows_equal_fresh_marches_and_respect_their_limit() {
     assert!(cache.rows_each(&[n]).is_err());
     assert!(cache.rows_each(&[]).unwrap().is_empty());
 }
+
+/// The stopped march of the evaluation (buffers reused per thread, reset where the front went)
+/// gives exactly the full march's distance to the nearest target, call after call, on meshes
+/// of different sizes; unreachable targets give infinity.
+#[test]
+fn distance_to_nearest_equals_the_full_march() {
+    let m = shapes::bumpy_sphere(3, 0.25);
+    let fm = FastMarching::new(&m);
+    let n = m.num_vertices();
+    let mut rng = shapecorr::util::Rng::new(9);
+    for _ in 0..60 {
+        let s = rng.below(n);
+        let targets: Vec<usize> = (0..1 + rng.below(3)).map(|_| rng.below(n)).collect();
+        let full = fm.distances(&[Source::Vertex(s)], f64::INFINITY).unwrap();
+        let expect = targets.iter().map(|&t| full[t]).fold(f64::INFINITY, f64::min);
+        assert_eq!(fm.distance_to_nearest(s, &targets).unwrap().to_bits(), expect.to_bits(), "source {s}, targets {targets:?}");
+    }
+    // Another mesh on the same thread (other buffer sizes), with two components.
+    let mut two = shapes::grid(6, 6, 1.0, 1.0);
+    let off = two.positions.len();
+    let g = shapes::grid(6, 6, 1.0, 1.0);
+    two.positions.extend(g.positions.iter().map(|p| [p[0] + 5.0, p[1], p[2]]));
+    two.faces.extend(g.faces.iter().map(|t| [t[0] + off, t[1] + off, t[2] + off]));
+    let fm2 = FastMarching::new(&two);
+    assert_eq!(fm2.distance_to_nearest(0, &[off + 3]).unwrap(), f64::INFINITY);
+    let full = fm2.distances(&[Source::Vertex(0)], f64::INFINITY).unwrap();
+    assert_eq!(fm2.distance_to_nearest(0, &[off + 3, 20]).unwrap(), full[20]);
+    assert_eq!(fm2.distance_to_nearest(7, &[7]).unwrap(), 0.0);
+    assert!(fm2.distance_to_nearest(2 * off, &[1]).is_err());
+    assert_eq!(fm.distance_to_nearest(3, &[]).unwrap(), f64::INFINITY);
+    // Back on the first mesh: the buffers were rebuilt and reset.
+    let full = fm.distances(&[Source::Vertex(11)], f64::INFINITY).unwrap();
+    assert_eq!(fm.distance_to_nearest(11, &[200]).unwrap(), full[200]);
+}
