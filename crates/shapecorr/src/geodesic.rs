@@ -502,7 +502,7 @@ fn check_vertex(v: usize, n: usize) -> Result<usize> {
 }
 
 /// Sorted, deduplicated edge neighbours of every vertex (length `n`).
-fn vertex_neighbors(n: usize, faces: &[[usize; 3]]) -> Vec<Vec<usize>> {
+pub(crate) fn vertex_neighbors(n: usize, faces: &[[usize; 3]]) -> Vec<Vec<usize>> {
     let mut neighbors = vec![Vec::new(); n];
     for t in faces {
         for k in 0..3 {

@@ -3,7 +3,7 @@
 
 use shapecorr::correspond::{correspond, CorrespondOptions, Prepared, StartChoice, WksResidual};
 use shapecorr::dense::nn::nearest_rows;
-use shapecorr::dense::{dense_map, orientation_agreement, DenseOptions, DenseShape, VertexMap};
+use shapecorr::dense::{dense_map, orientation_agreement, DenseMap, DenseOptions, DenseShape, VertexMap};
 use shapecorr::eval::{self, ErrorStats, GroundTruth, MapFile};
 use shapecorr::geodesic::FastMarching;
 use shapecorr::util::Rng;
@@ -252,11 +252,11 @@ fn start_choice_by_orientation_takes_the_most_direct_quick_map_first() {
     }
 }
 
-#[test]
-fn pipeline_recovers_the_bent_strip_isometry() {
-    // A 4 x 1 strip and its bent copy (same vertex order, so the truth is the identity). The
-    // rectangle has two orientation-preserving isometries (identity, half turn); the pipeline
-    // must find one of them almost exactly and keep the orientation.
+/// The pipeline on a 4 x 1 strip and its bent copy (same vertex order, so the truth is the
+/// identity), with `exact_nn_max` for the dense stage: B, the dense map, and the mean errors
+/// against the identity and against the half turn (the rectangle's other orientation-preserving
+/// isometry).
+fn bent_strip_map(exact_nn_max: usize) -> (Mesh, DenseMap, f64, f64) {
     let (nx, ny) = (48, 12);
     let a = shapes::grid(nx, ny, 4.0, 1.0);
     let b = shapes::bent_strip(nx, ny, 4.0, 1.0, 1.2);
@@ -264,28 +264,33 @@ fn pipeline_recovers_the_bent_strip_isometry() {
     let id: Vec<usize> = (0..n).collect();
     let half: Vec<usize> = (0..n).map(|v| n - 1 - v).collect();
     let (pa, pb) = (Prepared::new(a, 100).unwrap(), Prepared::new(b.clone(), 100).unwrap());
-    let c = correspond(&pa, &pb, &quick_options(), &mut |_| {}).unwrap();
-    let d = c.dense.expect("dense map");
-    let (e1, e2) = (errors(&b, &d.map.images, &id), errors(&b, &d.map.images, &half));
-    let e = if e1.mean < e2.mean { e1 } else { e2 };
-    assert!(e.mean < 0.02, "mean error {} (identity {}, half turn {})", e.mean, errors(&b, &d.map.images, &id).mean, errors(&b, &d.map.images, &half).mean);
-    assert!(d.orientation_agreement > 0.9, "orientation {}", d.orientation_agreement);
+    let mut o = quick_options();
+    o.dense.as_mut().unwrap().exact_nn_max = exact_nn_max;
+    let d = correspond(&pa, &pb, &o, &mut |_| {}).unwrap().dense.expect("dense map");
+    let (e_id, e_half) = (errors(&b, &d.map.images, &id).mean, errors(&b, &d.map.images, &half).mean);
+    (b, d, e_id, e_half)
 }
 
 #[test]
-fn map_direction_with_different_vertex_counts() {
-    // A coarse and a fine copy of the same bumpy sphere; known landmarks (nearest fine vertex
-    // of each of 30 coarse vertices). The map must have one entry per vertex of A, point into
-    // B, and send each vertex of A near the same point in space.
+fn pipeline_recovers_the_bent_strip_isometry() {
+    // The pipeline must find one of the two isometries almost exactly and keep the orientation.
+    let (_, d, e_id, e_half) = bent_strip_map(DenseOptions::default().exact_nn_max);
+    let e = e_id.min(e_half);
+    assert!(e < 0.02, "mean error {e} (identity {e_id}, half turn {e_half})");
+    assert!(d.orientation_agreement > 0.9, "orientation {}", d.orientation_agreement);
+}
+
+/// A coarse and a fine copy of the same bumpy sphere, mapped from known landmarks (the nearest
+/// fine vertex of each of 30 coarse vertices) with `exact_nn_max`: A, B, the dense map and the
+/// truth (the nearest vertex of B in space to each vertex of A).
+fn coarse_to_fine_map(exact_nn_max: usize) -> (Mesh, Mesh, DenseMap, Vec<usize>) {
     let a = shapes::bumpy_sphere(3, 0.25);
     let b = shapes::bumpy_sphere(4, 0.25);
+    let d2 = |p: [f64; 3], q: [f64; 3]| (0..3).map(|c| (p[c] - q[c]).powi(2)).sum::<f64>();
     let near = |p: [f64; 3]| (0..b.num_vertices()).min_by(|&x, &y| d2(b.positions[x], p).total_cmp(&d2(b.positions[y], p))).unwrap();
-    fn d2(p: [f64; 3], q: [f64; 3]) -> f64 {
-        (0..3).map(|c| (p[c] - q[c]).powi(2)).sum()
-    }
     let landmarks: Vec<(usize, usize)> = (0..30).map(|i| i * a.num_vertices() / 30).map(|v| (v, near(a.positions[v]))).collect();
     let (pa, pb) = (Prepared::new(a.clone(), 80).unwrap(), Prepared::new(b.clone(), 80).unwrap());
-    let opts = DenseOptions { zoomout: Some(shapecorr::dense::ZoomOutOptions { k_end: 80, step: 5, subsample: 0 }), ..Default::default() };
+    let opts = DenseOptions { zoomout: Some(shapecorr::dense::ZoomOutOptions { k_end: 80, step: 5, subsample: 0 }), exact_nn_max, ..Default::default() };
     let d = dense_map(
         &DenseShape { mesh: &pa.mesh, mass: &pa.lb.mass, pairs: &pa.pairs },
         &DenseShape { mesh: &pb.mesh, mass: &pb.lb.mass, pairs: &pb.pairs },
@@ -293,10 +298,18 @@ fn map_direction_with_different_vertex_counts() {
         &opts,
     )
     .unwrap();
+    let truth: Vec<usize> = a.positions.iter().map(|&p| near(p)).collect();
+    (a, b, d, truth)
+}
+
+#[test]
+fn map_direction_with_different_vertex_counts() {
+    // The map must have one entry per vertex of A, point into B, and send each vertex of A
+    // near the same point in space.
+    let (a, b, d, truth) = coarse_to_fine_map(DenseOptions::default().exact_nn_max);
     assert_eq!(d.map.images.len(), a.num_vertices());
     assert!(d.map.images.iter().all(|&j| j < b.num_vertices()));
     assert_eq!((d.c_ab.nrows(), d.c_ab.ncols()), (80, 80));
-    let truth: Vec<usize> = a.positions.iter().map(|&p| near(p)).collect();
     let e = errors(&b, &d.map.images, &truth);
     assert!(e.mean < 0.02, "mean error {}", e.mean);
     assert!(orientation_agreement(&a, &b, &d.map.images) > 0.95);
@@ -306,30 +319,12 @@ fn map_direction_with_different_vertex_counts() {
 /// pipeline's exact recoveries: the bent strip, and a map between different vertex counts.
 #[test]
 fn neighbourhood_search_keeps_the_recoveries() {
-    let (nx, ny) = (48, 12);
-    let a = shapes::grid(nx, ny, 4.0, 1.0);
-    let b = shapes::bent_strip(nx, ny, 4.0, 1.0, 1.2);
-    let n = a.num_vertices();
-    let id: Vec<usize> = (0..n).collect();
-    let half: Vec<usize> = (0..n).map(|v| n - 1 - v).collect();
-    let (pa, pb) = (Prepared::new(a, 100).unwrap(), Prepared::new(b.clone(), 100).unwrap());
-    let mut o = quick_options();
-    o.dense.as_mut().unwrap().exact_nn_max = 0;
-    let d = correspond(&pa, &pb, &o, &mut |_| {}).unwrap().dense.expect("dense map");
-    let e = errors(&b, &d.map.images, &id).mean.min(errors(&b, &d.map.images, &half).mean);
+    let (_, d, e_id, e_half) = bent_strip_map(0);
+    let e = e_id.min(e_half);
     assert!(e < 0.02 && d.orientation_agreement > 0.9, "mean error {e}, orientation {}", d.orientation_agreement);
 
-    let a = shapes::bumpy_sphere(3, 0.25);
-    let b = shapes::bumpy_sphere(4, 0.25);
-    let d2 = |p: [f64; 3], q: [f64; 3]| (0..3).map(|c| (p[c] - q[c]).powi(2)).sum::<f64>();
-    let near = |p: [f64; 3]| (0..b.num_vertices()).min_by(|&x, &y| d2(b.positions[x], p).total_cmp(&d2(b.positions[y], p))).unwrap();
-    let landmarks: Vec<(usize, usize)> = (0..30).map(|i| i * a.num_vertices() / 30).map(|v| (v, near(a.positions[v]))).collect();
-    let (pa, pb) = (Prepared::new(a.clone(), 80).unwrap(), Prepared::new(b.clone(), 80).unwrap());
-    let opts = DenseOptions { zoomout: Some(shapecorr::dense::ZoomOutOptions { k_end: 80, step: 5, subsample: 0 }), exact_nn_max: 0, ..Default::default() };
-    let (sa, sb) = (DenseShape { mesh: &pa.mesh, mass: &pa.lb.mass, pairs: &pa.pairs }, DenseShape { mesh: &pb.mesh, mass: &pb.lb.mass, pairs: &pb.pairs });
-    let d = dense_map(&sa, &sb, &landmarks, &opts).unwrap();
+    let (a, b, d, truth) = coarse_to_fine_map(0);
     assert!(d.map.images.len() == a.num_vertices() && d.map.images.iter().all(|&j| j < b.num_vertices()));
-    let truth: Vec<usize> = a.positions.iter().map(|&p| near(p)).collect();
     let e = errors(&b, &d.map.images, &truth);
     assert!(e.mean < 0.02, "mean error {}", e.mean);
 }

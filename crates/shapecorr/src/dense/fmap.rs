@@ -86,11 +86,6 @@ pub(crate) fn solve_spd(a: &Mat<f64>, b: &[f64]) -> Option<Vec<f64>> {
     Some(y)
 }
 
-/// Column `j` of an owned (column-major) matrix as a slice.
-fn column(m: &Mat<f64>, j: usize) -> &[f64] {
-    m.col(j).try_as_col_major().expect("an owned matrix is column-major").as_slice()
-}
-
 /// The Hessian (`ka kb x ka kb`, unknowns `vec(C)` column-major) of
 /// `sum_ops ||C op_b - op_a C||_F^2` over `ops` (`op_a` `ka x ka` on A, `op_b` `kb x kb` on B):
 /// with `K = (op_b^T (x) I) - (I (x) op_a)`, the sum of
@@ -113,9 +108,8 @@ pub fn operator_hessian(ka: usize, kb: usize, ops: &[(&Mat<f64>, &Mat<f64>)]) ->
             for q in 0..kb {
                 let (x1, x2, x3) = (bbt[(j, q)], b[(j, q)], b[(q, j)]);
                 for p in 0..ka {
-                    let col = h.col_mut(idx(p, q)).try_as_col_major_mut().expect("an owned matrix is column-major").as_slice_mut();
-                    let block = &mut col[idx(0, j)..idx(0, j) + ka];
-                    let (a_ip, a_pi, ata_ip) = (column(a, p), column(&at, p), column(&ata, p));
+                    let block = &mut h.col_as_slice_mut(idx(p, q))[idx(0, j)..idx(0, j) + ka];
+                    let (a_ip, a_pi, ata_ip) = (a.col_as_slice(p), at.col_as_slice(p), ata.col_as_slice(p));
                     block[p] += x1;
                     if j == q {
                         for i in 0..ka {

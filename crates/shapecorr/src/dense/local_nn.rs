@@ -17,6 +17,7 @@
 //! Memory `O((nA + nB) d)` plus the adjacency of both meshes.
 
 use super::nn::nearest_rows;
+use crate::geodesic::vertex_neighbors;
 use crate::mesh::Mesh;
 use faer::{Mat, MatRef};
 use rayon::prelude::*;
@@ -28,30 +29,11 @@ pub struct LocalSearch {
     /// Vertices of A in each cell (the seed first).
     cells: Vec<Vec<usize>>,
     /// Edge neighbours of each vertex of B.
-    adj_b: Vec<Vec<u32>>,
+    adj_b: Vec<Vec<usize>>,
     /// Radius of the candidate balls on B, in edges.
     radius_b: usize,
     na: usize,
     nb: usize,
-}
-
-/// Edge neighbours of every vertex (sorted, deduplicated).
-fn adjacency(m: &Mesh) -> Vec<Vec<u32>> {
-    let mut adj: Vec<Vec<u32>> = vec![Vec::new(); m.num_vertices()];
-    for t in &m.faces {
-        for k in 0..3 {
-            let (u, v) = (t[k], t[(k + 1) % 3]);
-            if u != v {
-                adj[u].push(v as u32);
-                adj[v].push(u as u32);
-            }
-        }
-    }
-    for l in &mut adj {
-        l.sort_unstable();
-        l.dedup();
-    }
-    adj
 }
 
 impl LocalSearch {
@@ -61,7 +43,7 @@ impl LocalSearch {
     /// (`sqrt(nB / nA)` at equal areas).
     pub fn new(a: &Mesh, b: &Mesh, cell_edges: usize) -> LocalSearch {
         let (na, nb) = (a.num_vertices(), b.num_vertices());
-        let adj_a = adjacency(a);
+        let adj_a = vertex_neighbors(na, &a.faces);
         let mut owner = vec![usize::MAX; na];
         let (mut seeds, mut cells) = (Vec::new(), Vec::new());
         let mut frontier = Vec::new();
@@ -78,7 +60,6 @@ impl LocalSearch {
                 let mut next = Vec::new();
                 for &u in &frontier {
                     for &v in &adj_a[u] {
-                        let v = v as usize;
                         if owner[v] == usize::MAX {
                             owner[v] = c;
                             cell.push(v);
@@ -93,7 +74,7 @@ impl LocalSearch {
         }
         let scale = if na > 0 { (nb as f64 / na as f64).sqrt() } else { 1.0 };
         let radius_b = (((2 * cell_edges + 4) as f64) * scale).ceil().max(2.0) as usize;
-        LocalSearch { seeds, cells, adj_b: adjacency(b), radius_b, na, nb }
+        LocalSearch { seeds, cells, adj_b: vertex_neighbors(nb, &b.faces), radius_b, na, nb }
     }
 
     /// Number of cells of A.
@@ -132,9 +113,9 @@ impl LocalSearch {
                         let end = ball.len();
                         for i in start..end {
                             for &w in &self.adj_b[ball[i]] {
-                                if hops[w as usize] == u32::MAX {
-                                    hops[w as usize] = h;
-                                    ball.push(w as usize);
+                                if hops[w] == u32::MAX {
+                                    hops[w] = h;
+                                    ball.push(w);
                                 }
                             }
                         }
