@@ -3,7 +3,8 @@
 
 use anyhow::{bail, Context, Result};
 use serde_json::json;
-use shapecorr::correspond::{correspond, CorrespondOptions, Correspondence, Prepared, Start};
+use shapecorr::correspond::{correspond, CorrespondOptions, Correspondence, PolishOptions, Prepared, Start};
+use shapecorr::dense::transport::TransportOptions;
 use shapecorr::dense::{DenseOptions, ZoomOutOptions};
 use shapecorr::eval::{self, ErrorStats, Evaluation, GroundTruth, MapFile};
 use shapecorr::matching::pipeline::{DescriptorKind, Metric};
@@ -183,6 +184,20 @@ pub struct PipelineArgs {
     /// Vertices of A (farthest points) that estimate ZoomOut's intermediate maps (0: all).
     #[arg(long, default_value_t = ZoomOutOptions::default().subsample)]
     pub zoomout_subsample: usize,
+    /// Sinkhorn iterations of the last step's entropic-transport pointwise maps (0: no
+    /// transport polish); see "Dense map", step 8, in the README.
+    #[arg(long, default_value_t = TransportOptions::default().iterations)]
+    pub transport_iterations: usize,
+    /// Nearest points of B over which each vertex of A spreads its mass in that transport.
+    #[arg(long, default_value_t = TransportOptions::default().neighbours)]
+    pub transport_neighbours: usize,
+    /// Entropy of that transport, relative to the median spread of the neighbours' squared
+    /// distances.
+    #[arg(long, default_value_t = TransportOptions::default().epsilon)]
+    pub transport_epsilon: f64,
+    /// Weight of B's marginal in that transport: 1 balanced, 0 nearest neighbours.
+    #[arg(long, default_value_t = TransportOptions::default().relax)]
+    pub transport_relax: f64,
     /// Pairs whose vertex counts multiply to more than this take the maps of every vertex from
     /// a search in mesh neighbourhoods (cells of A, balls on B around the cells' images)
     /// instead of the exact search over all of B; see "Meshes of more than 100k vertices" in the
@@ -219,6 +234,8 @@ impl PipelineArgs {
             ("--retry-orientation", self.retry_orientation, false),
             ("--retry-margin", self.retry_margin, false),
             ("--retry-screen-ratio", self.retry_screen_ratio, true),
+            ("--transport-epsilon", self.transport_epsilon, true),
+            ("--transport-relax", self.transport_relax, true),
             ("--repair-factor", self.repair_factor, true),
         ];
         for (name, v, nonnegative) in numbers {
@@ -291,7 +308,7 @@ impl PipelineArgs {
             mu_orient: self.mu_orient,
             landmark_weight: self.landmark_weight,
             mu_dcomm: self.mu_dcomm,
-            zoomout: (!self.no_zoomout).then(|| ZoomOutOptions { k_end: self.k, step: self.zoomout_step, subsample: self.zoomout_subsample }),
+            zoomout: (!self.no_zoomout).then(|| ZoomOutOptions { k_end: self.k, step: self.zoomout_step, subsample: self.zoomout_subsample, transport: None }),
             exact_nn_max: self.exact_nn_max,
             ..Default::default()
         });
@@ -307,7 +324,7 @@ impl PipelineArgs {
             o => bail!("unknown --start-choice '{o}': orientation or ranks"),
         };
         let repair = Some(shapecorr::dense::repair::RepairOptions { rounds: self.repair_rounds, outlier_factor: self.repair_factor, k_start: self.repair_k_start, ..Default::default() });
-        Ok(CorrespondOptions { sparse, k_sparse: self.k_sparse, dense, start, landmark_ratio: self.landmark_ratio, repair, final_candidates: self.final_candidates, free_final: !self.no_free_final, choice, final_orientation_power: self.final_power, final_residual_power: self.final_residual_power, retry_orientation: self.retry_orientation, retry_margin: self.retry_margin, retry_starts: self.retry_starts, retry_screen_ratio: self.retry_screen_ratio, spectral_sparse: self.spectral_sparse, refined_sparse: !self.no_refined_sparse, ..Default::default() })
+        Ok(CorrespondOptions { sparse, k_sparse: self.k_sparse, dense, start, landmark_ratio: self.landmark_ratio, repair, final_candidates: self.final_candidates, free_final: !self.no_free_final, choice, final_orientation_power: self.final_power, final_residual_power: self.final_residual_power, retry_orientation: self.retry_orientation, retry_margin: self.retry_margin, retry_starts: self.retry_starts, retry_screen_ratio: self.retry_screen_ratio, spectral_sparse: self.spectral_sparse, refined_sparse: !self.no_refined_sparse, polish: (self.transport_iterations > 0).then_some(PolishOptions { transport: TransportOptions { neighbours: self.transport_neighbours, epsilon: self.transport_epsilon, iterations: self.transport_iterations, relax: self.transport_relax }, ..Default::default() }), ..Default::default() })
     }
 
     fn fine(&self) -> usize {
@@ -324,7 +341,7 @@ impl PipelineArgs {
             "descriptor": self.descriptor, "metric": self.metric, "alpha": self.alpha, "coarse": self.coarse,
             "fine": self.fine(), "constraint": self.constraint, "candidates": self.candidates,
             "k_sparse": self.k_sparse, "k": self.k, "dense": !self.sparse, "k_fit": self.k_fit, "mu_lap": self.mu_lap, "mu_orient": self.mu_orient, "mu_dcomm": self.mu_dcomm, "repair_rounds": self.repair_rounds, "final_candidates": self.final_candidates, "free_final": !self.no_free_final, "repair_factor": self.repair_factor, "repair_k_start": self.repair_k_start,
-            "wks": self.wks, "landmark_times": self.landmark_times, "landmark_weight": self.landmark_weight, "zoomout": !self.no_zoomout, "zoomout_step": self.zoomout_step, "start": self.start, "start_choice": self.start_choice, "final_power": self.final_power, "final_residual_power": self.final_residual_power, "retry_orientation": self.retry_orientation, "retry_margin": self.retry_margin, "retry_starts": self.retry_starts, "retry_screen_ratio": self.retry_screen_ratio, "refined_sparse": !self.sparse && !self.no_refined_sparse, "landmark_ratio": self.landmark_ratio, "zoomout_subsample": self.zoomout_subsample, "exact_nn_max": self.exact_nn_max,
+            "wks": self.wks, "landmark_times": self.landmark_times, "landmark_weight": self.landmark_weight, "zoomout": !self.no_zoomout, "zoomout_step": self.zoomout_step, "start": self.start, "start_choice": self.start_choice, "final_power": self.final_power, "final_residual_power": self.final_residual_power, "retry_orientation": self.retry_orientation, "retry_margin": self.retry_margin, "retry_starts": self.retry_starts, "retry_screen_ratio": self.retry_screen_ratio, "refined_sparse": !self.sparse && !self.no_refined_sparse, "landmark_ratio": self.landmark_ratio, "zoomout_subsample": self.zoomout_subsample, "transport_iterations": self.transport_iterations, "transport_neighbours": self.transport_neighbours, "transport_epsilon": self.transport_epsilon, "transport_relax": self.transport_relax, "exact_nn_max": self.exact_nn_max,
         })
     }
 }
@@ -355,7 +372,9 @@ pub fn symmetry_cmd(mesh: PathBuf, out: PathBuf, k: usize) -> Result<()> {
     let t = std::time::Instant::now();
     let p = prepare(&mesh, k)?;
     let s = shapecorr::dense::DenseShape { mesh: &p.mesh, mass: &p.lb.mass, pairs: &p.pairs };
-    let o = DenseOptions { zoomout: Some(ZoomOutOptions { k_end: k, ..Default::default() }), ..Default::default() };
+    // Nearest neighbours, not the entropic transport: with it, the flat strip's self-map
+    // blended its two reflections (x -> -x on half the vertices, y -> -y on the others).
+    let o = DenseOptions { zoomout: Some(ZoomOutOptions { k_end: k, transport: None, ..Default::default() }), ..Default::default() };
     let d = shapecorr::dense::symmetry::reflection_symmetry(&s, &o).with_context(|| mesh.display().to_string())?;
     let txt: String = d.map.images.iter().map(|v| format!("{v}\n")).collect();
     write_text(&out, &txt)?;
@@ -438,6 +457,14 @@ fn screening_json(c: &Correspondence) -> serde_json::Value {
 }
 
 /// The starts taken to the full map, with the terms of their final score.
+/// The transport polish's report (null when it did not run).
+fn polish_json(c: &Correspondence) -> serde_json::Value {
+    match &c.polish {
+        Some(p) => json!({"accepted": p.accepted, "distortion_before": p.distortion_before, "distortion_after": p.distortion_after, "orientation_before": p.orientation_before, "orientation_after": p.orientation_after}),
+        None => serde_json::Value::Null,
+    }
+}
+
 fn finals_json(c: &Correspondence) -> serde_json::Value {
     json!(c.finals.iter().map(|f| json!({
         "start": f.start, "score": f.score, "distortion": f.distortion,
@@ -593,6 +620,7 @@ pub fn run_match(x: &Prepared, y: &Prepared, names: (&str, &str), out: &Path, p:
             "screening": screening_json(&c),
             "finals": finals_json(&c),
             "repair": repair_json(&c),
+            "polish": polish_json(&c),
             "orientation_agreement": d.orientation_agreement,
             "zoomout_iterations": d.zoomout_iterations,
             "basis": [d.c_ab.nrows(), d.c_ab.ncols()],
@@ -958,8 +986,9 @@ fn bench_pair(ds: &Dataset, xa: &str, xb: &str, a: &Prepared, b: &Prepared, opts
     if c.finals.len() > 1 {
         let serde_json::Value::Array(rows) = finals_json(&c) else { unreachable!("finals_json is a list") };
         for (mut row, f) in rows.into_iter().zip(&c.finals) {
+            // (Unless the transport polish replaced it: the finals are the maps before it.)
             let direct = match (&ed, f.kept) {
-                (Some(e), true) => e.direct.mean,
+                (Some(e), true) if !c.polish.is_some_and(|p| p.accepted) => e.direct.mean,
                 _ => eval::evaluate_map(&b.fm, b.area(), &f.map, &gt)?.direct.mean,
             };
             row["direct_mean"] = json!(direct);
@@ -981,6 +1010,7 @@ fn bench_pair(ds: &Dataset, xa: &str, xb: &str, a: &Prepared, b: &Prepared, opts
         })) }).collect::<Result<Vec<_>>>()?,
         "screening": screening_json(&c),
         "repair": repair_json(&c),
+        "polish": polish_json(&c),
         "finals": finals,
     });
     write_text(&pairs_dir.join(format!("{xa}-{xb}.json")), &serde_json::to_string_pretty(&json)?)?;

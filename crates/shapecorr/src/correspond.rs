@@ -6,6 +6,7 @@
 //! Map direction: A to B throughout (see [`crate::dense`]).
 
 use crate::dense::repair::{mean_distortion, oriented_distortion, repair, RepairOptions, RepairRound, SampleMetric};
+use crate::dense::transport::TransportOptions;
 use crate::dense::{orientation_agreement, DenseMap, DenseOptions, DenseShape, DenseSolver, ZoomOutOptions};
 use crate::sampling::{farthest_point_sampling, FpsOptions};
 use crate::error::{Error, Result};
@@ -106,6 +107,41 @@ pub struct CorrespondOptions {
     /// candidates (see [`MatchCandidate::dense_refined`]): the sparse output then has the
     /// dense stage's accuracy. Off: the sparse candidates are the sparse stage's alone.
     pub refined_sparse: bool,
+    /// The last step: ZoomOut again from the kept map with entropic-transport pointwise maps
+    /// (see [`PolishOptions`]); None: off.
+    pub polish: Option<PolishOptions>,
+}
+
+/// The transport polish of the kept dense map ([`CorrespondOptions::polish`]): its functional
+/// map cut to the first `from` functions (on each side) is taken again through ZoomOut to the
+/// full basis, with pointwise maps by entropic transport ([`crate::dense::transport`]) instead
+/// of nearest neighbours. The polished map replaces the kept one unless its mean distortion at
+/// the repair samples exceeds `max_distortion_ratio` times the kept map's, or its orientation
+/// agreement is more than `max_orientation_drop` below it (a part turned over or sent to its
+/// twin). The rest of the pipeline (screening, repair, final choice) keeps nearest
+/// neighbours, whose maps it was measured with.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PolishOptions {
+    pub from: usize,
+    pub transport: TransportOptions,
+    pub max_distortion_ratio: f64,
+    pub max_orientation_drop: f64,
+}
+
+impl Default for PolishOptions {
+    fn default() -> Self {
+        PolishOptions { from: 50, transport: TransportOptions::default(), max_distortion_ratio: 1.25, max_orientation_drop: 0.1 }
+    }
+}
+
+/// What the transport polish did ([`Correspondence::polish`]).
+#[derive(Clone, Copy, Debug)]
+pub struct PolishReport {
+    pub accepted: bool,
+    pub distortion_before: f64,
+    pub distortion_after: f64,
+    pub orientation_before: f64,
+    pub orientation_after: f64,
 }
 
 /// How [`correspond`] chooses the start of the dense map among the screened quick maps.
@@ -147,7 +183,7 @@ pub enum Start {
 
 impl Default for CorrespondOptions {
     fn default() -> Self {
-        CorrespondOptions { sparse: MatchOptions::default(), k_sparse: 50, dense: Some(DenseOptions::default()), screen_candidates: 4, screen_samples: 32, start: Start::Auto, landmark_ratio: LANDMARK_RATIO, repair: Some(RepairOptions::default()), repair_samples: 64, final_candidates: 1, free_final: true, choice: StartChoice::Ranks, final_orientation_power: 4, final_residual_power: 3.0, retry_orientation: RETRY_ORIENTATION, retry_margin: RETRY_MARGIN, retry_starts: RETRY_STARTS, retry_screen_ratio: RETRY_SCREEN_RATIO, spectral_sparse: false, refined_sparse: true }
+        CorrespondOptions { sparse: MatchOptions::default(), k_sparse: 50, dense: Some(DenseOptions::default()), screen_candidates: 4, screen_samples: 32, start: Start::Auto, landmark_ratio: LANDMARK_RATIO, repair: Some(RepairOptions::default()), repair_samples: 64, final_candidates: 1, free_final: true, choice: StartChoice::Ranks, final_orientation_power: 4, final_residual_power: 3.0, retry_orientation: RETRY_ORIENTATION, retry_margin: RETRY_MARGIN, retry_starts: RETRY_STARTS, retry_screen_ratio: RETRY_SCREEN_RATIO, spectral_sparse: false, refined_sparse: true, polish: Some(PolishOptions::default()) }
     }
 }
 
@@ -191,6 +227,8 @@ pub struct Correspondence {
     /// Every start taken to the full map, in the order tried (the kept one among them): its
     /// final map and score, for diagnostics and benchmarks.
     pub finals: Vec<FinalMap>,
+    /// What the transport polish did (None when off or without a dense map).
+    pub polish: Option<PolishReport>,
     /// `(stage, seconds)`.
     pub timings: Vec<(String, f64)>,
 }
@@ -323,6 +361,7 @@ pub fn correspond(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progress
     let mut screening = Vec::new();
     let mut dense = None;
     let mut chosen = None;
+    let mut polish = None;
     let mut repair_rounds = Vec::new();
     let mut finals: Vec<FinalMap> = Vec::new();
     if let Some(d) = &opts.dense {
@@ -503,17 +542,32 @@ pub fn correspond(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progress
                     }
                 }
             }
-            if let Some((_, ci, dm, rounds, res)) = best {
+            if let Some((_, ci, mut dm, rounds, res)) = best {
                 for f in finals.iter_mut() {
                     f.kept = f.start == ci;
                 }
+                // The kept map's distortion at the repair samples, unless it was not measured.
+                let mut distortion = match finals.iter().find(|f| f.kept) {
+                    Some(f) if metric.is_some() => f.distortion,
+                    _ => mean_distortion(&repair_metric.distortion(rows_b, b.area(), &dm.map.images)?.1),
+                };
+                if let (Some(p), Some(z)) = (&opts.polish, &d.zoomout) {
+                    let t = Instant::now();
+                    progress("dense stage: transport polish");
+                    let from = p.from.min(dm.c_ba.nrows()).min(dm.c_ba.ncols());
+                    let c0 = dm.c_ba.as_ref().submatrix(0, 0, from, from).to_owned();
+                    let pm = solver.dense_map_from_with(c0, &ZoomOutOptions { transport: Some(p.transport), ..z.clone() });
+                    let pd = mean_distortion(&repair_metric.distortion(rows_b, b.area(), &pm.map.images)?.1);
+                    let accepted = pd <= p.max_distortion_ratio * distortion && pm.orientation_agreement >= dm.orientation_agreement - p.max_orientation_drop;
+                    polish = Some(PolishReport { accepted, distortion_before: distortion, distortion_after: pd, orientation_before: dm.orientation_agreement, orientation_after: pm.orientation_agreement });
+                    if accepted {
+                        dm = pm;
+                        distortion = pd;
+                    }
+                    timings.push(("transport_polish".to_string(), t.elapsed().as_secs_f64()));
+                }
                 if opts.refined_sparse {
                     let t = Instant::now();
-                    // The kept map's distortion at the repair samples, unless it was not measured.
-                    let distortion = match finals.iter().find(|f| f.kept) {
-                        Some(f) if metric.is_some() => f.distortion,
-                        _ => mean_distortion(&repair_metric.distortion(rows_b, b.area(), &dm.map.images)?.1),
-                    };
                     let cand = refined_candidate(a, b, &pa, &pb, &repair_metric.samples, &dm, distortion, opts.sparse.alpha, res, screening[ci].source.is_none())?;
                     sparse.candidates.insert(0, cand);
                     reflected_second(&mut sparse.candidates);
@@ -526,7 +580,7 @@ pub fn correspond(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progress
             Ok(())
         })?;
     }
-    Ok(Correspondence { sparse, screening, dense, chosen, repair: repair_rounds, finals, timings })
+    Ok(Correspondence { sparse, screening, dense, chosen, repair: repair_rounds, finals, polish, timings })
 }
 
 /// Distances kept per shape by [`correspond`]'s row caches.
@@ -573,7 +627,7 @@ impl Finished {
 /// The screening's quick ZoomOut: to 50 functions (at most the final basis) in steps of 5, on
 /// the final ZoomOut's subsample.
 fn quick_options(d: &DenseOptions) -> ZoomOutOptions {
-    ZoomOutOptions { k_end: 50.min(d.zoomout.as_ref().map_or(d.k_fit, |z| z.k_end)), step: 5, subsample: d.zoomout.as_ref().map_or(0, |z| z.subsample) }
+    ZoomOutOptions { k_end: 50.min(d.zoomout.as_ref().map_or(d.k_fit, |z| z.k_end)), step: 5, subsample: d.zoomout.as_ref().map_or(0, |z| z.subsample), transport: None }
 }
 
 /// Screens one start: the fit from `landmarks`, the quick ZoomOut, its orientation agreement

@@ -290,7 +290,7 @@ fn coarse_to_fine_map(exact_nn_max: usize) -> (Mesh, Mesh, DenseMap, Vec<usize>)
     let near = |p: [f64; 3]| (0..b.num_vertices()).min_by(|&x, &y| d2(b.positions[x], p).total_cmp(&d2(b.positions[y], p))).unwrap();
     let landmarks: Vec<(usize, usize)> = (0..30).map(|i| i * a.num_vertices() / 30).map(|v| (v, near(a.positions[v]))).collect();
     let (pa, pb) = (Prepared::new(a.clone(), 80).unwrap(), Prepared::new(b.clone(), 80).unwrap());
-    let opts = DenseOptions { zoomout: Some(shapecorr::dense::ZoomOutOptions { k_end: 80, step: 5, subsample: 0 }), exact_nn_max, ..Default::default() };
+    let opts = DenseOptions { zoomout: Some(shapecorr::dense::ZoomOutOptions { k_end: 80, step: 5, subsample: 0, transport: Some(Default::default()) }), exact_nn_max, ..Default::default() };
     let d = dense_map(
         &DenseShape { mesh: &pa.mesh, mass: &pa.lb.mass, pairs: &pa.pairs },
         &DenseShape { mesh: &pb.mesh, mass: &pb.lb.mass, pairs: &pb.pairs },
@@ -413,7 +413,7 @@ fn repair_restores_a_map_with_a_part_sent_elsewhere() {
         DenseShape { mesh: &a.mesh, mass: &a.lb.mass, pairs: &a.pairs },
         DenseShape { mesh: &b.mesh, mass: &b.lb.mass, pairs: &b.pairs },
     );
-    let opts = DenseOptions { zoomout: Some(ZoomOutOptions { k_end: 40, step: 5, subsample: 0 }), ..Default::default() };
+    let opts = DenseOptions { zoomout: Some(ZoomOutOptions { k_end: 40, step: 5, subsample: 0, transport: Some(Default::default()) }), ..Default::default() };
     let solver = DenseSolver::new(&da, &db, &opts).unwrap();
     let samples = farthest_point_sampling(&a.fm, 32, &FpsOptions::default()).unwrap().samples;
     let metric = SampleMetric::new(&a.fm, a.area(), samples).unwrap();
@@ -485,7 +485,7 @@ fn reflection_symmetry_of_a_mirror_symmetric_shape() {
         }).unwrap())
         .collect();
     let s = DenseShape { mesh: &p.mesh, mass: &p.lb.mass, pairs: &p.pairs };
-    let opts = DenseOptions { zoomout: Some(shapecorr::dense::ZoomOutOptions { k_end: 40, step: 5, subsample: 0 }), ..Default::default() };
+    let opts = DenseOptions { zoomout: Some(shapecorr::dense::ZoomOutOptions { k_end: 40, step: 5, subsample: 0, transport: Some(Default::default()) }), ..Default::default() };
     let d = reflection_symmetry(&s, &opts).unwrap();
     assert!(d.orientation_agreement < 0.2, "a reflection turns faces over: {}", d.orientation_agreement);
     let e = errors(&p.mesh, &d.map.images, &truth).mean;

@@ -19,6 +19,7 @@ pub mod operators;
 pub mod local_nn;
 pub mod repair;
 pub mod symmetry;
+pub mod transport;
 pub mod zoomout;
 
 use crate::descriptors as desc;
@@ -345,7 +346,7 @@ impl<'a> DenseSolver<'a> {
 
     /// The map from A to B that `c_ba` encodes (see [`zoomout::pointwise_from_fmap`]).
     pub fn pointwise(&self, c_ba: &Mat<f64>) -> Vec<usize> {
-        zoomout::pointwise_from_fmap_with(self.pa.as_ref(), self.pb.as_ref(), c_ba, self.local_search())
+        zoomout::pointwise_from_fmap_with(self.pa.as_ref(), self.pb.as_ref(), c_ba, self.local_search(), None)
     }
 
     /// ZoomOut from `c0` with `z`.
@@ -396,9 +397,18 @@ impl<'a> DenseSolver<'a> {
     /// ZoomOut (if enabled) from the functional map `c0` (B to A coefficients, any size up to
     /// the basis), e.g. one that a quick ZoomOut already upsampled.
     pub fn dense_map_from(&self, c0: Mat<f64>) -> DenseMap {
+        self.dense_map_from_zoomout(c0, self.opts.zoomout.as_ref())
+    }
+
+    /// [`DenseSolver::dense_map_from`] with the ZoomOut options `z` instead of the solver's.
+    pub fn dense_map_from_with(&self, c0: Mat<f64>, z: &ZoomOutOptions) -> DenseMap {
+        self.dense_map_from_zoomout(c0, Some(z))
+    }
+
+    fn dense_map_from_zoomout(&self, c0: Mat<f64>, zoomout: Option<&ZoomOutOptions>) -> DenseMap {
         let mut timings = Vec::new();
         let t = Instant::now();
-        let (c_ba, images, iterations) = match &self.opts.zoomout {
+        let (c_ba, images, iterations) = match zoomout {
             Some(z) => {
                 let r = self.zoomout(&c0, z);
                 (r.c_ba, r.images, r.iterations)

@@ -159,6 +159,152 @@ pub fn nearest_rows(points: MatRef<'_, f64>, queries: MatRef<'_, f64>) -> Vec<us
     parts.into_iter().flatten().collect()
 }
 
+/// The minima of `norms[j] - 2 col[j]` over the lane groups of [`nearest_k_rows`]: group
+/// `g = c * LANES + l` holds the points `c * CHUNK + l + LANES t` (`t` in `0..CHUNK / LANES`)
+/// of chunk `c`. NaN values never count (infinity when a group has no other). Written
+/// without branches (vertical minima over lanes); compiled for AVX2 where the CPU has it.
+fn group_minima(norms: &[f32], col: &[f32], out: &mut [f32]) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU supports AVX2, checked just above.
+            return unsafe { group_minima_avx2(norms, col, out) };
+        }
+    }
+    group_minima_lanes(norms, col, out)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn group_minima_avx2(norms: &[f32], col: &[f32], out: &mut [f32]) {
+    group_minima_lanes(norms, col, out)
+}
+
+#[inline(always)]
+fn group_minima_lanes(norms: &[f32], col: &[f32], out: &mut [f32]) {
+    let n = norms.len().min(col.len());
+    for ((nc, cc), o) in norms[..n].chunks(CHUNK).zip(col[..n].chunks(CHUNK)).zip(out.chunks_mut(LANES)) {
+        let mut best = [f32::INFINITY; LANES];
+        let full = nc.len() / LANES * LANES;
+        for (nl, cl) in nc[..full].chunks_exact(LANES).zip(cc[..full].chunks_exact(LANES)) {
+            for l in 0..LANES {
+                let d = nl[l] - 2.0 * cl[l];
+                best[l] = if d < best[l] { d } else { best[l] };
+            }
+        }
+        for j in full..nc.len() {
+            let d = nc[j] - 2.0 * cc[j];
+            let l = j - full;
+            best[l] = if d < best[l] { d } else { best[l] };
+        }
+        o.copy_from_slice(&best[..o.len()]);
+    }
+}
+
+/// For each row of `queries` (`nq x d`), its `k` nearest rows of `points` (`np x d`) by
+/// single-precision products, nearest first (ties to the lower index). Returns `(index,
+/// squared distance)` as two vectors of `nq * min(k, np)` entries, query by query; distances
+/// are clamped at 0, and points at a NaN distance come last (at infinity). Not exact to double
+/// precision (unlike [`nearest_rows`]): the weights of [`super::transport`] do not need it.
+///
+/// Per query, a first pass takes the minimum of each group of points ([`group_minima`]);
+/// the `k`-th smallest of those minima bounds the `k`-th nearest distance, so only the groups
+/// at or below it are scanned.
+pub fn nearest_k_rows(points: MatRef<'_, f64>, queries: MatRef<'_, f64>, k: usize) -> (Vec<u32>, Vec<f32>) {
+    assert_eq!(points.ncols(), queries.ncols(), "nearest_k_rows: dimension mismatch");
+    assert!(points.nrows() < u32::MAX as usize, "nearest_k_rows: too many points for u32 indices");
+    let (np, nq, d) = (points.nrows(), queries.nrows(), points.ncols());
+    let k = k.min(np);
+    if k == 0 || nq == 0 {
+        return (Vec::new(), Vec::new());
+    }
+    let p32 = Mat::<f32>::from_fn(np, d, |i, j| points[(i, j)] as f32);
+    let mut norms = vec![0.0f32; np];
+    for c in 0..d {
+        for (j, n) in norms.iter_mut().enumerate() {
+            *n += p32[(j, c)] * p32[(j, c)];
+        }
+    }
+    // Groups: LANES per chunk (fewer in a short last chunk).
+    let ngroups = (np / CHUNK) * LANES + (np % CHUNK).min(LANES);
+    let members = |g: usize| {
+        let (c, l) = (g / LANES, g % LANES);
+        (c * CHUNK + l..((c + 1) * CHUNK).min(np)).step_by(LANES)
+    };
+    let block = (262_144 / np).clamp(16, 1024);
+    let starts: Vec<usize> = (0..nq).step_by(block).collect();
+    let parts: Vec<(Vec<u32>, Vec<f32>)> = starts
+        .par_iter()
+        .map_init(
+            || (Mat::<f32>::zeros(np, block.min(nq)), Mat::<f32>::zeros(block.min(nq), d), vec![0.0f32; ngroups]),
+            |(g, qb, gmin), &s| {
+                let e = (s + block).min(nq);
+                for j in 0..d {
+                    for i in 0..e - s {
+                        qb[(i, j)] = queries[(s + i, j)] as f32;
+                    }
+                }
+                matmul(g.subcols_mut(0, e - s), Accum::Replace, p32.as_ref(), qb.subrows(0, e - s).transpose(), 1.0f32, Par::Seq);
+                let (mut idx, mut dis) = (Vec::with_capacity((e - s) * k), Vec::with_capacity((e - s) * k));
+                let mut top: Vec<(f32, u32)> = Vec::with_capacity(k + 1);
+                let mut lows: Vec<f32> = Vec::with_capacity(k + 1);
+                for q in 0..e - s {
+                    let qn: f32 = (0..d).map(|j| qb[(q, j)] * qb[(q, j)]).sum();
+                    let col = g.col(q).try_as_col_major().expect("an owned matrix is column-major").as_slice();
+                    group_minima(&norms, col, gmin);
+                    // The k-th smallest group minimum (k smallest kept in order).
+                    lows.clear();
+                    for &m in gmin.iter() {
+                        if lows.len() < k || m < lows[lows.len() - 1] {
+                            let pos = lows.partition_point(|&x| x <= m);
+                            lows.insert(pos, m);
+                            lows.truncate(k);
+                        }
+                    }
+                    let bound = lows.last().copied().unwrap_or(f32::INFINITY);
+                    top.clear();
+                    for (gi, &m) in gmin.iter().enumerate() {
+                        if m > bound {
+                            continue;
+                        }
+                        for j in members(gi) {
+                            let v = norms[j] - 2.0 * col[j];
+                            if v.is_nan() {
+                                continue;
+                            }
+                            if top.len() < k || v < top[top.len() - 1].0 || (v == top[top.len() - 1].0 && (j as u32) < top[top.len() - 1].1) {
+                                let pos = top.partition_point(|x| x.0 < v || (x.0 == v && x.1 < j as u32));
+                                top.insert(pos, (v, j as u32));
+                                top.truncate(k);
+                            }
+                        }
+                    }
+                    // Fewer than k points at a number distance: the rest at infinity.
+                    for j in 0..np {
+                        if top.len() >= k {
+                            break;
+                        }
+                        if !top.iter().any(|t| t.1 as usize == j) {
+                            top.push((f32::INFINITY, j as u32));
+                        }
+                    }
+                    for &(v, j) in &top {
+                        idx.push(j);
+                        dis.push((v + qn).max(0.0));
+                    }
+                }
+                (idx, dis)
+            },
+        )
+        .collect();
+    let (mut idx, mut dis) = (Vec::with_capacity(nq * k), Vec::with_capacity(nq * k));
+    for (a, b) in parts {
+        idx.extend(a);
+        dis.extend(b);
+    }
+    (idx, dis)
+}
+
 /// The rows of `m` (`n x d`) one after the other (`n * d` values), copied by blocks of rows so
 /// that both the reads down the columns and the writes along the rows stay in cache.
 fn row_major(m: MatRef<'_, f64>) -> Vec<f64> {

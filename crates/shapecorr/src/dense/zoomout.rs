@@ -7,6 +7,7 @@
 
 use super::local_nn::LocalSearch;
 use super::nn::nearest_rows;
+use super::transport::{transport_map, TransportOptions};
 use faer::linalg::matmul::matmul;
 use faer::{Accum, Mat, MatRef, Par};
 
@@ -18,18 +19,20 @@ use faer::{Accum, Mat, MatRef, Par};
 /// `c_ba` shrinks, which measurably matters (TOSCA cat0 -> cat1: mean error x100 7.3 with
 /// the other form, see the README).
 pub fn pointwise_from_fmap(phi_a: MatRef<'_, f64>, phi_b: MatRef<'_, f64>, c_ba: &Mat<f64>) -> Vec<usize> {
-    pointwise_from_fmap_with(phi_a, phi_b, c_ba, None)
+    pointwise_from_fmap_with(phi_a, phi_b, c_ba, None, None)
 }
 
 /// [`pointwise_from_fmap`], with the nearest neighbours of [`LocalSearch`] when `local` is
-/// given (`phi_a` and `phi_b` then hold every vertex of its meshes).
-pub fn pointwise_from_fmap_with(phi_a: MatRef<'_, f64>, phi_b: MatRef<'_, f64>, c_ba: &Mat<f64>, local: Option<&LocalSearch>) -> Vec<usize> {
+/// given (`phi_a` and `phi_b` then hold every vertex of its meshes), else with the entropic
+/// transport of [`transport_map`] on the same embeddings when `transport` is given.
+pub fn pointwise_from_fmap_with(phi_a: MatRef<'_, f64>, phi_b: MatRef<'_, f64>, c_ba: &Mat<f64>, local: Option<&LocalSearch>, transport: Option<&TransportOptions>) -> Vec<usize> {
     let (ka, kb) = (c_ba.nrows(), c_ba.ncols());
     let mut p = Mat::<f64>::zeros(phi_b.nrows(), ka);
     matmul(p.as_mut(), Accum::Replace, phi_b.subcols(0, kb), c_ba.transpose(), 1.0, Par::Seq);
-    match local {
-        Some(l) => l.nearest_rows(p.as_ref(), phi_a.subcols(0, ka)),
-        None => nearest_rows(p.as_ref(), phi_a.subcols(0, ka)),
+    match (local, transport) {
+        (Some(l), _) => l.nearest_rows(p.as_ref(), phi_a.subcols(0, ka)),
+        (None, Some(t)) => transport_map(p.as_ref(), phi_a.subcols(0, ka), t),
+        (None, None) => nearest_rows(p.as_ref(), phi_a.subcols(0, ka)),
     }
 }
 
@@ -56,11 +59,17 @@ pub struct ZoomOutOptions {
     /// 0: every vertex (the M-weighted projection). The final map is always computed for every
     /// vertex.
     pub subsample: usize,
+    /// Pointwise maps (intermediate and final) by entropic transport on nearest neighbours
+    /// ([`super::transport`]) instead of the nearest neighbour; None (the default): nearest
+    /// neighbours. The final map of a pair searched in mesh neighbourhoods ([`LocalSearch`])
+    /// stays the nearest neighbour. The correspondence pipeline uses it in its last step only
+    /// (`correspond::PolishOptions`).
+    pub transport: Option<TransportOptions>,
 }
 
 impl Default for ZoomOutOptions {
     fn default() -> Self {
-        ZoomOutOptions { k_end: 100, step: 5, subsample: 1000 }
+        ZoomOutOptions { k_end: 100, step: 5, subsample: 1000, transport: None }
     }
 }
 
@@ -84,7 +93,7 @@ pub fn zoomout(phi_a: MatRef<'_, f64>, mass_a: &[f64], phi_b: MatRef<'_, f64>, c
 /// [`pointwise_from_fmap_with`]); the intermediate maps, on the subsample, stay exact.
 pub fn zoomout_with(phi_a: MatRef<'_, f64>, mass_a: &[f64], phi_b: MatRef<'_, f64>, c0: &Mat<f64>, opts: &ZoomOutOptions, sample: Option<&[usize]>, local: Option<&LocalSearch>) -> ZoomOut {
     let (c, iterations) = zoomout_fmap(phi_a, mass_a, phi_b, c0, opts, sample);
-    let images = pointwise_from_fmap_with(phi_a, phi_b, &c, local);
+    let images = pointwise_from_fmap_with(phi_a, phi_b, &c, local, opts.transport.as_ref());
     ZoomOut { c_ba: c, images, iterations }
 }
 
@@ -93,7 +102,7 @@ pub fn zoomout_with(phi_a: MatRef<'_, f64>, mass_a: &[f64], phi_b: MatRef<'_, f6
 pub fn zoomout_at(phi_a: MatRef<'_, f64>, mass_a: &[f64], phi_b: MatRef<'_, f64>, c0: &Mat<f64>, opts: &ZoomOutOptions, sample: Option<&[usize]>, rows: &[usize]) -> (Mat<f64>, Vec<usize>) {
     let (c, _) = zoomout_fmap(phi_a, mass_a, phi_b, c0, opts, sample);
     let sub = Mat::from_fn(rows.len(), phi_a.ncols(), |i, j| phi_a[(rows[i], j)]);
-    let images = pointwise_from_fmap(sub.as_ref(), phi_b, &c);
+    let images = pointwise_from_fmap_with(sub.as_ref(), phi_b, &c, None, opts.transport.as_ref());
     (c, images)
 }
 
@@ -111,14 +120,14 @@ fn zoomout_fmap(phi_a: MatRef<'_, f64>, mass_a: &[f64], phi_b: MatRef<'_, f64>, 
         let knext = (k + step).min(k_end);
         c = match &sub_a {
             Some(sa) => {
-                let images = pointwise_from_fmap(sa.as_ref(), phi_b, &c);
+                let images = pointwise_from_fmap_with(sa.as_ref(), phi_b, &c, None, opts.transport.as_ref());
                 least_squares_fmap(sa.as_ref(), phi_b, &images, knext, knext).unwrap_or_else(|| {
-                    let full = pointwise_from_fmap(phi_a, phi_b, &c);
+                    let full = pointwise_from_fmap_with(phi_a, phi_b, &c, None, opts.transport.as_ref());
                     fmap_from_pointwise(phi_a, mass_a, phi_b, &full, knext, knext)
                 })
             }
             _ => {
-                let images = pointwise_from_fmap(phi_a, phi_b, &c);
+                let images = pointwise_from_fmap_with(phi_a, phi_b, &c, None, opts.transport.as_ref());
                 fmap_from_pointwise(phi_a, mass_a, phi_b, &images, knext, knext)
             }
         };

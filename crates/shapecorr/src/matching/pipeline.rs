@@ -382,7 +382,7 @@ pub fn match_shapes(
         DenseShape { mesh: b.mesh, mass: &b.lb.mass, pairs: b.pairs },
     );
     let kmax = a.pairs.values.len().min(b.pairs.values.len());
-    let quick = ZoomOutOptions { k_end: 50.min(kmax), step: 5, subsample: opts.quick_subsample };
+    let quick = ZoomOutOptions { k_end: 50.min(kmax), step: 5, subsample: opts.quick_subsample, transport: None };
     let want_solver = opts.spectral_start || opts.orientation_test == OrientationTest::Spectral || opts.polish == Polish::Spectral;
     let spectral_stage = || -> Result<(Option<DenseSolver>, Option<Vec<usize>>, Option<Vec<usize>>, f64)> {
         let t = Instant::now();
