@@ -2,9 +2,9 @@
 //! each query's nearest neighbours (after Pai et al., "Fast Sinkhorn Filters", CVPR 2021).
 //!
 //! The nearest-neighbour step of ZoomOut is many-to-one: on TOSCA cat0 -> cat1 the final map
-//! reaches 58% of B's vertices, where the ground truth reaches about 75% of them, and a few
-//! points of B (those the shrinking of a noisy functional map leaves nearest to many queries)
-//! take many images. Here each query spreads unit mass over its `neighbours` nearest points
+//! reaches 57.5% of B's vertices, on FAUST tr_reg_080 -> tr_reg_081 75.8% (82.6% after the
+//! transport polish of [`crate::correspond::PolishOptions`]), and a few points of B (those
+//! the shrinking of a noisy functional map leaves nearest to many queries) take many images. Here each query spreads unit mass over its `neighbours` nearest points
 //! with weights `exp(-|q_i - p_j|^2 / eps)`, and Sinkhorn's scaling asks every point to
 //! receive its share: potentials `f` (queries) and `g` (points) with
 //!   `f_i = log(1/nq) - log sum_j exp(g_j - c_ij)`,
