@@ -546,10 +546,13 @@ pub fn correspond(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progress
                 for f in finals.iter_mut() {
                     f.kept = f.start == ci;
                 }
-                // The kept map's distortion at the repair samples, unless it was not measured.
+                // The kept map's distortion at the repair samples (unless it was measured, or
+                // neither the polish nor the refined candidate needs it).
+                let needed = opts.refined_sparse || (opts.polish.is_some() && d.zoomout.is_some());
                 let mut distortion = match finals.iter().find(|f| f.kept) {
                     Some(f) if metric.is_some() => f.distortion,
-                    _ => mean_distortion(&repair_metric.distortion(rows_b, b.area(), &dm.map.images)?.1),
+                    _ if needed => mean_distortion(&repair_metric.distortion(rows_b, b.area(), &dm.map.images)?.1),
+                    _ => f64::NAN,
                 };
                 if let (Some(p), Some(z)) = (&opts.polish, &d.zoomout) {
                     let t = Instant::now();

@@ -90,7 +90,8 @@ pub fn zoomout(phi_a: MatRef<'_, f64>, mass_a: &[f64], phi_b: MatRef<'_, f64>, c
 }
 
 /// [`zoomout`] whose final map (every vertex of A) uses `local` (see
-/// [`pointwise_from_fmap_with`]); the intermediate maps, on the subsample, stay exact.
+/// [`pointwise_from_fmap_with`]); the intermediate maps, on the subsample, keep the exact
+/// search (or `opts.transport`).
 pub fn zoomout_with(phi_a: MatRef<'_, f64>, mass_a: &[f64], phi_b: MatRef<'_, f64>, c0: &Mat<f64>, opts: &ZoomOutOptions, sample: Option<&[usize]>, local: Option<&LocalSearch>) -> ZoomOut {
     let (c, iterations) = zoomout_fmap(phi_a, mass_a, phi_b, c0, opts, sample);
     let images = pointwise_from_fmap_with(phi_a, phi_b, &c, local, opts.transport.as_ref());
