@@ -1,7 +1,9 @@
-//! Exact nearest neighbours between point sets in a spectral embedding.
+//! Nearest neighbours between point sets in a spectral embedding: the exact nearest one
+//! ([`nearest_rows`]) and the `k` nearest in single precision ([`nearest_k_rows`], for the
+//! weights of [`super::transport`]).
 //!
 //! Spectral embeddings have tens to hundreds of coordinates of similar spread, where kd-trees
-//! prune little; this is an exact brute-force search through blocked matrix products
+//! prune little; both are brute-force searches through blocked matrix products
 //! (`|q - p|^2 = |q|^2 + |p|^2 - 2 q.p`), parallel over blocks of queries. Memory stays
 //! `O(block * points)`.
 
