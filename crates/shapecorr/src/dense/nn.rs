@@ -26,48 +26,15 @@ fn screen_tol(d: usize) -> f32 {
 
 /// The smallest of `norms[j] - 2 col[j]` over each chunk of `CHUNK` consecutive points
 /// (written to `chunk_min`, one per chunk, the last one possibly partial), and over all
-/// (infinity when empty or all NaN). Written without branches so that it vectorises; on
-/// x86-64 with AVX2 (checked at run time) it is compiled for that instruction set.
-fn min_shifted(norms: &[f32], col: &[f32], chunk_min: &mut Vec<f32>) -> f32 {
-    #[cfg(target_arch = "x86_64")]
-    {
-        if std::arch::is_x86_feature_detected!("avx2") {
-            // SAFETY: the CPU supports AVX2, checked just above.
-            return unsafe { min_avx2(norms, col, chunk_min) };
-        }
-    }
-    min_lanes(norms, col, chunk_min)
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-unsafe fn min_avx2(norms: &[f32], col: &[f32], chunk_min: &mut Vec<f32>) -> f32 {
-    min_lanes(norms, col, chunk_min)
-}
-
-#[inline(always)]
-fn min_lanes(norms: &[f32], col: &[f32], chunk_min: &mut Vec<f32>) -> f32 {
-    let n = norms.len().min(col.len());
+/// (infinity when empty or all NaN): the minima of each chunk's lane groups
+/// ([`group_minima`], written to `groups`), reduced.
+fn min_shifted(norms: &[f32], col: &[f32], groups: &mut Vec<f32>, chunk_min: &mut Vec<f32>) -> f32 {
+    groups.resize(group_count(norms.len().min(col.len())), 0.0);
+    group_minima(norms, col, groups);
     chunk_min.clear();
     let mut out = f32::INFINITY;
-    for (nc, cc) in norms[..n].chunks(CHUNK).zip(col[..n].chunks(CHUNK)) {
-        // Vertical minima over lanes, then one horizontal minimum per chunk.
-        let mut best = [f32::INFINITY; LANES];
-        let full = nc.len() / LANES * LANES;
-        for (nl, cl) in nc[..full].chunks_exact(LANES).zip(cc[..full].chunks_exact(LANES)) {
-            for l in 0..LANES {
-                let d = nl[l] - 2.0 * cl[l];
-                best[l] = if d < best[l] { d } else { best[l] };
-            }
-        }
-        let mut m = f32::INFINITY;
-        for x in best {
-            m = if x < m { x } else { m };
-        }
-        for j in full..nc.len() {
-            let d = nc[j] - 2.0 * cc[j];
-            m = if d < m { d } else { m };
-        }
+    for g in groups.chunks(LANES) {
+        let m = g.iter().fold(f32::INFINITY, |m, &x| if x < m { x } else { m });
         chunk_min.push(m);
         out = if m < out { m } else { out };
     }
@@ -119,8 +86,8 @@ pub fn nearest_rows(points: MatRef<'_, f64>, queries: MatRef<'_, f64>) -> Vec<us
     let parts: Vec<Vec<usize>> = starts
         .par_iter()
         .map_init(
-            || (Mat::<f32>::zeros(np, block.min(nq)), Mat::<f32>::zeros(block.min(nq), d), Vec::with_capacity(np / CHUNK + 1), vec![0.0f64; block.min(nq) * d]),
-            |(g, qb, chunks, qrows), &s| {
+            || (Mat::<f32>::zeros(np, block.min(nq)), Mat::<f32>::zeros(block.min(nq), d), Vec::with_capacity(group_count(np)), Vec::with_capacity(np / CHUNK + 1), vec![0.0f64; block.min(nq) * d]),
+            |(g, qb, groups, chunks, qrows), &s| {
                 let e = (s + block).min(nq);
                 // The block of queries in single precision (column-major, for the product) and
                 // in double precision (row-major, for the checks).
@@ -135,7 +102,7 @@ pub fn nearest_rows(points: MatRef<'_, f64>, queries: MatRef<'_, f64>) -> Vec<us
                 (0..e - s)
                     .map(|q| {
                         let col = g.col(q).try_as_col_major().expect("an owned matrix is column-major").as_slice();
-                        let lo = min_shifted(&norms32, col, chunks);
+                        let lo = min_shifted(&norms32, col, groups, chunks);
                         let qv = &qrows[q * d..(q + 1) * d];
                         let qn: f64 = qv.iter().map(|x| x * x).sum();
                         let tol = rel_tol * (qn as f32 + max_norm) + f32::MIN_POSITIVE;
@@ -161,10 +128,16 @@ pub fn nearest_rows(points: MatRef<'_, f64>, queries: MatRef<'_, f64>) -> Vec<us
     parts.into_iter().flatten().collect()
 }
 
-/// The minima of `norms[j] - 2 col[j]` over the lane groups of [`nearest_k_rows`]: group
+/// Lane groups of `n` points: `LANES` per chunk of `CHUNK` (fewer in a short last chunk).
+fn group_count(n: usize) -> usize {
+    (n / CHUNK) * LANES + (n % CHUNK).min(LANES)
+}
+
+/// The minima of `norms[j] - 2 col[j]` over lane groups (`out`: [`group_count`] entries): group
 /// `g = c * LANES + l` holds the points `c * CHUNK + l + LANES t` (`t` in `0..CHUNK / LANES`)
 /// of chunk `c`. NaN values never count (infinity when a group has no other). Written
-/// without branches (vertical minima over lanes); compiled for AVX2 where the CPU has it.
+/// without branches (vertical minima over lanes) so that it vectorises; on x86-64 with AVX2
+/// (checked at run time) it is compiled for that instruction set.
 fn group_minima(norms: &[f32], col: &[f32], out: &mut [f32]) {
     #[cfg(target_arch = "x86_64")]
     {
@@ -227,8 +200,7 @@ pub fn nearest_k_rows(points: MatRef<'_, f64>, queries: MatRef<'_, f64>, k: usiz
             *n += p32[(j, c)] * p32[(j, c)];
         }
     }
-    // Groups: LANES per chunk (fewer in a short last chunk).
-    let ngroups = (np / CHUNK) * LANES + (np % CHUNK).min(LANES);
+    let ngroups = group_count(np);
     let members = |g: usize| {
         let (c, l) = (g / LANES, g % LANES);
         (c * CHUNK + l..((c + 1) * CHUNK).min(np)).step_by(LANES)
@@ -354,17 +326,17 @@ mod tests {
             let col: Vec<f32> = (0..n).map(|_| next()).collect();
             let plain = (0..n).map(|j| norms[j] - 2.0 * col[j]).fold(f32::INFINITY, |a, b| if b < a { b } else { a });
             let mut chunks = Vec::new();
-            assert_eq!(min_shifted(&norms, &col, &mut chunks), plain, "n = {n}");
+            assert_eq!(min_shifted(&norms, &col, &mut Vec::new(), &mut chunks), plain, "n = {n}");
             assert_eq!(chunks.len(), n.div_ceil(super::CHUNK));
             for (c, &m) in chunks.iter().enumerate() {
                 let lo = (c * super::CHUNK..((c + 1) * super::CHUNK).min(n)).map(|j| norms[j] - 2.0 * col[j]).fold(f32::INFINITY, |a, b| if b < a { b } else { a });
                 assert_eq!(m, lo, "n = {n}, chunk {c}");
             }
         }
-        assert_eq!(min_shifted(&[f32::NAN; 11], &[0.0; 11], &mut Vec::new()), f32::INFINITY);
+        assert_eq!(min_shifted(&[f32::NAN; 11], &[0.0; 11], &mut Vec::new(), &mut Vec::new()), f32::INFINITY);
         let mut v = vec![f32::INFINITY; 19];
         v[13] = 1.0;
         v[5] = f32::NAN;
-        assert_eq!(min_shifted(&v, &[0.0; 19], &mut Vec::new()), 1.0);
+        assert_eq!(min_shifted(&v, &[0.0; 19], &mut Vec::new(), &mut Vec::new()), 1.0);
     }
 }
