@@ -173,8 +173,8 @@ fn log_sum_exp(x: &mut [f64]) -> f64 {
 }
 
 /// `e^x` for `x <= 0`, relative error below 1e-6 (0 at `x <= -700`): `2^n` times a degree-7
-/// Taylor polynomial of `2^f`, `f = x log2(e) - n` in `[0, 1)`. About five times faster than
-/// the library's `exp`, which took a third of a match's time here.
+/// Taylor polynomial of `2^f`, `f = x log2(e) - n` in `[0, 1)`. The library's `exp` had 35%
+/// of a match's CPU samples (perf) in a prototype with transport in every ZoomOut.
 #[inline(always)]
 fn fast_exp(x: f64) -> f64 {
     let t = x.max(-700.0) * std::f64::consts::LOG2_E;
