@@ -142,6 +142,12 @@ pub struct PipelineArgs {
     /// ... times the WKS residual of each final map to this power (0: not used).
     #[arg(long, default_value_t = CorrespondOptions::default().final_residual_power)]
     pub final_residual_power: f64,
+    /// ... times the seam length of each final map (edges of A torn apart on B, units of
+    /// sqrt(area)), floored at --final-seam-floor, to this power (0: not used).
+    #[arg(long, default_value_t = CorrespondOptions::default().final_seam_power)]
+    pub final_seam_power: f64,
+    #[arg(long, default_value_t = CorrespondOptions::default().final_seam_floor)]
+    pub final_seam_floor: f64,
     /// When the kept map's orientation agreement is below this, more screened starts are
     /// finished too (0: never) ...
     #[arg(long, default_value_t = CorrespondOptions::default().retry_orientation)]
@@ -149,6 +155,13 @@ pub struct PipelineArgs {
     /// ... and one replaces it when it is more direct by more than this and scores lower.
     #[arg(long, default_value_t = CorrespondOptions::default().retry_margin)]
     pub retry_margin: f64,
+    /// ... or when the kept map's seam length is above this (inf: never for the seam) ...
+    #[arg(long, default_value_t = CorrespondOptions::default().retry_seam)]
+    pub retry_seam: f64,
+    /// ... and a retried map replaces it only when its WKS residual is at most this times the
+    /// kept map's.
+    #[arg(long, default_value_t = CorrespondOptions::default().retry_residual_ratio)]
+    pub retry_residual_ratio: f64,
     /// ... at most this many, those with the lowest screened score (distortion over orientation
     /// agreement to --final-power), in parallel (0: every distinct screened start).
     #[arg(long, default_value_t = CorrespondOptions::default().retry_starts)]
@@ -237,6 +250,10 @@ impl PipelineArgs {
             ("--final-residual-power", self.final_residual_power, false),
             ("--retry-orientation", self.retry_orientation, false),
             ("--retry-margin", self.retry_margin, false),
+            ("--final-seam-power", self.final_seam_power, false),
+            ("--final-seam-floor", self.final_seam_floor, true),
+            ("--retry-seam", self.retry_seam, true),
+            ("--retry-residual-ratio", self.retry_residual_ratio, true),
             ("--retry-screen-ratio", self.retry_screen_ratio, true),
             ("--transport-epsilon", self.transport_epsilon, true),
             ("--transport-relax", self.transport_relax, true),
@@ -328,7 +345,7 @@ impl PipelineArgs {
             o => bail!("unknown --start-choice '{o}': orientation or ranks"),
         };
         let repair = Some(shapecorr::dense::repair::RepairOptions { rounds: self.repair_rounds, outlier_factor: self.repair_factor, k_start: self.repair_k_start, ..Default::default() });
-        Ok(CorrespondOptions { sparse, k_sparse: self.k_sparse, dense, start, landmark_ratio: self.landmark_ratio, repair, final_candidates: self.final_candidates, free_final: !self.no_free_final, choice, final_orientation_power: self.final_power, final_residual_power: self.final_residual_power, retry_orientation: self.retry_orientation, retry_margin: self.retry_margin, retry_starts: self.retry_starts, retry_screen_ratio: self.retry_screen_ratio, spectral_sparse: self.spectral_sparse, refined_sparse: !self.no_refined_sparse, polish: (self.transport_iterations > 0).then_some(PolishOptions { transport: TransportOptions { neighbours: self.transport_neighbours, epsilon: self.transport_epsilon, iterations: self.transport_iterations, relax: self.transport_relax }, from: self.polish_from, ..Default::default() }), ..Default::default() })
+        Ok(CorrespondOptions { sparse, k_sparse: self.k_sparse, dense, start, landmark_ratio: self.landmark_ratio, repair, final_candidates: self.final_candidates, free_final: !self.no_free_final, choice, final_orientation_power: self.final_power, final_residual_power: self.final_residual_power, final_seam_power: self.final_seam_power, final_seam_floor: self.final_seam_floor, retry_seam: self.retry_seam, retry_residual_ratio: self.retry_residual_ratio, retry_orientation: self.retry_orientation, retry_margin: self.retry_margin, retry_starts: self.retry_starts, retry_screen_ratio: self.retry_screen_ratio, spectral_sparse: self.spectral_sparse, refined_sparse: !self.no_refined_sparse, polish: (self.transport_iterations > 0).then_some(PolishOptions { transport: TransportOptions { neighbours: self.transport_neighbours, epsilon: self.transport_epsilon, iterations: self.transport_iterations, relax: self.transport_relax }, from: self.polish_from, ..Default::default() }), ..Default::default() })
     }
 
     fn fine(&self) -> usize {
@@ -341,6 +358,16 @@ impl PipelineArgs {
     }
 
     fn parameters(&self) -> serde_json::Value {
+        let mut p = self.parameters_main();
+        // (Apart: one json! of every key exceeds the macro's recursion limit.)
+        p["final_seam_power"] = json!(self.final_seam_power);
+        p["final_seam_floor"] = json!(self.final_seam_floor);
+        p["retry_seam"] = json!(self.retry_seam);
+        p["retry_residual_ratio"] = json!(self.retry_residual_ratio);
+        p
+    }
+
+    fn parameters_main(&self) -> serde_json::Value {
         json!({
             "descriptor": self.descriptor, "metric": self.metric, "alpha": self.alpha, "coarse": self.coarse,
             "fine": self.fine(), "constraint": self.constraint, "candidates": self.candidates,
@@ -472,7 +499,7 @@ fn polish_json(c: &Correspondence) -> serde_json::Value {
 fn finals_json(c: &Correspondence) -> serde_json::Value {
     json!(c.finals.iter().map(|f| json!({
         "start": f.start, "score": f.score, "distortion": f.distortion,
-        "orientation_agreement": f.orientation_agreement, "descriptor_residual": f.descriptor_residual, "kept": f.kept,
+        "orientation_agreement": f.orientation_agreement, "descriptor_residual": f.descriptor_residual, "seam": f.seam, "kept": f.kept,
     })).collect::<Vec<_>>())
 }
 

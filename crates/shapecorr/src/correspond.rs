@@ -78,20 +78,31 @@ pub struct CorrespondOptions {
     /// How the first start is chosen among the screened ones (see [`StartChoice`]).
     pub choice: StartChoice,
     /// The final maps are compared by mean sample distortion over orientation agreement to
-    /// this power, times the WKS residual to [`CorrespondOptions::final_residual_power`]
-    /// (lowest wins).
+    /// this power, times the WKS residual to [`CorrespondOptions::final_residual_power`] and
+    /// the seam to [`CorrespondOptions::final_seam_power`] (lowest wins).
     pub final_orientation_power: i32,
     /// Power of the descriptor residual (see [`FinalMap::descriptor_residual`]) in the final
     /// score (0: not used).
     pub final_residual_power: f64,
+    /// The final score is also multiplied by the map's seam length (see [`FinalMap::seam`]),
+    /// floored at `final_seam_floor`, to this power (0: not used).
+    pub final_seam_power: f64,
+    /// See [`CorrespondOptions::final_seam_power`] (units of sqrt(area of A)).
+    pub final_seam_floor: f64,
     /// When the kept final map's orientation agreement is below this, up to `retry_starts`
     /// more screened starts (those that pass `retry_screen_ratio`) are finished too (0:
     /// never); one replaces the kept map when its orientation agreement is above the kept
-    /// one's by more than `retry_margin`, its WKS residual is not higher and its score is
-    /// lower.
+    /// one's by more than `retry_margin`, its WKS residual is at most `retry_residual_ratio`
+    /// times the kept one's and its score is lower.
     pub retry_orientation: f64,
     /// See [`CorrespondOptions::retry_orientation`] (a share of the area, like the agreement).
     pub retry_margin: f64,
+    /// The retry also runs when the kept map's seam (see [`FinalMap::seam`]) is longer than
+    /// this (`f64::INFINITY`: never for its seam).
+    pub retry_seam: f64,
+    /// A retried map replaces the kept one only when its WKS residual is at most this times
+    /// the kept map's (1: not higher).
+    pub retry_residual_ratio: f64,
     /// The most starts the retry finishes, in parallel: of the distinct screened starts not
     /// finished yet, those with the lowest screened score (distortion at the screening samples
     /// over orientation agreement to `final_orientation_power`). 0: all of them.
@@ -165,6 +176,13 @@ pub const LANDMARK_RATIO: f64 = 0.6;
 pub const RETRY_ORIENTATION: f64 = 0.85;
 pub const RETRY_MARGIN: f64 = 0.0;
 pub const RETRY_STARTS: usize = 2;
+/// Defaults of [`CorrespondOptions::final_seam_power`], [`CorrespondOptions::final_seam_floor`],
+/// [`CorrespondOptions::retry_seam`] and [`CorrespondOptions::retry_residual_ratio`] (see the
+/// README for the measurements).
+pub const FINAL_SEAM_POWER: f64 = 0.5;
+pub const FINAL_SEAM_FLOOR: f64 = 0.5;
+pub const RETRY_SEAM: f64 = f64::INFINITY;
+pub const RETRY_RESIDUAL_RATIO: f64 = 1.05;
 /// Default of [`CorrespondOptions::retry_screen_ratio`].
 pub const RETRY_SCREEN_RATIO: f64 = 1.0;
 
@@ -183,7 +201,7 @@ pub enum Start {
 
 impl Default for CorrespondOptions {
     fn default() -> Self {
-        CorrespondOptions { sparse: MatchOptions::default(), k_sparse: 50, dense: Some(DenseOptions::default()), screen_candidates: 4, screen_samples: 32, start: Start::Auto, landmark_ratio: LANDMARK_RATIO, repair: Some(RepairOptions::default()), repair_samples: 64, final_candidates: 1, free_final: true, choice: StartChoice::Ranks, final_orientation_power: 4, final_residual_power: 3.0, retry_orientation: RETRY_ORIENTATION, retry_margin: RETRY_MARGIN, retry_starts: RETRY_STARTS, retry_screen_ratio: RETRY_SCREEN_RATIO, spectral_sparse: false, refined_sparse: true, polish: Some(PolishOptions::default()) }
+        CorrespondOptions { sparse: MatchOptions::default(), k_sparse: 50, dense: Some(DenseOptions::default()), screen_candidates: 4, screen_samples: 32, start: Start::Auto, landmark_ratio: LANDMARK_RATIO, repair: Some(RepairOptions::default()), repair_samples: 64, final_candidates: 1, free_final: true, choice: StartChoice::Ranks, final_orientation_power: 4, final_residual_power: 3.0, final_seam_power: FINAL_SEAM_POWER, final_seam_floor: FINAL_SEAM_FLOOR, retry_orientation: RETRY_ORIENTATION, retry_margin: RETRY_MARGIN, retry_seam: RETRY_SEAM, retry_residual_ratio: RETRY_RESIDUAL_RATIO, retry_starts: RETRY_STARTS, retry_screen_ratio: RETRY_SCREEN_RATIO, spectral_sparse: false, refined_sparse: true, polish: Some(PolishOptions::default()) }
     }
 }
 
@@ -216,11 +234,13 @@ pub struct Correspondence {
     /// orientation, agreement at least 0.5, or all if none does), up to `final_candidates`
     /// starts, follow. Each is taken to the full map and repaired; the final map with the least
     /// sample distortion over orientation agreement to the power
-    /// `final_orientation_power`, times the WKS residual to `final_residual_power`, is kept.
-    /// When that map's orientation agreement is below `retry_orientation`, up to
-    /// `retry_starts` of the remaining screened starts are finished too (those screened below
-    /// `retry_screen_ratio` times its start), and one replaces it if it is more direct by more
-    /// than `retry_margin`, has no higher WKS residual and scores lower.
+    /// `final_orientation_power`, times the WKS residual to `final_residual_power`, times its
+    /// seam length (floored at `final_seam_floor`) to `final_seam_power`, is kept.
+    /// When that map's orientation agreement is below `retry_orientation` (or its seam is
+    /// longer than `retry_seam`), up to `retry_starts` of the remaining screened starts are
+    /// finished too (those screened below `retry_screen_ratio` times its start), and one
+    /// replaces it if it is more direct by more than `retry_margin`, has a WKS residual at
+    /// most `retry_residual_ratio` times its own and scores lower.
     pub chosen: Option<usize>,
     /// What each round of the repair did (empty when off).
     pub repair: Vec<RepairRound>,
@@ -249,8 +269,10 @@ pub struct FinalMap {
     /// keeps the orientation and nearly the metric still raises it. NaN when not computed
     /// (`final_residual_power` 0).
     pub descriptor_residual: f64,
-    /// `distortion / orientation^p * residual^q` (see [`CorrespondOptions`]): the lowest is
-    /// kept.
+    /// Length of the map's tears (see [`crate::dense::seam`]; units of sqrt(area of A)).
+    pub seam: f64,
+    /// `distortion / orientation^p * residual^q * max(seam, floor)^r` (see
+    /// [`CorrespondOptions`]): the lowest is kept.
     pub score: f64,
     pub kept: bool,
 }
@@ -478,30 +500,31 @@ pub fn correspond(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progress
             }
             // Without repair rounds, a single final map needs no distortion.
             let metric = (repair_opts.rounds > 0 || starts.len() > 1).then_some(repair_metric);
-            let mut best: Option<(f64, usize, DenseMap, Vec<RepairRound>, f64)> = None;
+            let mut best: Option<(f64, usize, DenseMap, Vec<RepairRound>, f64, f64)> = None;
             // One start to the full map: ZoomOut, the repair, and the score (the landmark-free
             // start's may be done already).
-            let mut finish = |ci: usize, label: String| -> Result<(f64, f64, DenseMap, Vec<RepairRound>)> {
+            let mut finish = |ci: usize, label: String| -> Result<(f64, f64, DenseMap, Vec<RepairRound>, f64)> {
                 let f = match finished.take_if(|_| sources[ci].is_none()) {
                     Some(h) => h.join().unwrap_or_else(|e| std::panic::resume_unwind(e))?,
                     None => finish_start(solver, b, rows_b, metric, repair_opts, wks_residual.as_ref(), opts, quick_maps[ci].clone())?,
                 };
                 timings.push((label, f.seconds));
                 finals.push(f.final_map(ci));
-                Ok((f.score, f.residual, f.dm, f.rounds))
+                Ok((f.score, f.residual, f.dm, f.rounds, f.seam))
             };
             for (n, &ci) in starts.iter().enumerate() {
                 progress(&format!("dense stage: full map from start {} of {}", n + 1, starts.len()));
-                let (score, res, dm, rounds) = finish(ci, format!("dense_final_{}", n + 1))?;
+                let (score, res, dm, rounds, seam) = finish(ci, format!("dense_final_{}", n + 1))?;
                 if best.as_ref().is_none_or(|b| score < b.0) {
-                    best = Some((score, ci, dm, rounds, res));
+                    best = Some((score, ci, dm, rounds, res, seam));
                 }
             }
             // A kept map that turns many faces over is often a partial flip (an arm or the upper
             // body sent onto its mirror image) whose right version is among the other screened
-            // starts: those are finished too, and one replaces it only when it is clearly more
-            // direct, has no higher descriptor residual and scores lower.
-            if let Some(kept_o) = best.as_ref().map(|b| b.2.orientation_agreement).filter(|&o| o < opts.retry_orientation) {
+            // starts (so is a map with a long seam, with `retry_seam`): those are finished too,
+            // and one replaces it only when it is more direct, has a descriptor residual at most
+            // `retry_residual_ratio` times the kept one's and scores lower.
+            if let Some(kept_o) = best.as_ref().filter(|b| b.2.orientation_agreement < opts.retry_orientation || b.5 > opts.retry_seam).map(|b| b.2.orientation_agreement) {
                 let kept_r = best.as_ref().map_or(f64::NAN, |b| b.4);
                 // The starts to try follow from the screening alone, so they are finished in
                 // parallel, then judged in order.
@@ -536,13 +559,13 @@ pub fn correspond(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progress
                     finals.push(f.final_map(ci));
                     // A half turn of a body can be more direct than a partly flipped map and less
                     // distorted; its WKS residual gives it away.
-                    let residual_ok = !(f.residual > kept_r);
+                    let residual_ok = !(f.residual > opts.retry_residual_ratio * kept_r);
                     if f.dm.orientation_agreement > kept_o + opts.retry_margin && residual_ok && best.as_ref().is_none_or(|b| f.score < b.0) {
-                        best = Some((f.score, ci, f.dm, f.rounds, f.residual));
+                        best = Some((f.score, ci, f.dm, f.rounds, f.residual, f.seam));
                     }
                 }
             }
-            if let Some((_, ci, mut dm, rounds, res)) = best {
+            if let Some((_, ci, mut dm, rounds, res, _)) = best {
                 for f in finals.iter_mut() {
                     f.kept = f.start == ci;
                 }
@@ -613,6 +636,7 @@ struct Quick {
 /// A start taken to the full map: its score terms, the map and its repair rounds.
 struct Finished {
     score: f64,
+    seam: f64,
     residual: f64,
     distortion: f64,
     dm: DenseMap,
@@ -623,7 +647,7 @@ struct Finished {
 impl Finished {
     /// The report of this map as the final of start `start` (not yet marked kept).
     fn final_map(&self, start: usize) -> FinalMap {
-        FinalMap { start, map: self.dm.map.clone(), distortion: self.distortion, orientation_agreement: self.dm.orientation_agreement, descriptor_residual: self.residual, score: self.score, kept: false }
+        FinalMap { start, map: self.dm.map.clone(), distortion: self.distortion, orientation_agreement: self.dm.orientation_agreement, descriptor_residual: self.residual, seam: self.seam, score: self.score, kept: false }
     }
 }
 
@@ -680,7 +704,11 @@ fn finish_start(solver: &DenseSolver<'_>, b: &Prepared, rows: &dyn DistanceRows,
     if residual.is_finite() {
         score *= residual.max(1e-300).powf(opts.final_residual_power);
     }
-    Ok(Finished { score, residual, distortion, dm, rounds, seconds })
+    let seam = crate::dense::seam::seam_length(solver.shapes().0.mesh, &b.mesh, &dm.map.images, crate::dense::seam::SEAM_STRETCH);
+    if opts.final_seam_power != 0.0 {
+        score *= seam.max(opts.final_seam_floor).max(1e-300).powf(opts.final_seam_power);
+    }
+    Ok(Finished { score, seam, residual, distortion, dm, rounds, seconds })
 }
 
 /// The dense map `dm` (A to B) as a sparse candidate at `samples` (vertices of A): pairs

@@ -492,3 +492,31 @@ fn reflection_symmetry_of_a_mirror_symmetric_shape() {
     assert!(e < 0.02, "symmetry error {e}");
     assert!(involution_share(&d.map.images) > 0.8);
 }
+
+#[test]
+fn recovered_maps_have_no_seam_and_a_swap_of_halves_tears() {
+    // The bent strip's recovered map follows the surface: no edge of A is torn apart on B, and
+    // each finished map's reported seam is its seam. The same map with the two halves of the
+    // strip exchanged (columns shifted by half the length) is torn between them.
+    use shapecorr::dense::seam::{seam_length, SEAM_STRETCH};
+    let (nx, ny) = (48, 12);
+    let a = shapes::grid(nx, ny, 4.0, 1.0);
+    let b = shapes::bent_strip(nx, ny, 4.0, 1.0, 1.2);
+    let (pa, pb) = (Prepared::new(a.clone(), 100).unwrap(), Prepared::new(b.clone(), 100).unwrap());
+    let c = correspond(&pa, &pb, &quick_options(), &mut |_| {}).unwrap();
+    let d = c.dense.expect("dense map");
+    let s = seam_length(&a, &b, &d.map.images, SEAM_STRETCH);
+    assert!(s < 0.05, "seam of the recovered map {s}");
+    assert!(!c.finals.is_empty());
+    for f in &c.finals {
+        assert_eq!(f.seam, seam_length(&a, &b, &f.map.images, SEAM_STRETCH));
+    }
+    let cols = nx + 1;
+    let half = cols / 2;
+    let swapped: Vec<usize> = (0..a.num_vertices()).map(|v| {
+        let (i, j) = (v % cols, v / cols);
+        d.map.images[j * cols + (i + half) % cols]
+    }).collect();
+    let t = seam_length(&a, &b, &swapped, SEAM_STRETCH);
+    assert!(t > 0.5 && t > 20.0 * s, "seam of the swapped map {t} (recovered {s})");
+}

@@ -18,6 +18,7 @@ pub mod nn;
 pub mod operators;
 pub mod local_nn;
 pub mod repair;
+pub mod seam;
 pub mod symmetry;
 pub mod transport;
 pub mod zoomout;
@@ -159,6 +160,11 @@ pub struct DenseSolver<'a> {
 }
 
 impl<'a> DenseSolver<'a> {
+    /// The source shape A and the target shape B.
+    pub fn shapes(&self) -> (&DenseShape<'a>, &DenseShape<'a>) {
+        (self.a, self.b)
+    }
+
     pub fn new(a: &'a DenseShape<'a>, b: &'a DenseShape<'a>, opts: &DenseOptions) -> Result<DenseSolver<'a>> {
         let t = Instant::now();
         let (na, nb) = (a.mesh.num_vertices(), b.mesh.num_vertices());
