@@ -186,6 +186,11 @@ pub struct PipelineArgs {
     /// Repair: basis size where ZoomOut starts from the landmark map.
     #[arg(long, default_value_t = shapecorr::dense::repair::RepairOptions::default().k_start)]
     pub repair_k_start: usize,
+    /// How a repair round starts its candidate: `embedding` (nearest neighbours by geodesic
+    /// distances to the consistent samples, then ZoomOut from --repair-k-start) or `fit` (a
+    /// functional map fitted with them as landmarks, then ZoomOut).
+    #[arg(long, default_value = "embedding")]
+    pub repair_start: String,
     /// Screened starts taken to the full dense map; the least distorted result is kept
     /// (measured on 35 TOSCA_r pairs: 2 starts 5.40 against 1 start 5.70, mean error x100,
     /// at twice the cost, and worse on 5 pairs; see the README).
@@ -344,7 +349,12 @@ impl PipelineArgs {
             "ranks" => shapecorr::correspond::StartChoice::Ranks,
             o => bail!("unknown --start-choice '{o}': orientation or ranks"),
         };
-        let repair = Some(shapecorr::dense::repair::RepairOptions { rounds: self.repair_rounds, outlier_factor: self.repair_factor, k_start: self.repair_k_start, ..Default::default() });
+        let repair_start = match self.repair_start.as_str() {
+            "embedding" => shapecorr::dense::repair::RepairStart::Embedding,
+            "fit" => shapecorr::dense::repair::RepairStart::Fit,
+            o => bail!("unknown --repair-start '{o}': embedding or fit"),
+        };
+        let repair = Some(shapecorr::dense::repair::RepairOptions { rounds: self.repair_rounds, outlier_factor: self.repair_factor, k_start: self.repair_k_start, start: repair_start, ..Default::default() });
         Ok(CorrespondOptions { sparse, k_sparse: self.k_sparse, dense, start, landmark_ratio: self.landmark_ratio, repair, final_candidates: self.final_candidates, free_final: !self.no_free_final, choice, final_orientation_power: self.final_power, final_residual_power: self.final_residual_power, final_seam_power: self.final_seam_power, final_seam_floor: self.final_seam_floor, retry_seam: self.retry_seam, retry_residual_ratio: self.retry_residual_ratio, retry_orientation: self.retry_orientation, retry_margin: self.retry_margin, retry_starts: self.retry_starts, retry_screen_ratio: self.retry_screen_ratio, spectral_sparse: self.spectral_sparse, refined_sparse: !self.no_refined_sparse, polish: (self.transport_iterations > 0).then_some(PolishOptions { transport: TransportOptions { neighbours: self.transport_neighbours, epsilon: self.transport_epsilon, iterations: self.transport_iterations, relax: self.transport_relax }, from: self.polish_from, ..Default::default() }), ..Default::default() })
     }
 
@@ -364,6 +374,7 @@ impl PipelineArgs {
         p["final_seam_floor"] = json!(self.final_seam_floor);
         p["retry_seam"] = json!(self.retry_seam);
         p["retry_residual_ratio"] = json!(self.retry_residual_ratio);
+        p["repair_start"] = json!(self.repair_start);
         p
     }
 

@@ -361,7 +361,7 @@ pub fn correspond(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progress
                 let all = SampleMetric::new(rows_a, a.area(), farthest_point_sampling(&a.fm, ns.max(nr), &FpsOptions::default())?.samples)?;
                 let seconds = t.elapsed().as_secs_f64();
                 let wks = if opts.final_residual_power != 0.0 { Some(WksResidual::new(a, b)?) } else { None };
-                let quick = quick_options(d);
+                let quick = crate::dense::quick_zoomout(d);
                 let free = match opts.start {
                     Start::Auto | Start::LandmarkFree => Some(screen_start(&solver, a, b, rows_b, &all, ns, &quick, &[], None)?),
                     Start::Sparse => None,
@@ -401,7 +401,7 @@ pub fn correspond(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progress
             let mut finished = free_c0.map(|c0| scope.spawn(move || finish_start(solver, b, rows_b, Some(repair_metric), repair_opts, wks_residual.as_ref(), opts, c0)));
             let t = Instant::now();
             let sb = 1.0 / b.area().sqrt();
-            let quick = quick_options(d);
+            let quick = crate::dense::quick_zoomout(d);
             let mut sample_images: Vec<Vec<usize>> = Vec::new();
             let mut quick_maps: Vec<Mat<f64>> = Vec::new();
             let mut sample_rows: Vec<Vec<Vec<f64>>> = Vec::new();
@@ -649,12 +649,6 @@ impl Finished {
     fn final_map(&self, start: usize) -> FinalMap {
         FinalMap { start, map: self.dm.map.clone(), distortion: self.distortion, orientation_agreement: self.dm.orientation_agreement, descriptor_residual: self.residual, seam: self.seam, score: self.score, kept: false }
     }
-}
-
-/// The screening's quick ZoomOut: to 50 functions (at most the final basis) in steps of 5, on
-/// the final ZoomOut's subsample.
-fn quick_options(d: &DenseOptions) -> ZoomOutOptions {
-    ZoomOutOptions { k_end: 50.min(d.zoomout.as_ref().map_or(d.k_fit, |z| z.k_end)), step: 5, subsample: d.zoomout.as_ref().map_or(0, |z| z.subsample), transport: None }
 }
 
 /// Screens one start: the fit from `landmarks`, the quick ZoomOut, its orientation agreement

@@ -391,7 +391,7 @@ fn l_pair() -> (Prepared, Prepared) {
 
 #[test]
 fn repair_restores_a_map_with_a_part_sent_elsewhere() {
-    use shapecorr::dense::repair::{repair, RepairOptions, SampleMetric};
+    use shapecorr::dense::repair::{repair, RepairOptions, RepairStart, SampleMetric};
     use shapecorr::dense::{DenseMap, DenseSolver, ZoomOutOptions};
     use shapecorr::sampling::{farthest_point_sampling, FpsOptions};
     let (a, b) = l_pair();
@@ -417,19 +417,23 @@ fn repair_restores_a_map_with_a_part_sent_elsewhere() {
     let solver = DenseSolver::new(&da, &db, &opts).unwrap();
     let samples = farthest_point_sampling(&a.fm, 32, &FpsOptions::default()).unwrap().samples;
     let metric = SampleMetric::new(&a.fm, a.area(), samples).unwrap();
-    let start = DenseMap {
-        orientation_agreement: orientation_agreement(&a.mesh, &b.mesh, &images),
-        map: VertexMap { images },
-        c_ba: faer::Mat::zeros(1, 1),
-        c_ab: faer::Mat::zeros(1, 1),
-        zoomout_iterations: 0,
-        timings: Vec::new(),
-    };
-    let (fixed, rounds, distortion) = repair(&solver, &b.fm, b.area(), &metric, start, &RepairOptions::default()).unwrap();
-    assert!(rounds[0].outliers > 0 && rounds[0].accepted, "{rounds:?}");
-    assert!(distortion < rounds[0].distortion_before);
-    let after = errors(&b.mesh, &fixed.map.images, &truth).mean;
-    assert!(after < 0.02, "repaired map error {after} (before {before})");
+    // Both ways of starting the candidate (the embedding by distances to the consistent
+    // samples, and a landmark fit) restore it.
+    for kind in [RepairStart::Embedding, RepairStart::Fit] {
+        let start = DenseMap {
+            orientation_agreement: orientation_agreement(&a.mesh, &b.mesh, &images),
+            map: VertexMap { images: images.clone() },
+            c_ba: faer::Mat::zeros(1, 1),
+            c_ab: faer::Mat::zeros(1, 1),
+            zoomout_iterations: 0,
+            timings: Vec::new(),
+        };
+        let (fixed, rounds, distortion) = repair(&solver, &b.fm, b.area(), &metric, start, &RepairOptions { start: kind, ..Default::default() }).unwrap();
+        assert!(rounds[0].outliers > 0 && rounds[0].accepted, "{kind:?}: {rounds:?}");
+        assert!(distortion < rounds[0].distortion_before, "{kind:?}");
+        let after = errors(&b.mesh, &fixed.map.images, &truth).mean;
+        assert!(after < 0.02, "{kind:?}: repaired map error {after} (before {before})");
+    }
 }
 
 #[test]

@@ -42,11 +42,26 @@ pub struct RepairOptions {
     /// Samples whose neighbourhood (faces within this geodesic radius, units of sqrt(area))
     /// mostly turns over are inconsistent too (0: orientation not used).
     pub orientation_radius: f64,
+    /// How the candidate map is started from the consistent samples.
+    pub start: RepairStart,
+}
+
+/// The start of a repair round's candidate (see [`RepairOptions::start`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum RepairStart {
+    /// Nearest neighbours in the embedding by geodesic distances to the consistent samples
+    /// and their images, then ZoomOut from `k_start` functions.
+    #[default]
+    Embedding,
+    /// The functional map fitted with the consistent samples and their images as landmarks
+    /// (as a sparse candidate's start: [`DenseSolver::fit`]), a quick ZoomOut to 50 functions
+    /// in steps of 5, then ZoomOut to the full basis (`k_start` is not used).
+    Fit,
 }
 
 impl Default for RepairOptions {
     fn default() -> Self {
-        RepairOptions { rounds: 1, outlier_factor: 2.0, min_outlier: 0.01, k_start: 20, orientation_radius: 0.08 }
+        RepairOptions { rounds: 1, outlier_factor: 2.0, min_outlier: 0.01, k_start: 20, orientation_radius: 0.08, start: RepairStart::Embedding }
     }
 }
 
@@ -219,8 +234,18 @@ pub fn repair(
         }
         let ra: Vec<&[f64]> = (0..keep.len()).filter(|&i| keep[i]).map(|i| metric.rows[i].as_slice()).collect();
         let rb: Vec<&[f64]> = (0..keep.len()).filter(|&i| keep[i]).map(|i| rows_b[i].as_slice()).collect();
-        let t1 = landmark_distance_map(&ra, &rb, solver.local_search());
-        let cand = solver.dense_map_from_pointwise(&t1, opts.k_start);
+        let cand = match opts.start {
+            RepairStart::Embedding => {
+                let t1 = landmark_distance_map(&ra, &rb, solver.local_search());
+                solver.dense_map_from_pointwise(&t1, opts.k_start)
+            }
+            RepairStart::Fit => {
+                let landmarks: Vec<(usize, usize)> = (0..keep.len()).filter(|&i| keep[i]).map(|i| (metric.samples[i], dense.map.images[metric.samples[i]])).collect();
+                let c0 = solver.fit(&landmarks)?;
+                let z = solver.zoomout(&c0, &solver.quick_zoomout());
+                solver.dense_map_from(z.c_ba)
+            }
+        };
         let (rows_b2, d2) = metric.distortion(fm_b, area_b, &cand.map.images)?;
         let after = mean_distortion(&d2);
         let o_after = cand.orientation_agreement;
