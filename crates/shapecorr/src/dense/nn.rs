@@ -182,7 +182,7 @@ fn group_minima_lanes(norms: &[f32], col: &[f32], out: &mut [f32]) {
 /// are clamped at 0, and points at a NaN distance come last (at infinity). Not exact to double
 /// precision (unlike [`nearest_rows`]): the weights of [`super::transport`] do not need it.
 ///
-/// Per query, a first pass takes the minimum of each group of points ([`group_minima`]);
+/// Per query, a first pass takes the minimum of each group of points (`group_minima`);
 /// the `k`-th smallest of those minima bounds the `k`-th nearest distance, so only the groups
 /// at or below it are scanned.
 pub fn nearest_k_rows(points: MatRef<'_, f64>, queries: MatRef<'_, f64>, k: usize) -> (Vec<u32>, Vec<f32>) {

@@ -6,9 +6,10 @@
 //! metric: geodesic distances from points of the swapped part to the rest change. This step
 //! finds the samples whose distances disagree (outliers of the metric distortion), takes the
 //! consistent ones as landmarks, builds a map by nearest neighbours in the embedding by
-//! geodesic distances to those landmarks (global, so it tells the left arm from the right),
-//! runs ZoomOut from it and keeps the result when its [`score`] (distortion over orientation
-//! agreement squared) is lower. Samples in parts that turn over (a local reflection) count as
+//! geodesic distances to those landmarks (global, so it tells the left arm from the right; or,
+//! with [`RepairStart::Fit`], fits a functional map with them as landmarks), runs ZoomOut from
+//! it and keeps the result when its [`score`] (distortion over orientation agreement squared)
+//! is lower. Samples in parts that turn over (a local reflection) count as
 //! inconsistent too.
 //!
 //! Cost per round: one fast march per sample on B and one ZoomOut; memory `O(S V)` for `S`

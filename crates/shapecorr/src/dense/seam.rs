@@ -24,8 +24,9 @@ use crate::mesh::{norm, sub, Mesh};
 pub const SEAM_STRETCH: f64 = 10.0;
 
 /// Total length (units of sqrt(area of A)) of the edges of A that `images` (A to B, one vertex
-/// of B per vertex of A) stretches by more than `stretch` (see the module docs). 0 for an
-/// empty mesh or zero area.
+/// of B per vertex of A, each below B's vertex count) stretches by more than `stretch` (see
+/// the module docs). 0 for a mesh of zero area, or when `images` does not have one entry per
+/// vertex of A.
 pub fn seam_length(a: &Mesh, b: &Mesh, images: &[usize], stretch: f64) -> f64 {
     let (sa, sb) = (a.area().sqrt(), b.area().sqrt());
     if !(sa > 0.0 && sb > 0.0) || images.len() != a.num_vertices() {
