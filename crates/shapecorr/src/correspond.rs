@@ -500,23 +500,24 @@ pub fn correspond(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progress
             }
             // Without repair rounds, a single final map needs no distortion.
             let metric = (repair_opts.rounds > 0 || starts.len() > 1).then_some(repair_metric);
-            let mut best: Option<(f64, usize, DenseMap, Vec<RepairRound>, f64, f64)> = None;
+            // The kept start and its finished map.
+            let mut best: Option<(usize, Finished)> = None;
             // One start to the full map: ZoomOut, the repair, and the score (the landmark-free
             // start's may be done already).
-            let mut finish = |ci: usize, label: String| -> Result<(f64, f64, DenseMap, Vec<RepairRound>, f64)> {
+            let mut finish = |ci: usize, label: String| -> Result<Finished> {
                 let f = match finished.take_if(|_| sources[ci].is_none()) {
                     Some(h) => h.join().unwrap_or_else(|e| std::panic::resume_unwind(e))?,
                     None => finish_start(solver, b, rows_b, metric, repair_opts, wks_residual.as_ref(), opts, quick_maps[ci].clone())?,
                 };
                 timings.push((label, f.seconds));
                 finals.push(f.final_map(ci));
-                Ok((f.score, f.residual, f.dm, f.rounds, f.seam))
+                Ok(f)
             };
             for (n, &ci) in starts.iter().enumerate() {
                 progress(&format!("dense stage: full map from start {} of {}", n + 1, starts.len()));
-                let (score, res, dm, rounds, seam) = finish(ci, format!("dense_final_{}", n + 1))?;
-                if best.as_ref().is_none_or(|b| score < b.0) {
-                    best = Some((score, ci, dm, rounds, res, seam));
+                let f = finish(ci, format!("dense_final_{}", n + 1))?;
+                if best.as_ref().is_none_or(|(_, b)| f.score < b.score) {
+                    best = Some((ci, f));
                 }
             }
             // A kept map that turns many faces over is often a partial flip (an arm or the upper
@@ -524,8 +525,7 @@ pub fn correspond(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progress
             // starts (so is a map with a long seam, with `retry_seam`): those are finished too,
             // and one replaces it only when it is more direct, has a descriptor residual at most
             // `retry_residual_ratio` times the kept one's and scores lower.
-            if let Some(kept_o) = best.as_ref().filter(|b| b.2.orientation_agreement < opts.retry_orientation || b.5 > opts.retry_seam).map(|b| b.2.orientation_agreement) {
-                let kept_r = best.as_ref().map_or(f64::NAN, |b| b.4);
+            if let Some((kept_o, kept_r)) = best.as_ref().filter(|(_, b)| b.dm.orientation_agreement < opts.retry_orientation || b.seam > opts.retry_seam).map(|(_, b)| (b.dm.orientation_agreement, b.residual)) {
                 // The starts to try follow from the screening alone, so they are finished in
                 // parallel, then judged in order.
                 let mut taken = starts.clone();
@@ -546,7 +546,7 @@ pub fn correspond(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progress
                     more.truncate(opts.retry_starts);
                 }
                 // (Sorted by the screened score, so those that pass are a prefix.)
-                let kept_screened = best.as_ref().map_or(f64::INFINITY, |b| screened(b.1));
+                let kept_screened = best.as_ref().map_or(f64::INFINITY, |&(ci, _)| screened(ci));
                 more.retain(|&ci| !(screened(ci) >= opts.retry_screen_ratio * kept_screened));
                 if !more.is_empty() {
                     progress(&format!("dense stage: kept map turns {:.0}% of the area over; full maps from {} more starts", 100.0 * (1.0 - kept_o), more.len()));
@@ -560,22 +560,24 @@ pub fn correspond(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progress
                     // A half turn of a body can be more direct than a partly flipped map and less
                     // distorted; its WKS residual gives it away.
                     let residual_ok = !(f.residual > opts.retry_residual_ratio * kept_r);
-                    if f.dm.orientation_agreement > kept_o + opts.retry_margin && residual_ok && best.as_ref().is_none_or(|b| f.score < b.0) {
-                        best = Some((f.score, ci, f.dm, f.rounds, f.residual, f.seam));
+                    if f.dm.orientation_agreement > kept_o + opts.retry_margin && residual_ok && best.as_ref().is_none_or(|(_, b)| f.score < b.score) {
+                        best = Some((ci, f));
                     }
                 }
             }
-            if let Some((_, ci, mut dm, rounds, res, _)) = best {
+            if let Some((ci, Finished { mut dm, rounds, residual: res, distortion: measured, .. })) = best {
                 for f in finals.iter_mut() {
                     f.kept = f.start == ci;
                 }
                 // The kept map's distortion at the repair samples (unless it was measured, or
                 // neither the polish nor the refined candidate needs it).
                 let needed = opts.refined_sparse || (opts.polish.is_some() && d.zoomout.is_some());
-                let mut distortion = match finals.iter().find(|f| f.kept) {
-                    Some(f) if metric.is_some() => f.distortion,
-                    _ if needed => mean_distortion(&repair_metric.distortion(rows_b, b.area(), &dm.map.images)?.1),
-                    _ => f64::NAN,
+                let mut distortion = if metric.is_some() {
+                    measured
+                } else if needed {
+                    mean_distortion(&repair_metric.distortion(rows_b, b.area(), &dm.map.images)?.1)
+                } else {
+                    f64::NAN
                 };
                 if let (Some(p), Some(z)) = (&opts.polish, &d.zoomout) {
                     let t = Instant::now();
