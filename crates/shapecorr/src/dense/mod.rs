@@ -15,7 +15,6 @@
 
 pub mod fmap;
 pub mod nn;
-pub mod nn_clustered;
 pub mod operators;
 pub mod local_nn;
 pub mod repair;
@@ -156,9 +155,6 @@ pub struct DenseSolver<'a> {
     /// The neighbourhood search for pairs above `DenseOptions::exact_nn_max` (built on
     /// first use).
     local: std::sync::OnceLock<Option<local_nn::LocalSearch>>,
-    /// Clusters of B's vertices for the exact nearest-neighbour search
-    /// ([`nn_clustered`]; built on first use).
-    clusters: std::sync::OnceLock<nn_clustered::Clusters>,
     /// Seconds spent in `new`.
     pub setup_seconds: f64,
 }
@@ -256,7 +252,7 @@ impl<'a> DenseSolver<'a> {
         let (h_orient, h_dcomm) = rayon::join(|| hess(true), || hess(false));
         let (h_orient, h_dcomm) = (h_orient?, h_dcomm?);
         let orient_ops = ops.into_iter().filter(|o| o.0).map(|o| (o.1, o.2)).collect();
-        Ok(DenseSolver { a, b, opts: opts.clone(), k, la, lb, pa, pb, ma, wks, subsample_cache: Default::default(), h_orient, h_dcomm, orient_ops, local: Default::default(), clusters: Default::default(), setup_seconds: t.elapsed().as_secs_f64() })
+        Ok(DenseSolver { a, b, opts: opts.clone(), k, la, lb, pa, pb, ma, wks, subsample_cache: Default::default(), h_orient, h_dcomm, orient_ops, local: Default::default(), setup_seconds: t.elapsed().as_secs_f64() })
     }
 
     /// The initial functional map (`k_fit x k_fit`, B to A coefficients) from `landmarks`
@@ -359,29 +355,22 @@ impl<'a> DenseSolver<'a> {
             .as_ref()
     }
 
-    /// How this pair's maps search B's vertices: B's clusters (exact, [`nn_clustered`]) and
-    /// the neighbourhood search of [`DenseSolver::local_search`] if any.
-    pub fn search(&self) -> zoomout::Search<'_> {
-        let clusters = self.clusters.get_or_init(|| nn_clustered::Clusters::of_positions(&self.b.mesh.positions, nn_clustered::CLUSTER_SIZE));
-        zoomout::Search { clusters: Some(clusters), local: self.local_search() }
-    }
-
     /// The map from A to B that `c_ba` encodes (see [`zoomout::pointwise_from_fmap`]).
     pub fn pointwise(&self, c_ba: &Mat<f64>) -> Vec<usize> {
-        zoomout::pointwise_from_fmap_with(self.pa.as_ref(), self.pb.as_ref(), c_ba, self.search(), None)
+        zoomout::pointwise_from_fmap_with(self.pa.as_ref(), self.pb.as_ref(), c_ba, self.local_search(), None)
     }
 
     /// ZoomOut from `c0` with `z`.
     pub fn zoomout(&self, c0: &Mat<f64>, z: &ZoomOutOptions) -> zoomout::ZoomOut {
         let sample = self.cached_subsample(z.subsample);
-        zoomout::zoomout_with(self.pa.as_ref(), &self.ma, self.pb.as_ref(), c0, z, sample.as_ref().map(|s| s.as_slice()), self.search())
+        zoomout::zoomout_with(self.pa.as_ref(), &self.ma, self.pb.as_ref(), c0, z, sample.as_ref().map(|s| s.as_slice()), self.local_search())
     }
 
     /// ZoomOut from `c0` with `z`, the final pointwise map only at the vertices `rows` of A
     /// (see [`zoomout::zoomout_at`]); `subsample` is the Euclidean farthest-point subsample of
     /// A that estimates the intermediate maps ([`DenseSolver::subsample`]).
     pub fn zoomout_at(&self, c0: &Mat<f64>, z: &ZoomOutOptions, subsample: Option<&[usize]>, rows: &[usize]) -> (Mat<f64>, Vec<usize>) {
-        zoomout::zoomout_at(self.pa.as_ref(), &self.ma, self.pb.as_ref(), c0, z, subsample, rows, self.search())
+        zoomout::zoomout_at(self.pa.as_ref(), &self.ma, self.pb.as_ref(), c0, z, subsample, rows)
     }
 
     /// The `count` farthest vertices of A in space (None when `count` is 0 or not below the

@@ -20,7 +20,7 @@ const CHUNK: usize = 128;
 /// The single-precision screen's tolerance in `d` dimensions, relative to `|q|^2 + max |p|^2`
 /// (see [`nearest_rows`]): twice the worst-case rounding error of `|p|^2 - 2 q.p` in `f32`
 /// (the inputs' rounding and a `d`-term sum, `(4 + d)` units of `f32::EPSILON`).
-pub(crate) fn screen_tol(d: usize) -> f32 {
+fn screen_tol(d: usize) -> f32 {
     2.0 * (4 + d) as f32 * f32::EPSILON
 }
 
@@ -281,16 +281,10 @@ pub fn nearest_k_rows(points: MatRef<'_, f64>, queries: MatRef<'_, f64>, k: usiz
 
 /// The rows of `m` (`n x d`) one after the other (`n * d` values), copied by blocks of rows so
 /// that both the reads down the columns and the writes along the rows stay in cache.
-pub(crate) fn row_major(m: MatRef<'_, f64>) -> Vec<f64> {
-    let mut rows = vec![0.0f64; m.nrows() * m.ncols()];
-    row_major_into(m, &mut rows);
-    rows
-}
-
-/// [`row_major`] into `rows` (`n * d` values).
-pub(crate) fn row_major_into(m: MatRef<'_, f64>, rows: &mut [f64]) {
+fn row_major(m: MatRef<'_, f64>) -> Vec<f64> {
     const BLOCK: usize = 64;
     let (n, d) = (m.nrows(), m.ncols());
+    let mut rows = vec![0.0f64; n * d];
     for j0 in (0..n).step_by(BLOCK) {
         let j1 = (j0 + BLOCK).min(n);
         for c in 0..d {
@@ -299,6 +293,7 @@ pub(crate) fn row_major_into(m: MatRef<'_, f64>, rows: &mut [f64]) {
             }
         }
     }
+    rows
 }
 
 #[cfg(test)]

@@ -18,7 +18,8 @@
 //! Map direction: A to B (`images[i]` is the vertex of B matched to vertex `i` of A).
 //! Distances are in units of sqrt(area) of each shape.
 
-use super::zoomout::Search;
+use super::local_nn::LocalSearch;
+use super::nn::nearest_rows;
 use super::{face_orientation, DenseMap, DenseSolver};
 use crate::error::Result;
 use crate::geodesic::DistanceRows;
@@ -185,16 +186,18 @@ pub fn local_orientation(a: &crate::mesh::Mesh, b: &crate::mesh::Mesh, metric: &
 }
 
 /// The map by nearest neighbours in the embedding by distances to landmarks: vertex `v` of A
-/// as `(d_A(v, a_l))_l`, vertex `w` of B as `(d_B(w, b_l))_l` (both over sqrt(area)), by
-/// the nearest neighbours of `search` (exact, or its neighbourhood search, see
-/// [`super::local_nn`]).
-pub fn landmark_distance_map(rows_a: &[&[f64]], rows_b: &[&[f64]], search: Search<'_>) -> Vec<usize> {
+/// as `(d_A(v, a_l))_l`, vertex `w` of B as `(d_B(w, b_l))_l` (both over sqrt(area)); with
+/// `local`, by its neighbourhood search (see [`super::local_nn`]).
+pub fn landmark_distance_map(rows_a: &[&[f64]], rows_b: &[&[f64]], local: Option<&LocalSearch>) -> Vec<usize> {
     let l = rows_a.len();
     let (na, nb) = (rows_a.first().map_or(0, |r| r.len()), rows_b.first().map_or(0, |r| r.len()));
     let fin = |x: f64| if x.is_finite() { x } else { 10.0 };
     let ea = Mat::from_fn(na, l, |v, c| fin(rows_a[c][v]));
     let eb = Mat::from_fn(nb, l, |w, c| fin(rows_b[c][w]));
-    search.nearest_rows(eb.as_ref(), ea.as_ref())
+    match local {
+        Some(l) => l.nearest_rows(eb.as_ref(), ea.as_ref()),
+        None => nearest_rows(eb.as_ref(), ea.as_ref()),
+    }
 }
 
 /// Repairs `dense` (A to B) in up to `opts.rounds` rounds (see the module docs); returns the
@@ -234,7 +237,7 @@ pub fn repair(
         let rb: Vec<&[f64]> = (0..keep.len()).filter(|&i| keep[i]).map(|i| rows_b[i].as_slice()).collect();
         let cand = match opts.start {
             RepairStart::Embedding => {
-                let t1 = landmark_distance_map(&ra, &rb, solver.search());
+                let t1 = landmark_distance_map(&ra, &rb, solver.local_search());
                 solver.dense_map_from_pointwise(&t1, opts.k_start)
             }
             RepairStart::Fit => {

@@ -7,7 +7,6 @@
 
 use super::local_nn::LocalSearch;
 use super::nn::nearest_rows;
-use super::nn_clustered::{nearest_rows_clustered, Clusters};
 use super::transport::{transport_map, TransportOptions};
 use faer::linalg::matmul::matmul;
 use faer::{Accum, Mat, MatRef, Par};
@@ -20,49 +19,20 @@ use faer::{Accum, Mat, MatRef, Par};
 /// `c_ba` shrinks, which measurably matters (TOSCA cat0 -> cat1: mean error x100 7.3 with
 /// the other form, see the README).
 pub fn pointwise_from_fmap(phi_a: MatRef<'_, f64>, phi_b: MatRef<'_, f64>, c_ba: &Mat<f64>) -> Vec<usize> {
-    pointwise_from_fmap_with(phi_a, phi_b, c_ba, Search::default(), None)
+    pointwise_from_fmap_with(phi_a, phi_b, c_ba, None, None)
 }
 
-/// How a pointwise map finds the nearest vertices of B (see [`Search::nearest_rows`]).
-#[derive(Clone, Copy, Default)]
-pub struct Search<'a> {
-    /// Clusters of B's vertices: the exact search pruned by them
-    /// ([`nearest_rows_clustered`], the same answers as [`nearest_rows`], faster on meshes).
-    pub clusters: Option<&'a Clusters>,
-    /// The neighbourhood search of [`LocalSearch`] (not exact; for maps of every vertex of
-    /// large pairs, `phi_a` and `phi_b` then holding every vertex of its meshes).
-    pub local: Option<&'a LocalSearch>,
-}
-
-impl<'a> Search<'a> {
-    /// The same search without the neighbourhood search (exact, clusters kept).
-    pub fn exact(self) -> Search<'a> {
-        Search { local: None, ..self }
-    }
-
-    /// For each row of `queries`, the nearest row of `points` (rows of `points` are B's
-    /// vertices): [`LocalSearch::nearest_rows`] when `local` is set, else the exact nearest
-    /// row, by [`nearest_rows_clustered`] when `clusters` is set.
-    pub fn nearest_rows(&self, points: MatRef<'_, f64>, queries: MatRef<'_, f64>) -> Vec<usize> {
-        match (self.local, self.clusters) {
-            (Some(l), _) => l.nearest_rows(points, queries),
-            (None, Some(c)) => nearest_rows_clustered(points, queries, c),
-            (None, None) => nearest_rows(points, queries),
-        }
-    }
-}
-
-/// [`pointwise_from_fmap`], with the nearest neighbours of `search` (`phi_a` and `phi_b`
-/// holding every vertex of the meshes when it has a [`LocalSearch`]), or, when `transport` is
-/// given and `search` has no neighbourhood search, with the entropic transport of
-/// [`transport_map`] on the same embeddings.
-pub fn pointwise_from_fmap_with(phi_a: MatRef<'_, f64>, phi_b: MatRef<'_, f64>, c_ba: &Mat<f64>, search: Search<'_>, transport: Option<&TransportOptions>) -> Vec<usize> {
+/// [`pointwise_from_fmap`], with the nearest neighbours of [`LocalSearch`] when `local` is
+/// given (`phi_a` and `phi_b` then hold every vertex of its meshes), else with the entropic
+/// transport of [`transport_map`] on the same embeddings when `transport` is given.
+pub fn pointwise_from_fmap_with(phi_a: MatRef<'_, f64>, phi_b: MatRef<'_, f64>, c_ba: &Mat<f64>, local: Option<&LocalSearch>, transport: Option<&TransportOptions>) -> Vec<usize> {
     let (ka, kb) = (c_ba.nrows(), c_ba.ncols());
     let mut p = Mat::<f64>::zeros(phi_b.nrows(), ka);
     matmul(p.as_mut(), Accum::Replace, phi_b.subcols(0, kb), c_ba.transpose(), 1.0, Par::Seq);
-    match (search.local, transport) {
+    match (local, transport) {
+        (Some(l), _) => l.nearest_rows(p.as_ref(), phi_a.subcols(0, ka)),
         (None, Some(t)) => transport_map(p.as_ref(), phi_a.subcols(0, ka), t),
-        _ => search.nearest_rows(p.as_ref(), phi_a.subcols(0, ka)),
+        (None, None) => nearest_rows(p.as_ref(), phi_a.subcols(0, ka)),
     }
 }
 
@@ -116,33 +86,29 @@ pub struct ZoomOut {
 /// and the functional map of that pointwise map in a basis `step` larger, up to `k_end`. With
 /// `sample` (vertices of A), the intermediate maps are computed for those vertices only.
 pub fn zoomout(phi_a: MatRef<'_, f64>, mass_a: &[f64], phi_b: MatRef<'_, f64>, c0: &Mat<f64>, opts: &ZoomOutOptions, sample: Option<&[usize]>) -> ZoomOut {
-    zoomout_with(phi_a, mass_a, phi_b, c0, opts, sample, Search::default())
+    zoomout_with(phi_a, mass_a, phi_b, c0, opts, sample, None)
 }
 
-/// [`zoomout`] with the nearest neighbours of `search` (see [`pointwise_from_fmap_with`]):
-/// its neighbourhood search, if any, for the final map (every vertex of A) only; the
-/// intermediate maps, on the subsample, keep the exact search (or `opts.transport`).
-pub fn zoomout_with(phi_a: MatRef<'_, f64>, mass_a: &[f64], phi_b: MatRef<'_, f64>, c0: &Mat<f64>, opts: &ZoomOutOptions, sample: Option<&[usize]>, search: Search<'_>) -> ZoomOut {
-    let (c, iterations) = zoomout_fmap(phi_a, mass_a, phi_b, c0, opts, sample, search.exact());
-    let images = pointwise_from_fmap_with(phi_a, phi_b, &c, search, opts.transport.as_ref());
+/// [`zoomout`] whose final map (every vertex of A) uses `local` (see
+/// [`pointwise_from_fmap_with`]); the intermediate maps, on the subsample, keep the exact
+/// search (or `opts.transport`).
+pub fn zoomout_with(phi_a: MatRef<'_, f64>, mass_a: &[f64], phi_b: MatRef<'_, f64>, c0: &Mat<f64>, opts: &ZoomOutOptions, sample: Option<&[usize]>, local: Option<&LocalSearch>) -> ZoomOut {
+    let (c, iterations) = zoomout_fmap(phi_a, mass_a, phi_b, c0, opts, sample);
+    let images = pointwise_from_fmap_with(phi_a, phi_b, &c, local, opts.transport.as_ref());
     ZoomOut { c_ba: c, images, iterations }
 }
 
 /// As [`zoomout`], but the final pointwise map only for the vertices `rows` of A: returns the
 /// final functional map and `images[r]` = the vertex of B matched to `rows[r]`.
-/// The exact nearest neighbours use the clusters of `search`, if any.
-#[allow(clippy::too_many_arguments)]
-pub fn zoomout_at(phi_a: MatRef<'_, f64>, mass_a: &[f64], phi_b: MatRef<'_, f64>, c0: &Mat<f64>, opts: &ZoomOutOptions, sample: Option<&[usize]>, rows: &[usize], search: Search<'_>) -> (Mat<f64>, Vec<usize>) {
-    let search = search.exact();
-    let (c, _) = zoomout_fmap(phi_a, mass_a, phi_b, c0, opts, sample, search);
+pub fn zoomout_at(phi_a: MatRef<'_, f64>, mass_a: &[f64], phi_b: MatRef<'_, f64>, c0: &Mat<f64>, opts: &ZoomOutOptions, sample: Option<&[usize]>, rows: &[usize]) -> (Mat<f64>, Vec<usize>) {
+    let (c, _) = zoomout_fmap(phi_a, mass_a, phi_b, c0, opts, sample);
     let sub = Mat::from_fn(rows.len(), phi_a.ncols(), |i, j| phi_a[(rows[i], j)]);
-    let images = pointwise_from_fmap_with(sub.as_ref(), phi_b, &c, search, opts.transport.as_ref());
+    let images = pointwise_from_fmap_with(sub.as_ref(), phi_b, &c, None, opts.transport.as_ref());
     (c, images)
 }
 
-/// The functional-map iterations of ZoomOut (nearest neighbours by `search`, exact); returns
-/// the final map and the iteration count.
-fn zoomout_fmap(phi_a: MatRef<'_, f64>, mass_a: &[f64], phi_b: MatRef<'_, f64>, c0: &Mat<f64>, opts: &ZoomOutOptions, sample: Option<&[usize]>, search: Search<'_>) -> (Mat<f64>, usize) {
+/// The functional-map iterations of ZoomOut; returns the final map and the iteration count.
+fn zoomout_fmap(phi_a: MatRef<'_, f64>, mass_a: &[f64], phi_b: MatRef<'_, f64>, c0: &Mat<f64>, opts: &ZoomOutOptions, sample: Option<&[usize]>) -> (Mat<f64>, usize) {
     let k_end = opts.k_end.min(phi_a.ncols()).min(phi_b.ncols());
     let mut c = c0.clone();
     let mut k = c.nrows().min(c.ncols());
@@ -155,14 +121,14 @@ fn zoomout_fmap(phi_a: MatRef<'_, f64>, mass_a: &[f64], phi_b: MatRef<'_, f64>, 
         let knext = (k + step).min(k_end);
         c = match &sub_a {
             Some(sa) => {
-                let images = pointwise_from_fmap_with(sa.as_ref(), phi_b, &c, search, opts.transport.as_ref());
+                let images = pointwise_from_fmap_with(sa.as_ref(), phi_b, &c, None, opts.transport.as_ref());
                 least_squares_fmap(sa.as_ref(), phi_b, &images, knext, knext).unwrap_or_else(|| {
-                    let full = pointwise_from_fmap_with(phi_a, phi_b, &c, search, opts.transport.as_ref());
+                    let full = pointwise_from_fmap_with(phi_a, phi_b, &c, None, opts.transport.as_ref());
                     fmap_from_pointwise(phi_a, mass_a, phi_b, &full, knext, knext)
                 })
             }
             _ => {
-                let images = pointwise_from_fmap_with(phi_a, phi_b, &c, search, opts.transport.as_ref());
+                let images = pointwise_from_fmap_with(phi_a, phi_b, &c, None, opts.transport.as_ref());
                 fmap_from_pointwise(phi_a, mass_a, phi_b, &images, knext, knext)
             }
         };
