@@ -487,15 +487,15 @@ fn screening_json(c: &Correspondence) -> serde_json::Value {
     })).collect::<Vec<_>>())
 }
 
-/// The starts taken to the full map, with the terms of their final score.
 /// The transport polish's report (null when it did not run).
 fn polish_json(c: &Correspondence) -> serde_json::Value {
     match &c.polish {
-        Some(p) => json!({"accepted": p.accepted, "distortion_before": p.distortion_before, "distortion_after": p.distortion_after, "orientation_before": p.orientation_before, "orientation_after": p.orientation_after}),
+        Some(p) => json!({"accepted": p.accepted, "distortion_before": p.distortion_before, "distortion_after": p.distortion_after, "orientation_before": p.orientation_before, "orientation_after": p.orientation_after, "seam_before": p.seam_before, "seam_after": p.seam_after}),
         None => serde_json::Value::Null,
     }
 }
 
+/// The starts taken to the full map, with the terms of their final score.
 fn finals_json(c: &Correspondence) -> serde_json::Value {
     json!(c.finals.iter().map(|f| json!({
         "start": f.start, "score": f.score, "distortion": f.distortion,
@@ -1011,10 +1011,10 @@ fn bench_pair(ds: &Dataset, xa: &str, xb: &str, a: &Prepared, b: &Prepared, opts
         Some(d) => Some(eval::evaluate_map(&b.fm, b.area(), &d.map, &gt)?),
         None => None,
     };
-    // With several finished starts, each one's error too (which the final score chose);
-    // the kept one is the dense map scored above.
+    // Each finished start's error too (which the final score chose, and what the transport
+    // polish changed: these are the maps before it).
     let mut finals = Vec::new();
-    if c.finals.len() > 1 {
+    if !c.finals.is_empty() {
         let serde_json::Value::Array(rows) = finals_json(&c) else { unreachable!("finals_json is a list") };
         for (mut row, f) in rows.into_iter().zip(&c.finals) {
             // (Unless the transport polish replaced it: the finals are the maps before it.)

@@ -153,6 +153,10 @@ pub struct PolishReport {
     pub distortion_after: f64,
     pub orientation_before: f64,
     pub orientation_after: f64,
+    /// Seam of the map before and after ([`crate::dense::seam::seam_length`], units of
+    /// sqrt(area of A)).
+    pub seam_before: f64,
+    pub seam_after: f64,
 }
 
 /// How [`correspond`] chooses the start of the dense map among the screened quick maps.
@@ -565,7 +569,7 @@ pub fn correspond(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progress
                     }
                 }
             }
-            if let Some((ci, Finished { mut dm, rounds, residual: res, distortion: measured, .. })) = best {
+            if let Some((ci, Finished { mut dm, rounds, residual: res, distortion: measured, seam: kept_seam, .. })) = best {
                 for f in finals.iter_mut() {
                     f.kept = f.start == ci;
                 }
@@ -587,7 +591,8 @@ pub fn correspond(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progress
                     let pm = solver.dense_map_from_with(c0, &ZoomOutOptions { transport: Some(p.transport), ..z.clone() });
                     let pd = mean_distortion(&repair_metric.distortion(rows_b, b.area(), &pm.map.images)?.1);
                     let accepted = pd <= p.max_distortion_ratio * distortion && pm.orientation_agreement >= dm.orientation_agreement - p.max_orientation_drop;
-                    polish = Some(PolishReport { accepted, distortion_before: distortion, distortion_after: pd, orientation_before: dm.orientation_agreement, orientation_after: pm.orientation_agreement });
+                    let seam_after = crate::dense::seam::seam_length(&a.mesh, &b.mesh, &pm.map.images, crate::dense::seam::SEAM_STRETCH);
+                    polish = Some(PolishReport { accepted, distortion_before: distortion, distortion_after: pd, orientation_before: dm.orientation_agreement, orientation_after: pm.orientation_agreement, seam_before: kept_seam, seam_after });
                     if accepted {
                         dm = pm;
                         distortion = pd;

@@ -500,7 +500,7 @@ fn reflection_symmetry_of_a_mirror_symmetric_shape() {
 #[test]
 fn recovered_maps_have_no_seam_and_a_swap_of_halves_tears() {
     // The bent strip's recovered map follows the surface: no edge of A is torn apart on B, and
-    // each finished map's reported seam is its seam. The same map with the two halves of the
+    // each finished map's reported seam is its seam (so are the polish's). The same map with the two halves of the
     // strip exchanged (columns shifted by half the length) is torn between them.
     use shapecorr::dense::seam::{seam_length, SEAM_STRETCH};
     let (nx, ny) = (48, 12);
@@ -515,6 +515,17 @@ fn recovered_maps_have_no_seam_and_a_swap_of_halves_tears() {
     for f in &c.finals {
         assert_eq!(f.seam, seam_length(&a, &b, &f.map.images, SEAM_STRETCH));
     }
+    // The transport polish reports the seams of the kept map before it and of its own map
+    // (the dense map when accepted).
+    let p = c.polish.expect("the polish runs by default");
+    let kept = c.finals.iter().find(|f| f.kept).expect("a kept final");
+    assert_eq!(p.seam_before, kept.seam);
+    if p.accepted {
+        assert_eq!(p.seam_after, s);
+    } else {
+        assert_eq!(kept.map.images, d.map.images);
+    }
+    assert!(p.seam_after >= 0.0 && p.seam_after < 0.05, "seam after the polish {}", p.seam_after);
     let cols = nx + 1;
     let half = cols / 2;
     let swapped: Vec<usize> = (0..a.num_vertices()).map(|v| {
