@@ -500,8 +500,9 @@ fn reflection_symmetry_of_a_mirror_symmetric_shape() {
 #[test]
 fn recovered_maps_have_no_seam_and_a_swap_of_halves_tears() {
     // The bent strip's recovered map follows the surface: no edge of A is torn apart on B, and
-    // each finished map's reported seam is its seam (so are the polish's). The same map with the two halves of the
-    // strip exchanged (columns shifted by half the length) is torn between them.
+    // each finished map's reported seam is its seam (so are the polish's). The same map with
+    // the two halves of the strip exchanged (columns shifted by half the length) is torn
+    // between them.
     use shapecorr::dense::seam::{seam_length, SEAM_STRETCH};
     let (nx, ny) = (48, 12);
     let a = shapes::grid(nx, ny, 4.0, 1.0);
