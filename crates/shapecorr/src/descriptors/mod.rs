@@ -35,8 +35,8 @@ impl DescriptorNorm {
     pub fn distance(&self, a: &[f64], b: &[f64]) -> f64 {
         match *self {
             DescriptorNorm::Lp(p) if p.is_infinite() => a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max),
-            DescriptorNorm::Lp(p) if p == 1.0 => a.iter().zip(b).map(|(x, y)| (x - y).abs()).sum(),
-            DescriptorNorm::Lp(p) if p == 2.0 => a.iter().zip(b).map(|(x, y)| (x - y).powi(2)).sum::<f64>().sqrt(),
+            DescriptorNorm::Lp(1.0) => a.iter().zip(b).map(|(x, y)| (x - y).abs()).sum(),
+            DescriptorNorm::Lp(2.0) => a.iter().zip(b).map(|(x, y)| (x - y).powi(2)).sum::<f64>().sqrt(),
             DescriptorNorm::Lp(p) => a.iter().zip(b).map(|(x, y)| (x - y).abs().powf(p)).sum::<f64>().powf(1.0 / p),
             DescriptorNorm::Emd => {
                 let (mut ca, mut cb, mut s) = (0.0, 0.0, 0.0);

@@ -253,9 +253,9 @@ pub fn parse_ply(path: &Path, bytes: &[u8]) -> Result<Mesh> {
             return Err(Error::parse(path, "header", "element 'face' lacks a 'vertex_indices' list"));
         }
         for r in 0..el.count {
-            if body.ascii.is_some() && r > 0 {
+            if let (Some(ascii), true) = (body.ascii.as_mut(), r > 0) {
                 // Each record of an ascii PLY is one line.
-                body.ascii.as_mut().unwrap().skip_rest_of_line();
+                ascii.skip_rest_of_line();
             }
             let mut p = [0.0; 3];
             for (pi, prop) in el.props.iter().enumerate() {
@@ -274,7 +274,7 @@ pub fn parse_ply(path: &Path, bytes: &[u8]) -> Result<Mesh> {
                     }
                     Some(ct) => {
                         let n = body.read(ct, &what)?;
-                        if n < 0.0 || n > 1e6 {
+                        if !(0.0..=1e6).contains(&n) {
                             return Err(Error::parse(path, format!("{} {r}", el.name), format!("list length {n} is invalid")));
                         }
                         let n = n as usize;

@@ -57,7 +57,7 @@ fn flatten(q: &Qap) -> Flat {
     let mut owner = Vec::new();
     for i in 0..q.n {
         y.extend_from_slice(&q.cand[i]);
-        owner.extend(std::iter::repeat(i).take(q.cand[i].len()));
+        owner.extend(std::iter::repeat_n(i, q.cand[i].len()));
         start.push(y.len());
     }
     let nv = y.len();
