@@ -365,7 +365,7 @@ pub fn correspond(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progress
                 let all = SampleMetric::new(rows_a, a.area(), farthest_point_sampling(&a.fm, ns.max(nr), &FpsOptions::default())?.samples)?;
                 let seconds = t.elapsed().as_secs_f64();
                 let wks = if opts.final_residual_power != 0.0 { Some(WksResidual::new(a, b)?) } else { None };
-                let quick = crate::dense::quick_zoomout(d);
+                let quick = solver.quick_zoomout();
                 let free = match opts.start {
                     Start::Auto | Start::LandmarkFree => Some(screen_start(&solver, a, b, rows_b, &all, ns, &quick, &[], None)?),
                     Start::Sparse => None,
@@ -405,7 +405,7 @@ pub fn correspond(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progress
             let mut finished = free_c0.map(|c0| scope.spawn(move || finish_start(solver, b, rows_b, Some(repair_metric), repair_opts, wks_residual.as_ref(), opts, c0)));
             let t = Instant::now();
             let sb = 1.0 / b.area().sqrt();
-            let quick = crate::dense::quick_zoomout(d);
+            let quick = solver.quick_zoomout();
             let mut sample_images: Vec<Vec<usize>> = Vec::new();
             let mut quick_maps: Vec<Mat<f64>> = Vec::new();
             let mut sample_rows: Vec<Vec<Vec<f64>>> = Vec::new();

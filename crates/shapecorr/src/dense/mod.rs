@@ -160,9 +160,11 @@ pub struct DenseSolver<'a> {
 }
 
 impl<'a> DenseSolver<'a> {
-    /// [`quick_zoomout`] of this solver's options.
+    /// The quick ZoomOut of the screening and of a repair from a landmark fit: to 50
+    /// functions (at most the final basis) in steps of 5, on the final ZoomOut's subsample.
     pub fn quick_zoomout(&self) -> ZoomOutOptions {
-        quick_zoomout(&self.opts)
+        let d = &self.opts;
+        ZoomOutOptions { k_end: 50.min(d.zoomout.as_ref().map_or(d.k_fit, |z| z.k_end)), step: 5, subsample: d.zoomout.as_ref().map_or(0, |z| z.subsample), transport: None }
     }
 
     /// The source shape A and the target shape B.
@@ -440,12 +442,6 @@ impl<'a> DenseSolver<'a> {
 /// [`DenseSolver`]).
 pub fn dense_map(a: &DenseShape<'_>, b: &DenseShape<'_>, landmarks: &[(usize, usize)], opts: &DenseOptions) -> Result<DenseMap> {
     DenseSolver::new(a, b, opts)?.dense_map(landmarks)
-}
-
-/// The quick ZoomOut of the screening and of a repair from a landmark fit: to 50 functions (at
-/// most the final basis) in steps of 5, on the final ZoomOut's subsample.
-pub fn quick_zoomout(d: &DenseOptions) -> ZoomOutOptions {
-    ZoomOutOptions { k_end: 50.min(d.zoomout.as_ref().map_or(d.k_fit, |z| z.k_end)), step: 5, subsample: d.zoomout.as_ref().map_or(0, |z| z.subsample), transport: None }
 }
 
 /// Area-weighted share of the faces of A whose image triangle on B (through `images`, A to B)
