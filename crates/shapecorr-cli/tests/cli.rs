@@ -74,7 +74,12 @@ fn errors_exit_2_with_a_message_naming_the_file() {
     assert!(msg.contains("bad.off") && msg.contains("out of range"), "{msg}");
     let out = bin().arg("info").arg(d.join("missing.off")).output().unwrap();
     assert_eq!(out.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&out.stderr).contains("missing.off"));
+    let msg = String::from_utf8_lossy(&out.stderr);
+    assert!(msg.contains("missing.off"), "{msg}");
+    // The operating system's reason is said once (it was printed twice: as the error's text
+    // and again as its source in the printed chain).
+    let os = std::fs::File::open(d.join("missing.off")).unwrap_err().to_string();
+    assert_eq!(msg.matches(os.as_str()).count(), 1, "{msg}");
     // k larger than the mesh.
     let mesh = d.join("g.off");
     assert!(bin().args(["generate", "grid", "-r", "2", "--out"]).arg(&mesh).status().unwrap().success());

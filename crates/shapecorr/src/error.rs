@@ -5,12 +5,13 @@ use std::path::PathBuf;
 /// Every fallible operation of `shapecorr` returns this error.
 #[derive(Debug, thiserror::Error)]
 pub enum Error {
-    /// A file could not be opened, read or written.
-    #[error("{path}: {source}")]
+    /// A file could not be opened, read or written. The message is the operating system's;
+    /// it is part of this error's text and not a separate source, so that a printed chain
+    /// (`{:#}`) says it once.
+    #[error("{path}: {error}")]
     Io {
         path: PathBuf,
-        #[source]
-        source: std::io::Error,
+        error: std::io::Error,
     },
     /// A file was read but its content is malformed. `location` names the line or element.
     #[error("{path}: {location}: {message}")]
@@ -44,7 +45,7 @@ impl Error {
         Error::Parse { path: path.to_path_buf(), location: location.into(), message: message.into() }
     }
     pub(crate) fn io(path: &std::path::Path, source: std::io::Error) -> Self {
-        Error::Io { path: path.to_path_buf(), source }
+        Error::Io { path: path.to_path_buf(), error: source }
     }
     pub(crate) fn mesh(operation: &'static str, message: impl Into<String>) -> Self {
         Error::Mesh { operation, message: message.into() }
