@@ -186,6 +186,19 @@ pub struct PipelineArgs {
     /// Repair: basis size where ZoomOut starts from the landmark map.
     #[arg(long, default_value_t = shapecorr::dense::repair::RepairOptions::default().k_start)]
     pub repair_k_start: usize,
+    /// Repair: weight of the landmark distances in the anchored second candidate, made when
+    /// the first one turns a part over (0, the default: off; measured worse with 30, see
+    /// "Dense map", step 6, in the README).
+    #[arg(long, default_value_t = shapecorr::dense::repair::RepairOptions::default().anchor_weight)]
+    pub repair_anchor_weight: f64,
+    /// Repair: the anchored candidate's ZoomOut uses the landmark distances below this many
+    /// functions.
+    #[arg(long, default_value_t = shapecorr::dense::repair::RepairOptions::default().anchor_until)]
+    pub repair_anchor_until: usize,
+    /// Repair: the anchored candidate is made when the first candidate's orientation
+    /// agreement is more than this below the repaired map's.
+    #[arg(long, default_value_t = shapecorr::dense::repair::RepairOptions::default().anchor_trigger)]
+    pub repair_anchor_trigger: f64,
     /// How a repair round starts its candidate: `embedding` (nearest neighbours by geodesic
     /// distances to the consistent samples, then ZoomOut from --repair-k-start) or `fit` (a
     /// functional map fitted with them as landmarks, then ZoomOut).
@@ -263,6 +276,8 @@ impl PipelineArgs {
             ("--transport-epsilon", self.transport_epsilon, true),
             ("--transport-relax", self.transport_relax, true),
             ("--repair-factor", self.repair_factor, true),
+            ("--repair-anchor-weight", self.repair_anchor_weight, true),
+            ("--repair-anchor-trigger", self.repair_anchor_trigger, false),
         ];
         for (name, v, nonnegative) in numbers {
             if v.is_nan() || (nonnegative && v < 0.0) {
@@ -354,7 +369,7 @@ impl PipelineArgs {
             "fit" => shapecorr::dense::repair::RepairStart::Fit,
             o => bail!("unknown --repair-start '{o}': embedding or fit"),
         };
-        let repair = Some(shapecorr::dense::repair::RepairOptions { rounds: self.repair_rounds, outlier_factor: self.repair_factor, k_start: self.repair_k_start, start: repair_start, ..Default::default() });
+        let repair = Some(shapecorr::dense::repair::RepairOptions { rounds: self.repair_rounds, outlier_factor: self.repair_factor, k_start: self.repair_k_start, start: repair_start, anchor_weight: self.repair_anchor_weight, anchor_until: self.repair_anchor_until, anchor_trigger: self.repair_anchor_trigger, ..Default::default() });
         Ok(CorrespondOptions { sparse, k_sparse: self.k_sparse, dense, start, landmark_ratio: self.landmark_ratio, repair, final_candidates: self.final_candidates, free_final: !self.no_free_final, choice, final_orientation_power: self.final_power, final_residual_power: self.final_residual_power, final_seam_power: self.final_seam_power, final_seam_floor: self.final_seam_floor, retry_seam: self.retry_seam, retry_residual_ratio: self.retry_residual_ratio, retry_orientation: self.retry_orientation, retry_margin: self.retry_margin, retry_starts: self.retry_starts, retry_screen_ratio: self.retry_screen_ratio, spectral_sparse: self.spectral_sparse, refined_sparse: !self.no_refined_sparse, polish: (self.transport_iterations > 0).then_some(PolishOptions { transport: TransportOptions { neighbours: self.transport_neighbours, epsilon: self.transport_epsilon, iterations: self.transport_iterations, relax: self.transport_relax }, from: self.polish_from, ..Default::default() }), ..Default::default() })
     }
 
@@ -371,7 +386,7 @@ impl PipelineArgs {
         json!({
             "descriptor": self.descriptor, "metric": self.metric, "alpha": self.alpha, "coarse": self.coarse,
             "fine": self.fine(), "constraint": self.constraint, "candidates": self.candidates,
-            "k_sparse": self.k_sparse, "k": self.k, "dense": !self.sparse, "k_fit": self.k_fit, "mu_lap": self.mu_lap, "mu_orient": self.mu_orient, "mu_dcomm": self.mu_dcomm, "repair_rounds": self.repair_rounds, "final_candidates": self.final_candidates, "free_final": !self.no_free_final, "repair_factor": self.repair_factor, "repair_k_start": self.repair_k_start,
+            "k_sparse": self.k_sparse, "k": self.k, "dense": !self.sparse, "k_fit": self.k_fit, "mu_lap": self.mu_lap, "mu_orient": self.mu_orient, "mu_dcomm": self.mu_dcomm, "repair_rounds": self.repair_rounds, "final_candidates": self.final_candidates, "free_final": !self.no_free_final, "repair_factor": self.repair_factor, "repair_k_start": self.repair_k_start, "repair_anchor_weight": self.repair_anchor_weight, "repair_anchor_until": self.repair_anchor_until, "repair_anchor_trigger": self.repair_anchor_trigger,
             "wks": self.wks, "landmark_times": self.landmark_times, "landmark_weight": self.landmark_weight, "zoomout": !self.no_zoomout, "zoomout_step": self.zoomout_step, "start": self.start, "start_choice": self.start_choice, "final_power": self.final_power, "final_residual_power": self.final_residual_power, "final_seam_power": self.final_seam_power, "final_seam_floor": self.final_seam_floor, "retry_seam": self.retry_seam, "retry_residual_ratio": self.retry_residual_ratio, "repair_start": self.repair_start, "retry_orientation": self.retry_orientation, "retry_margin": self.retry_margin, "retry_starts": self.retry_starts, "retry_screen_ratio": self.retry_screen_ratio, "refined_sparse": !self.sparse && !self.no_refined_sparse, "landmark_ratio": self.landmark_ratio, "zoomout_subsample": self.zoomout_subsample, "transport_iterations": self.transport_iterations, "transport_neighbours": self.transport_neighbours, "transport_epsilon": self.transport_epsilon, "transport_relax": self.transport_relax, "polish_from": self.polish_from, "exact_nn_max": self.exact_nn_max,
         })
     }
@@ -507,7 +522,7 @@ fn repair_json(c: &Correspondence) -> serde_json::Value {
     json!(c.repair.iter().map(|r| json!({
         "outliers": r.outliers, "turned": r.turned, "distortion_before": r.distortion_before,
         "distortion_after": r.distortion_after, "orientation_before": r.orientation_before,
-        "orientation_after": r.orientation_after, "accepted": r.accepted,
+        "orientation_after": r.orientation_after, "accepted": r.accepted, "anchored": r.anchored,
     })).collect::<Vec<_>>())
 }
 

@@ -419,20 +419,56 @@ fn repair_restores_a_map_with_a_part_sent_elsewhere() {
     let metric = SampleMetric::new(&a.fm, a.area(), samples).unwrap();
     // Both ways of starting the candidate (the embedding by distances to the consistent
     // samples, and a landmark fit) restore it.
+    let start = || DenseMap {
+        orientation_agreement: orientation_agreement(&a.mesh, &b.mesh, &images),
+        map: VertexMap { images: images.clone() },
+        c_ba: faer::Mat::zeros(1, 1),
+        c_ab: faer::Mat::zeros(1, 1),
+        zoomout_iterations: 0,
+        timings: Vec::new(),
+    };
     for kind in [RepairStart::Embedding, RepairStart::Fit] {
-        let start = DenseMap {
-            orientation_agreement: orientation_agreement(&a.mesh, &b.mesh, &images),
-            map: VertexMap { images: images.clone() },
-            c_ba: faer::Mat::zeros(1, 1),
-            c_ab: faer::Mat::zeros(1, 1),
-            zoomout_iterations: 0,
-            timings: Vec::new(),
-        };
-        let (fixed, rounds, distortion) = repair(&solver, &b.fm, b.area(), &metric, start, &RepairOptions { start: kind, ..Default::default() }).unwrap();
-        assert!(rounds[0].outliers > 0 && rounds[0].accepted, "{kind:?}: {rounds:?}");
-        assert!(distortion < rounds[0].distortion_before, "{kind:?}");
-        let after = errors(&b.mesh, &fixed.map.images, &truth).mean;
-        assert!(after < 0.02, "{kind:?}: repaired map error {after} (before {before})");
+        // The embedding start also with its anchored second candidate made whatever the first
+        // one's orientation (a trigger of -1): either of the two restores the map.
+        let anchor_triggers: &[f64] = if kind == RepairStart::Embedding { &[0.1, -1.0] } else { &[0.1] };
+        for &anchor_trigger in anchor_triggers {
+            let (fixed, rounds, distortion) = repair(&solver, &b.fm, b.area(), &metric, start(), &RepairOptions { start: kind, anchor_weight: 30.0, anchor_trigger, ..Default::default() }).unwrap();
+            assert!(rounds[0].outliers > 0 && rounds[0].accepted, "{kind:?}: {rounds:?}");
+            assert_eq!(rounds[0].anchored.is_some(), anchor_trigger < 0.0, "{kind:?}, trigger {anchor_trigger}: {rounds:?}");
+            assert!(distortion < rounds[0].distortion_before, "{kind:?}");
+            let after = errors(&b.mesh, &fixed.map.images, &truth).mean;
+            assert!(after < 0.02, "{kind:?}, trigger {anchor_trigger}: repaired map error {after} (before {before})");
+        }
+    }
+}
+
+/// The anchored ZoomOut of the repair with a weight of 0 is plain ZoomOut from the same
+/// pointwise map (the landmark columns are then zero), with and without a subsample of A.
+#[test]
+fn anchored_zoomout_with_zero_weight_is_plain_zoomout() {
+    use shapecorr::dense::{DenseSolver, ZoomOutOptions};
+    let (a, b) = l_pair();
+    let n = a.mesh.num_vertices();
+    // A map from A to B that is off by one vertex index in a band (not an isometry).
+    let images: Vec<usize> = (0..n).map(|v| if v % 7 == 0 { (v + 1) % n } else { v }).collect();
+    let landmarks = [0usize, n / 5, n / 2, 3 * n / 4, n - 1];
+    let rows_a = a.fm.distances_each(&landmarks).unwrap();
+    let rows_b = b.fm.distances_each(&landmarks).unwrap();
+    let (ra, rb): (Vec<&[f64]>, Vec<&[f64]>) = (rows_a.iter().map(|r| r.as_slice()).collect(), rows_b.iter().map(|r| r.as_slice()).collect());
+    let (da, db) = (
+        DenseShape { mesh: &a.mesh, mass: &a.lb.mass, pairs: &a.pairs },
+        DenseShape { mesh: &b.mesh, mass: &b.lb.mass, pairs: &b.pairs },
+    );
+    for subsample in [0, n / 2] {
+        let opts = DenseOptions { zoomout: Some(ZoomOutOptions { k_end: 40, step: 5, subsample, transport: None }), ..Default::default() };
+        let solver = DenseSolver::new(&da, &db, &opts).unwrap();
+        let plain = solver.dense_map_from_pointwise(&images, 10);
+        let anchored = solver.anchored_dense_map(&images, 10, &ra, &rb, 0.0, 30);
+        assert_eq!(plain.map.images, anchored.map.images, "subsample {subsample}");
+        // With a weight, right landmarks on an exact isometry keep the map near the truth.
+        let weighted = solver.anchored_dense_map(&images, 10, &ra, &rb, 30.0, 30);
+        let e = errors(&b.mesh, &weighted.map.images, &(0..n).collect::<Vec<_>>()).mean;
+        assert!(e < 0.02, "subsample {subsample}: error {e}");
     }
 }
 

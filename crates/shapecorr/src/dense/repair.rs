@@ -45,6 +45,19 @@ pub struct RepairOptions {
     pub orientation_radius: f64,
     /// How the candidate map is started from the consistent samples.
     pub start: RepairStart,
+    /// Anchored second candidate ([`RepairStart::Embedding`] only; 0: off). When the first
+    /// candidate keeps the orientation of more than `anchor_trigger` less of the area than the
+    /// map it repairs (ZoomOut from the landmark map turned a part over), a second candidate
+    /// is made from the same landmark map by a ZoomOut whose steps below `anchor_until`
+    /// functions search nearest neighbours in the spectral embedding joined with
+    /// `anchor_weight` times the distances to the consistent samples (units of sqrt(area)),
+    /// which tell left from right; its later steps are plain ZoomOut
+    /// ([`DenseSolver::anchored_dense_map`]). The candidate with the lower [`score`] is the
+    /// round's candidate. Off by default: on the full benchmarks it fixed one pair and broke
+    /// four (TOSCA_r 3.15 -> 3.20, FAUST_r 2.59 -> 2.98 with weight 30; see the README).
+    pub anchor_weight: f64,
+    pub anchor_until: usize,
+    pub anchor_trigger: f64,
 }
 
 /// The start of a repair round's candidate (see [`RepairOptions::start`]).
@@ -62,7 +75,17 @@ pub enum RepairStart {
 
 impl Default for RepairOptions {
     fn default() -> Self {
-        RepairOptions { rounds: 1, outlier_factor: 2.0, min_outlier: 0.01, k_start: 20, orientation_radius: 0.08, start: RepairStart::Embedding }
+        RepairOptions {
+            rounds: 1,
+            outlier_factor: 2.0,
+            min_outlier: 0.01,
+            k_start: 20,
+            orientation_radius: 0.08,
+            start: RepairStart::Embedding,
+            anchor_weight: 0.0,
+            anchor_until: 50,
+            anchor_trigger: 0.1,
+        }
     }
 }
 
@@ -81,6 +104,9 @@ pub struct RepairRound {
     pub orientation_after: f64,
     /// Whether the candidate replaced the map.
     pub accepted: bool,
+    /// Whether the anchored second candidate was made (see [`RepairOptions::anchor_weight`]),
+    /// and whether it was the round's candidate.
+    pub anchored: Option<bool>,
 }
 
 /// Samples of A and their distances, computed once for all rounds.
@@ -230,30 +256,40 @@ pub fn repair(
         let before = mean_distortion(&d);
         let o_before = dense.orientation_agreement;
         if outliers == 0 {
-            report.push(RepairRound { outliers, turned, distortion_before: before, distortion_after: before, orientation_before: o_before, orientation_after: o_before, accepted: false });
+            report.push(RepairRound { outliers, turned, distortion_before: before, distortion_after: before, orientation_before: o_before, orientation_after: o_before, accepted: false, anchored: None });
             break;
         }
         let ra: Vec<&[f64]> = (0..keep.len()).filter(|&i| keep[i]).map(|i| metric.rows[i].as_slice()).collect();
         let rb: Vec<&[f64]> = (0..keep.len()).filter(|&i| keep[i]).map(|i| rows_b[i].as_slice()).collect();
-        let cand = match opts.start {
+        let (mut cand, landmark_map) = match opts.start {
             RepairStart::Embedding => {
                 let t1 = landmark_distance_map(&ra, &rb, solver.local_search());
-                solver.dense_map_from_pointwise(&t1, opts.k_start)
+                (solver.dense_map_from_pointwise(&t1, opts.k_start), Some(t1))
             }
             RepairStart::Fit => {
                 let landmarks: Vec<(usize, usize)> = (0..keep.len()).filter(|&i| keep[i]).map(|i| (metric.samples[i], dense.map.images[metric.samples[i]])).collect();
                 let c0 = solver.fit(&landmarks)?;
                 let z = solver.zoomout(&c0, &solver.quick_zoomout());
-                solver.dense_map_from(z.c_ba)
+                (solver.dense_map_from(z.c_ba), None)
             }
         };
-        let (rows_b2, d2) = metric.distortion(fm_b, area_b, &cand.map.images)?;
+        let (mut rows_b2, mut d2) = metric.distortion(fm_b, area_b, &cand.map.images)?;
+        let mut anchored = None;
+        if let Some(t1) = landmark_map.filter(|_| opts.anchor_weight > 0.0 && cand.orientation_agreement < o_before - opts.anchor_trigger) {
+            let alt = solver.anchored_dense_map(&t1, opts.k_start, &ra, &rb, opts.anchor_weight, opts.anchor_until);
+            let (rows_b3, d3) = metric.distortion(fm_b, area_b, &alt.map.images)?;
+            let better = score(mean_distortion(&d3), alt.orientation_agreement) < score(mean_distortion(&d2), cand.orientation_agreement);
+            anchored = Some(better);
+            if better {
+                (cand, rows_b2, d2) = (alt, rows_b3, d3);
+            }
+        }
         let after = mean_distortion(&d2);
         let o_after = cand.orientation_agreement;
         // Better: less distortion over orientation agreement squared (a part turned over, or a
         // whole reflection, pays for it).
         let accepted = score(after, o_after) < score(before, o_before);
-        report.push(RepairRound { outliers, turned, distortion_before: before, distortion_after: after, orientation_before: o_before, orientation_after: o_after, accepted });
+        report.push(RepairRound { outliers, turned, distortion_before: before, distortion_after: after, orientation_before: o_before, orientation_after: o_after, accepted, anchored });
         if !accepted {
             break;
         }
@@ -272,5 +308,60 @@ impl DenseSolver<'_> {
         let k0 = k0.clamp(1, self.pa.ncols().min(self.pb.ncols()));
         let c0 = super::zoomout::fmap_from_pointwise(self.pa.as_ref(), &self.ma, self.pb.as_ref(), images, k0, k0);
         self.dense_map_from(c0)
+    }
+
+    /// ZoomOut from the pointwise map `images` (A to B, through its functional map in `k0`
+    /// functions) whose steps below `k_until` functions take their pointwise maps by nearest
+    /// neighbours in the spectral embedding joined with `weight` times the distances to `L`
+    /// landmarks: vertex `v` of A as `(phi_A[v, :k], weight * rows_a[l][v])`, vertex `w` of B as
+    /// `(phi_B[w, :k] C^T, weight * rows_b[l][w])` (`rows_*`: `L` rows of length `nA` / `nB`,
+    /// units of sqrt(area), unreachable as 10). The later steps and the final map are plain
+    /// ZoomOut ([`DenseSolver::dense_map_from`]); the intermediate maps use the solver's
+    /// subsample of A and pointwise maps (nearest neighbours, or its transport), as ZoomOut
+    /// does (a rank-deficient subsample ends the anchored steps there). With `weight` 0 it is
+    /// [`DenseSolver::dense_map_from_pointwise`] (without transport: the same map). Without ZoomOut in the solver's options, the map of
+    /// `images`' functional map.
+    pub fn anchored_dense_map(&self, images: &[usize], k0: usize, rows_a: &[&[f64]], rows_b: &[&[f64]], weight: f64, k_until: usize) -> DenseMap {
+        use faer::linalg::matmul::matmul;
+        use faer::{Accum, Par};
+        let kmax = self.pa.ncols().min(self.pb.ncols());
+        let k0 = k0.clamp(1, kmax);
+        let mut c = super::zoomout::fmap_from_pointwise(self.pa.as_ref(), &self.ma, self.pb.as_ref(), images, k0, k0);
+        let Some(z) = self.opts.zoomout.clone() else { return self.dense_map_from(c) };
+        let subsample = self.cached_subsample(z.subsample);
+        let sample: Vec<usize> = subsample.as_ref().map(|s| s.as_ref().clone()).unwrap_or_else(|| (0..self.pa.nrows()).collect());
+        let l = rows_a.len();
+        let fin = |x: f64| if x.is_finite() { x } else { 10.0 };
+        let nb = self.pb.nrows();
+        let sub = Mat::from_fn(sample.len(), self.pa.ncols(), |i, j| self.pa[(sample[i], j)]);
+        let mut k = k0;
+        let k_until = k_until.min(z.k_end).min(kmax);
+        while k < k_until {
+            let knext = (k + z.step.max(1)).min(k_until);
+            let mut pe = Mat::<f64>::zeros(nb, k + l);
+            matmul(pe.as_mut().subcols_mut(0, k), Accum::Replace, self.pb.as_ref().subcols(0, k), c.transpose(), 1.0, Par::Seq);
+            for (li, r) in rows_b.iter().enumerate() {
+                for w in 0..nb {
+                    pe[(w, k + li)] = weight * fin(r[w]);
+                }
+            }
+            let qe = Mat::from_fn(sample.len(), k + l, |i, j| if j < k { sub[(i, j)] } else { weight * fin(rows_a[j - k][sample[i]]) });
+            let img = match &z.transport {
+                Some(t) => super::transport::transport_map(pe.as_ref(), qe.as_ref(), t),
+                None => super::nn::nearest_rows(pe.as_ref(), qe.as_ref()),
+            };
+            // As ZoomOut: least squares over the subsample, or the mass-weighted projection
+            // over every vertex.
+            if subsample.is_some() {
+                match super::zoomout::least_squares_fmap(sub.as_ref(), self.pb.as_ref(), &img, knext, knext) {
+                    Some(cn) => c = cn,
+                    None => break,
+                }
+            } else {
+                c = super::zoomout::fmap_from_pointwise(self.pa.as_ref(), &self.ma, self.pb.as_ref(), &img, knext, knext);
+            }
+            k = knext;
+        }
+        self.dense_map_from(c)
     }
 }

@@ -140,7 +140,7 @@ fn zoomout_fmap(phi_a: MatRef<'_, f64>, mass_a: &[f64], phi_b: MatRef<'_, f64>, 
 
 /// `C = argmin ||phi_s[:, :ka] C - phi_b[images, :kb]||_F` (`ka x kb`) by the normal equations;
 /// None when `phi_s` is rank deficient.
-fn least_squares_fmap(phi_s: MatRef<'_, f64>, phi_b: MatRef<'_, f64>, images: &[usize], ka: usize, kb: usize) -> Option<Mat<f64>> {
+pub(crate) fn least_squares_fmap(phi_s: MatRef<'_, f64>, phi_b: MatRef<'_, f64>, images: &[usize], ka: usize, kb: usize) -> Option<Mat<f64>> {
     use faer::linalg::solvers::Solve;
     let n = phi_s.nrows();
     let pa = phi_s.subcols(0, ka);
