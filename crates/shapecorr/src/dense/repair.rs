@@ -53,10 +53,14 @@ pub struct RepairOptions {
     /// `anchor_weight` times the distances to the consistent samples (units of sqrt(area)),
     /// which tell left from right; its later steps are plain ZoomOut
     /// ([`DenseSolver::anchored_dense_map`]). The candidate with the lower [`score`] is the
-    /// round's candidate. Off by default: on the full benchmarks it fixed one pair and broke
-    /// four (TOSCA_r 3.15 -> 3.20, FAUST_r 2.59 -> 2.98 with weight 30; see the README).
+    /// round's candidate. Off by default: on the full benchmarks with weight 30 it mended three
+    /// pairs and broke four (TOSCA_r 3.15 -> 3.20, FAUST_r 2.59 -> 2.98; see the README).
     pub anchor_weight: f64,
+    /// Basis size below which the anchored candidate's ZoomOut steps use the landmark
+    /// distances.
     pub anchor_until: usize,
+    /// The anchored candidate is made when the first one's orientation agreement is more than
+    /// this below the repaired map's.
     pub anchor_trigger: f64,
 }
 
@@ -319,8 +323,8 @@ impl DenseSolver<'_> {
     /// ZoomOut ([`DenseSolver::dense_map_from`]); the intermediate maps use the solver's
     /// subsample of A and pointwise maps (nearest neighbours, or its transport), as ZoomOut
     /// does (a rank-deficient subsample ends the anchored steps there). With `weight` 0 it is
-    /// [`DenseSolver::dense_map_from_pointwise`] (without transport: the same map). Without ZoomOut in the solver's options, the map of
-    /// `images`' functional map.
+    /// [`DenseSolver::dense_map_from_pointwise`] (without transport: the same map). Without
+    /// ZoomOut in the solver's options, it is the pointwise map of `images`' functional map.
     pub fn anchored_dense_map(&self, images: &[usize], k0: usize, rows_a: &[&[f64]], rows_b: &[&[f64]], weight: f64, k_until: usize) -> DenseMap {
         use faer::linalg::matmul::matmul;
         use faer::{Accum, Par};
