@@ -100,6 +100,10 @@ pub struct CorrespondOptions {
     /// The retry also runs when the kept map's seam (see [`FinalMap::seam`]) is longer than
     /// this (`f64::INFINITY`: never for its seam).
     pub retry_seam: f64,
+    /// The retry also runs when the kept map's repair rejected a candidate whose orientation
+    /// agreement had fallen by more than this below the map's (the repair found a part it
+    /// could not mend: its ZoomOut turned it over); `f64::INFINITY`: never for that.
+    pub retry_turned: f64,
     /// A retried map replaces the kept one only when its WKS residual is at most this times
     /// the kept map's (1: not higher).
     pub retry_residual_ratio: f64,
@@ -186,6 +190,8 @@ pub const RETRY_STARTS: usize = 2;
 pub const FINAL_SEAM_POWER: f64 = 0.5;
 pub const FINAL_SEAM_FLOOR: f64 = 0.5;
 pub const RETRY_SEAM: f64 = f64::INFINITY;
+/// Default of [`CorrespondOptions::retry_turned`] (see the README for the measurements).
+pub const RETRY_TURNED: f64 = 0.1;
 pub const RETRY_RESIDUAL_RATIO: f64 = 1.05;
 /// Default of [`CorrespondOptions::retry_screen_ratio`].
 pub const RETRY_SCREEN_RATIO: f64 = 1.0;
@@ -205,7 +211,7 @@ pub enum Start {
 
 impl Default for CorrespondOptions {
     fn default() -> Self {
-        CorrespondOptions { sparse: MatchOptions::default(), k_sparse: 50, dense: Some(DenseOptions::default()), screen_candidates: 4, screen_samples: 32, start: Start::Auto, landmark_ratio: LANDMARK_RATIO, repair: Some(RepairOptions::default()), repair_samples: 64, final_candidates: 1, free_final: true, choice: StartChoice::Ranks, final_orientation_power: 4, final_residual_power: 3.0, final_seam_power: FINAL_SEAM_POWER, final_seam_floor: FINAL_SEAM_FLOOR, retry_orientation: RETRY_ORIENTATION, retry_margin: RETRY_MARGIN, retry_seam: RETRY_SEAM, retry_residual_ratio: RETRY_RESIDUAL_RATIO, retry_starts: RETRY_STARTS, retry_screen_ratio: RETRY_SCREEN_RATIO, spectral_sparse: false, refined_sparse: true, polish: Some(PolishOptions::default()) }
+        CorrespondOptions { sparse: MatchOptions::default(), k_sparse: 50, dense: Some(DenseOptions::default()), screen_candidates: 4, screen_samples: 32, start: Start::Auto, landmark_ratio: LANDMARK_RATIO, repair: Some(RepairOptions::default()), repair_samples: 64, final_candidates: 1, free_final: true, choice: StartChoice::Ranks, final_orientation_power: 4, final_residual_power: 3.0, final_seam_power: FINAL_SEAM_POWER, final_seam_floor: FINAL_SEAM_FLOOR, retry_orientation: RETRY_ORIENTATION, retry_margin: RETRY_MARGIN, retry_seam: RETRY_SEAM, retry_turned: RETRY_TURNED, retry_residual_ratio: RETRY_RESIDUAL_RATIO, retry_starts: RETRY_STARTS, retry_screen_ratio: RETRY_SCREEN_RATIO, spectral_sparse: false, refined_sparse: true, polish: Some(PolishOptions::default()) }
     }
 }
 
@@ -241,7 +247,8 @@ pub struct Correspondence {
     /// `final_orientation_power`, times the WKS residual to `final_residual_power`, times its
     /// seam length (floored at `final_seam_floor`) to `final_seam_power`, is kept.
     /// When that map's orientation agreement is below `retry_orientation` (or its seam is
-    /// longer than `retry_seam`), up to `retry_starts` of the remaining screened starts are
+    /// longer than `retry_seam`, or its repair rejected a candidate that turned a part over,
+    /// `retry_turned`), up to `retry_starts` of the remaining screened starts are
     /// finished too (those screened below `retry_screen_ratio` times its start), and one
     /// replaces it if it is more direct by more than `retry_margin`, has a WKS residual at
     /// most `retry_residual_ratio` times its own and scores lower.
@@ -529,7 +536,9 @@ pub fn correspond(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progress
             // starts (so is a map with a long seam, with `retry_seam`): those are finished too,
             // and one replaces it only when it is more direct, has a descriptor residual at most
             // `retry_residual_ratio` times the kept one's and scores lower.
-            if let Some((kept_o, kept_r)) = best.as_ref().filter(|(_, b)| b.dm.orientation_agreement < opts.retry_orientation || b.seam > opts.retry_seam).map(|(_, b)| (b.dm.orientation_agreement, b.residual)) {
+            // (So is a map whose repair turned a part over, with `retry_turned`.)
+            let unmended = |b: &Finished| b.rounds.iter().any(|r| r.outliers > 0 && !r.accepted && r.orientation_before - r.orientation_after > opts.retry_turned);
+            if let Some((kept_o, kept_r)) = best.as_ref().filter(|(_, b)| b.dm.orientation_agreement < opts.retry_orientation || b.seam > opts.retry_seam || unmended(b)).map(|(_, b)| (b.dm.orientation_agreement, b.residual)) {
                 // The starts to try follow from the screening alone, so they are finished in
                 // parallel, then judged in order.
                 let mut taken = starts.clone();

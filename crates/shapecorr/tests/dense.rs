@@ -202,6 +202,35 @@ fn the_retry_finishes_only_starts_screened_below_the_kept_one() {
     assert_eq!(correspond(&pa, &pb, &o, &mut |_| {}).unwrap().finals.len(), 1);
 }
 
+/// `retry_turned`: the retry runs for a kept map whose repair rejected a candidate whose
+/// orientation agreement fell by more than it, and only then (orientation and seam rules off).
+#[test]
+fn the_retry_runs_when_the_repair_rejected_a_turned_candidate() {
+    let (pa, pb) = perturbed_sphere(7, 0.01);
+    let mut o = retry_everything();
+    o.retry_orientation = 0.0;
+    o.retry_seam = f64::INFINITY;
+    o.retry_turned = f64::INFINITY;
+    // A repair that always finds outliers (no tolerance), with a candidate from a poor start
+    // (ZoomOut from 2 functions), which it rejects.
+    o.repair = Some(shapecorr::dense::repair::RepairOptions { outlier_factor: 1.0, min_outlier: 0.0, k_start: 2, ..Default::default() });
+    let plain = correspond(&pa, &pb, &o, &mut |_| {}).unwrap();
+    assert_eq!(plain.finals.len(), 1);
+    // Any fall at all (a threshold below every possible one): a retry exactly when the kept
+    // map's repair made a candidate and rejected it.
+    o.retry_turned = -2.0;
+    let c = correspond(&pa, &pb, &o, &mut |_| {}).unwrap();
+    let rejected = plain.repair.iter().any(|r| r.outliers > 0 && !r.accepted);
+    assert_eq!(c.finals.len() > 1, rejected, "repair {:?}, {} finals", plain.repair, c.finals.len());
+    assert_eq!(c.finals[0].map.images, plain.finals[0].map.images);
+    // A threshold above the fall the repair saw: no retry.
+    let fall = plain.repair.iter().filter(|r| r.outliers > 0 && !r.accepted).map(|r| r.orientation_before - r.orientation_after).fold(f64::NEG_INFINITY, f64::max);
+    if fall.is_finite() {
+        o.retry_turned = fall + 1e-9;
+        assert_eq!(correspond(&pa, &pb, &o, &mut |_| {}).unwrap().finals.len(), 1);
+    }
+}
+
 #[test]
 fn the_refined_sparse_candidate_is_the_dense_map_at_farthest_points() {
     use shapecorr::matching::Orientation;
