@@ -95,7 +95,9 @@ fn symmetry_triangle_inequality_radius_and_unreachable() {
     let db = fm.distances(&[Source::Vertex(b)], f64::INFINITY).unwrap();
     let dc = fm.distances(&[Source::Vertex(c)], f64::INFINITY).unwrap();
     assert!((da[b] - db[a]).abs() < 0.02 * da[b], "{} vs {}", da[b], db[a]);
+    assert!((da[c] - dc[a]).abs() < 0.02 * da[c], "{} vs {}", da[c], dc[a]);
     assert!(da[c] <= da[b] + db[c] + 0.02 * da[c]);
+    assert!(db[c] <= db[a] + da[c] + 0.02 * db[c] && dc[b] <= dc[a] + da[b] + 0.02 * dc[b]);
     assert!(da.iter().all(|&x| x >= 0.0 && x.is_finite()));
     assert_eq!(da.iter().filter(|&&x| x == 0.0).count(), 1);
     let local = fm.distances(&[Source::Vertex(a)], 0.5).unwrap();
