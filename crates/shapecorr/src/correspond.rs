@@ -562,7 +562,7 @@ pub fn correspond(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progress
                 let kept_screened = best.as_ref().map_or(f64::INFINITY, |&(ci, _)| screened(ci));
                 more.retain(|&ci| !(screened(ci) >= opts.retry_screen_ratio * kept_screened));
                 if !more.is_empty() {
-                    progress(&format!("dense stage: kept map turns {:.0}% of the area over; full maps from {} more starts", 100.0 * (1.0 - kept_o), more.len()));
+                    progress(&format!("dense stage: retry (the kept map turns {:.0}% of the area over, or has a long seam or a part its repair turned over); full maps from {} more starts", 100.0 * (1.0 - kept_o), more.len()));
                 }
                 // (A landmark-free start finished in its own thread is among `starts`, so not here.)
                 let done: Vec<Result<Finished>> = more.par_iter().map(|&ci| finish_start(solver, b, rows_b, metric, repair_opts, wks_residual.as_ref(), opts, quick_maps[ci].clone())).collect();
