@@ -364,8 +364,14 @@ impl<'a> DenseSolver<'a> {
 
     /// ZoomOut from `c0` with `z`.
     pub fn zoomout(&self, c0: &Mat<f64>, z: &ZoomOutOptions) -> zoomout::ZoomOut {
+        self.zoomout_anchored(c0, z, None)
+    }
+
+    /// [`DenseSolver::zoomout`] with `anchors` joined to the embeddings of its intermediate
+    /// maps (see [`zoomout::Anchors`]).
+    fn zoomout_anchored(&self, c0: &Mat<f64>, z: &ZoomOutOptions, anchors: Option<zoomout::Anchors<'_>>) -> zoomout::ZoomOut {
         let sample = self.cached_subsample(z.subsample);
-        zoomout::zoomout_with(self.pa.as_ref(), &self.ma, self.pb.as_ref(), c0, z, sample.as_ref().map(|s| s.as_slice()), self.local_search())
+        zoomout::zoomout_with(self.pa.as_ref(), &self.ma, self.pb.as_ref(), c0, z, sample.as_ref().map(|s| s.as_slice()), self.local_search(), anchors)
     }
 
     /// ZoomOut from `c0` with `z`, the final pointwise map only at the vertices `rows` of A
@@ -410,20 +416,22 @@ impl<'a> DenseSolver<'a> {
     /// ZoomOut (if enabled) from the functional map `c0` (B to A coefficients, any size up to
     /// the basis), e.g. one that a quick ZoomOut already upsampled.
     pub fn dense_map_from(&self, c0: Mat<f64>) -> DenseMap {
-        self.dense_map_from_zoomout(c0, self.opts.zoomout.as_ref())
+        self.dense_map_from_zoomout(c0, self.opts.zoomout.as_ref(), None)
     }
 
     /// [`DenseSolver::dense_map_from`] with the ZoomOut options `z` instead of the solver's.
     pub fn dense_map_from_with(&self, c0: Mat<f64>, z: &ZoomOutOptions) -> DenseMap {
-        self.dense_map_from_zoomout(c0, Some(z))
+        self.dense_map_from_zoomout(c0, Some(z), None)
     }
 
-    fn dense_map_from_zoomout(&self, c0: Mat<f64>, zoomout: Option<&ZoomOutOptions>) -> DenseMap {
+    /// ZoomOut (with `anchors`, when given) or the pointwise map of `c0` (without ZoomOut),
+    /// its orientation agreement and timing.
+    fn dense_map_from_zoomout(&self, c0: Mat<f64>, zoomout: Option<&ZoomOutOptions>, anchors: Option<zoomout::Anchors<'_>>) -> DenseMap {
         let mut timings = Vec::new();
         let t = Instant::now();
         let (c_ba, images, iterations) = match zoomout {
             Some(z) => {
-                let r = self.zoomout(&c0, z);
+                let r = self.zoomout_anchored(&c0, z, anchors);
                 (r.c_ba, r.images, r.iterations)
             }
             None => {

@@ -315,57 +315,22 @@ impl DenseSolver<'_> {
     }
 
     /// ZoomOut from the pointwise map `images` (A to B, through its functional map in `k0`
-    /// functions) whose steps below `k_until` functions take their pointwise maps by nearest
-    /// neighbours in the spectral embedding joined with `weight` times the distances to `L`
-    /// landmarks: vertex `v` of A as `(phi_A[v, :k], weight * rows_a[l][v])`, vertex `w` of B as
+    /// functions) whose intermediate maps below `k_until` functions search nearest neighbours
+    /// in the spectral embedding joined with `weight` times the distances to `L` landmarks:
+    /// vertex `v` of A as `(phi_A[v, :k], weight * rows_a[l][v])`, vertex `w` of B as
     /// `(phi_B[w, :k] C^T, weight * rows_b[l][w])` (`rows_*`: `L` rows of length `nA` / `nB`,
-    /// units of sqrt(area), unreachable as 10). The later steps and the final map are plain
-    /// ZoomOut ([`DenseSolver::dense_map_from`]); the intermediate maps use the solver's
-    /// subsample of A and pointwise maps (nearest neighbours, or its transport), as ZoomOut
-    /// does (a rank-deficient subsample ends the anchored steps there). With `weight` 0 it is
-    /// [`DenseSolver::dense_map_from_pointwise`] (without transport: the same map). Without
-    /// ZoomOut in the solver's options, it is the pointwise map of `images`' functional map.
+    /// units of sqrt(area), unreachable as 10; see [`super::zoomout::Anchors`]). Otherwise it
+    /// is the solver's ZoomOut (subsample, transport, the final map of every vertex); with
+    /// `weight` 0 it is [`DenseSolver::dense_map_from_pointwise`] (without transport: the same
+    /// map), and without ZoomOut in the solver's options the pointwise map of `images`'
+    /// functional map.
     pub fn anchored_dense_map(&self, images: &[usize], k0: usize, rows_a: &[&[f64]], rows_b: &[&[f64]], weight: f64, k_until: usize) -> DenseMap {
-        use faer::linalg::matmul::matmul;
-        use faer::{Accum, Par};
-        let kmax = self.pa.ncols().min(self.pb.ncols());
-        let k0 = k0.clamp(1, kmax);
-        let mut c = super::zoomout::fmap_from_pointwise(self.pa.as_ref(), &self.ma, self.pb.as_ref(), images, k0, k0);
-        let Some(z) = self.opts.zoomout.clone() else { return self.dense_map_from(c) };
-        let subsample = self.cached_subsample(z.subsample);
-        let sample: Vec<usize> = subsample.as_ref().map(|s| s.as_ref().clone()).unwrap_or_else(|| (0..self.pa.nrows()).collect());
-        let l = rows_a.len();
+        let k0 = k0.clamp(1, self.pa.ncols().min(self.pb.ncols()));
+        let c0 = super::zoomout::fmap_from_pointwise(self.pa.as_ref(), &self.ma, self.pb.as_ref(), images, k0, k0);
         let fin = |x: f64| if x.is_finite() { x } else { 10.0 };
-        let nb = self.pb.nrows();
-        let sub = Mat::from_fn(sample.len(), self.pa.ncols(), |i, j| self.pa[(sample[i], j)]);
-        let mut k = k0;
-        let k_until = k_until.min(z.k_end).min(kmax);
-        while k < k_until {
-            let knext = (k + z.step.max(1)).min(k_until);
-            let mut pe = Mat::<f64>::zeros(nb, k + l);
-            matmul(pe.as_mut().subcols_mut(0, k), Accum::Replace, self.pb.as_ref().subcols(0, k), c.transpose(), 1.0, Par::Seq);
-            for (li, r) in rows_b.iter().enumerate() {
-                for w in 0..nb {
-                    pe[(w, k + li)] = weight * fin(r[w]);
-                }
-            }
-            let qe = Mat::from_fn(sample.len(), k + l, |i, j| if j < k { sub[(i, j)] } else { weight * fin(rows_a[j - k][sample[i]]) });
-            let img = match &z.transport {
-                Some(t) => super::transport::transport_map(pe.as_ref(), qe.as_ref(), t),
-                None => super::nn::nearest_rows(pe.as_ref(), qe.as_ref()),
-            };
-            // As ZoomOut: least squares over the subsample, or the mass-weighted projection
-            // over every vertex.
-            if subsample.is_some() {
-                match super::zoomout::least_squares_fmap(sub.as_ref(), self.pb.as_ref(), &img, knext, knext) {
-                    Some(cn) => c = cn,
-                    None => break,
-                }
-            } else {
-                c = super::zoomout::fmap_from_pointwise(self.pa.as_ref(), &self.ma, self.pb.as_ref(), &img, knext, knext);
-            }
-            k = knext;
-        }
-        self.dense_map_from(c)
+        let ea = Mat::from_fn(self.pa.nrows(), rows_a.len(), |v, l| weight * fin(rows_a[l][v]));
+        let eb = Mat::from_fn(self.pb.nrows(), rows_b.len(), |w, l| weight * fin(rows_b[l][w]));
+        let anchors = super::zoomout::Anchors { a: ea.as_ref(), b: eb.as_ref(), until: k_until };
+        self.dense_map_from_zoomout(c0, self.opts.zoomout.as_ref(), Some(anchors))
     }
 }

@@ -36,6 +36,32 @@ pub fn pointwise_from_fmap_with(phi_a: MatRef<'_, f64>, phi_b: MatRef<'_, f64>, 
     }
 }
 
+/// Coordinates joined to both embeddings of ZoomOut's intermediate pointwise maps while the
+/// basis has fewer than `until` functions: vertex `v` of A is `(phi_a[v, :k], a[v, :])` and
+/// vertex `w` of B is `(phi_b[w, :kb] c_ba^T, b[w, :])` (`a`: `nA x L`, `b`: `nB x L`, both
+/// already weighted). Used by the repair's anchored candidate
+/// ([`super::DenseSolver::anchored_dense_map`]).
+#[derive(Clone, Copy)]
+pub struct Anchors<'a> {
+    pub a: MatRef<'a, f64>,
+    pub b: MatRef<'a, f64>,
+    pub until: usize,
+}
+
+/// [`pointwise_from_fmap_with`] without a neighbourhood search, in the embeddings joined with
+/// `extra_a` (a row per row of `phi_a`) and `extra_b` (a row per vertex of B).
+fn pointwise_joined(phi_a: MatRef<'_, f64>, extra_a: MatRef<'_, f64>, phi_b: MatRef<'_, f64>, extra_b: MatRef<'_, f64>, c_ba: &Mat<f64>, transport: Option<&TransportOptions>) -> Vec<usize> {
+    let (ka, kb, l) = (c_ba.nrows(), c_ba.ncols(), extra_b.ncols());
+    let mut p = Mat::<f64>::zeros(phi_b.nrows(), ka + l);
+    matmul(p.as_mut().subcols_mut(0, ka), Accum::Replace, phi_b.subcols(0, kb), c_ba.transpose(), 1.0, Par::Seq);
+    p.as_mut().subcols_mut(ka, l).copy_from(extra_b);
+    let q = Mat::from_fn(phi_a.nrows(), ka + l, |i, j| if j < ka { phi_a[(i, j)] } else { extra_a[(i, j - ka)] });
+    match transport {
+        Some(t) => transport_map(p.as_ref(), q.as_ref(), t),
+        None => nearest_rows(p.as_ref(), q.as_ref()),
+    }
+}
+
 /// The functional map (`ka x kb`, B to A coefficients) of the pull-back by `images` (A to B):
 /// `C = phi_a[:, :ka]^T M_a phi_b[images, :kb]`.
 pub fn fmap_from_pointwise(phi_a: MatRef<'_, f64>, mass_a: &[f64], phi_b: MatRef<'_, f64>, images: &[usize], ka: usize, kb: usize) -> Mat<f64> {
@@ -86,14 +112,15 @@ pub struct ZoomOut {
 /// and the functional map of that pointwise map in a basis `step` larger, up to `k_end`. With
 /// `sample` (vertices of A), the intermediate maps are computed for those vertices only.
 pub fn zoomout(phi_a: MatRef<'_, f64>, mass_a: &[f64], phi_b: MatRef<'_, f64>, c0: &Mat<f64>, opts: &ZoomOutOptions, sample: Option<&[usize]>) -> ZoomOut {
-    zoomout_with(phi_a, mass_a, phi_b, c0, opts, sample, None)
+    zoomout_with(phi_a, mass_a, phi_b, c0, opts, sample, None, None)
 }
 
 /// [`zoomout`] whose final map (every vertex of A) uses `local` (see
 /// [`pointwise_from_fmap_with`]); the intermediate maps, on the subsample, keep the exact
-/// search (or `opts.transport`).
-pub fn zoomout_with(phi_a: MatRef<'_, f64>, mass_a: &[f64], phi_b: MatRef<'_, f64>, c0: &Mat<f64>, opts: &ZoomOutOptions, sample: Option<&[usize]>, local: Option<&LocalSearch>) -> ZoomOut {
-    let (c, iterations) = zoomout_fmap(phi_a, mass_a, phi_b, c0, opts, sample);
+/// search (or `opts.transport`), in embeddings joined with `anchors` below its basis size.
+#[allow(clippy::too_many_arguments)]
+pub fn zoomout_with(phi_a: MatRef<'_, f64>, mass_a: &[f64], phi_b: MatRef<'_, f64>, c0: &Mat<f64>, opts: &ZoomOutOptions, sample: Option<&[usize]>, local: Option<&LocalSearch>, anchors: Option<Anchors<'_>>) -> ZoomOut {
+    let (c, iterations) = zoomout_fmap(phi_a, mass_a, phi_b, c0, opts, sample, anchors);
     let images = pointwise_from_fmap_with(phi_a, phi_b, &c, local, opts.transport.as_ref());
     ZoomOut { c_ba: c, images, iterations }
 }
@@ -101,14 +128,15 @@ pub fn zoomout_with(phi_a: MatRef<'_, f64>, mass_a: &[f64], phi_b: MatRef<'_, f6
 /// As [`zoomout`], but the final pointwise map only for the vertices `rows` of A: returns the
 /// final functional map and `images[r]` = the vertex of B matched to `rows[r]`.
 pub fn zoomout_at(phi_a: MatRef<'_, f64>, mass_a: &[f64], phi_b: MatRef<'_, f64>, c0: &Mat<f64>, opts: &ZoomOutOptions, sample: Option<&[usize]>, rows: &[usize]) -> (Mat<f64>, Vec<usize>) {
-    let (c, _) = zoomout_fmap(phi_a, mass_a, phi_b, c0, opts, sample);
+    let (c, _) = zoomout_fmap(phi_a, mass_a, phi_b, c0, opts, sample, None);
     let sub = Mat::from_fn(rows.len(), phi_a.ncols(), |i, j| phi_a[(rows[i], j)]);
     let images = pointwise_from_fmap_with(sub.as_ref(), phi_b, &c, None, opts.transport.as_ref());
     (c, images)
 }
 
-/// The functional-map iterations of ZoomOut; returns the final map and the iteration count.
-fn zoomout_fmap(phi_a: MatRef<'_, f64>, mass_a: &[f64], phi_b: MatRef<'_, f64>, c0: &Mat<f64>, opts: &ZoomOutOptions, sample: Option<&[usize]>) -> (Mat<f64>, usize) {
+/// The functional-map iterations of ZoomOut (with `anchors` joined to the embeddings below
+/// their basis size); returns the final map and the iteration count.
+fn zoomout_fmap(phi_a: MatRef<'_, f64>, mass_a: &[f64], phi_b: MatRef<'_, f64>, c0: &Mat<f64>, opts: &ZoomOutOptions, sample: Option<&[usize]>, anchors: Option<Anchors<'_>>) -> (Mat<f64>, usize) {
     let k_end = opts.k_end.min(phi_a.ncols()).min(phi_b.ncols());
     let mut c = c0.clone();
     let mut k = c.nrows().min(c.ncols());
@@ -117,18 +145,27 @@ fn zoomout_fmap(phi_a: MatRef<'_, f64>, mass_a: &[f64], phi_b: MatRef<'_, f64>, 
     let na = phi_a.nrows();
     let sample = sample.filter(|s| !s.is_empty() && s.len() < na && s.iter().all(|&v| v < na));
     let sub_a = sample.map(|s| Mat::from_fn(s.len(), phi_a.ncols(), |i, j| phi_a[(s[i], j)]));
+    // The anchors' rows of the subsample.
+    let sub_anchors = anchors.and_then(|an| sample.map(|s| Mat::from_fn(s.len(), an.a.ncols(), |i, j| an.a[(s[i], j)])));
     while k < k_end {
         let knext = (k + step).min(k_end);
+        let anchored = anchors.filter(|an| k < an.until);
         c = match &sub_a {
             Some(sa) => {
-                let images = pointwise_from_fmap_with(sa.as_ref(), phi_b, &c, None, opts.transport.as_ref());
+                let images = match (anchored, &sub_anchors) {
+                    (Some(an), Some(ea)) => pointwise_joined(sa.as_ref(), ea.as_ref(), phi_b, an.b, &c, opts.transport.as_ref()),
+                    _ => pointwise_from_fmap_with(sa.as_ref(), phi_b, &c, None, opts.transport.as_ref()),
+                };
                 least_squares_fmap(sa.as_ref(), phi_b, &images, knext, knext).unwrap_or_else(|| {
                     let full = pointwise_from_fmap_with(phi_a, phi_b, &c, None, opts.transport.as_ref());
                     fmap_from_pointwise(phi_a, mass_a, phi_b, &full, knext, knext)
                 })
             }
             _ => {
-                let images = pointwise_from_fmap_with(phi_a, phi_b, &c, None, opts.transport.as_ref());
+                let images = match anchored {
+                    Some(an) => pointwise_joined(phi_a, an.a, phi_b, an.b, &c, opts.transport.as_ref()),
+                    None => pointwise_from_fmap_with(phi_a, phi_b, &c, None, opts.transport.as_ref()),
+                };
                 fmap_from_pointwise(phi_a, mass_a, phi_b, &images, knext, knext)
             }
         };
@@ -140,7 +177,7 @@ fn zoomout_fmap(phi_a: MatRef<'_, f64>, mass_a: &[f64], phi_b: MatRef<'_, f64>, 
 
 /// `C = argmin ||phi_s[:, :ka] C - phi_b[images, :kb]||_F` (`ka x kb`) by the normal equations;
 /// None when `phi_s` is rank deficient.
-pub(crate) fn least_squares_fmap(phi_s: MatRef<'_, f64>, phi_b: MatRef<'_, f64>, images: &[usize], ka: usize, kb: usize) -> Option<Mat<f64>> {
+fn least_squares_fmap(phi_s: MatRef<'_, f64>, phi_b: MatRef<'_, f64>, images: &[usize], ka: usize, kb: usize) -> Option<Mat<f64>> {
     use faer::linalg::solvers::Solve;
     let n = phi_s.nrows();
     let pa = phi_s.subcols(0, ka);
