@@ -46,6 +46,11 @@ pub struct PipelineArgs {
     /// landmark-free, orientation-aware functional map) beside the branch-and-bound solutions.
     #[arg(long)]
     pub no_spectral_start: bool,
+    /// Sparse stage (spectral polish): do not add the oriented start's candidate (the spectral
+    /// start's own images polished with the orientation term, labelled by its quick dense
+    /// map's face orientation)
+    #[arg(long)]
+    pub no_oriented_start: bool,
     /// Sparse stage: how candidates are labelled orientation-preserving or -reversing:
     /// spectral (a functional map fitted to the matches commutes with the orientation
     /// operators, or anti-commutes) | triples (local triples of matched points)
@@ -336,6 +341,7 @@ impl PipelineArgs {
             fine: self.fine(),
             candidates: self.candidates,
             spectral_start: !self.no_spectral_start,
+            oriented_start: !self.no_oriented_start,
             orientation_test,
             coarse_starts: self.coarse_starts,
             residual_switch: self.residual_switch,
@@ -390,7 +396,7 @@ impl PipelineArgs {
     fn parameters(&self) -> serde_json::Value {
         json!({
             "descriptor": self.descriptor, "metric": self.metric, "alpha": self.alpha, "coarse": self.coarse,
-            "fine": self.fine(), "constraint": self.constraint, "candidates": self.candidates,
+            "fine": self.fine(), "constraint": self.constraint, "candidates": self.candidates, "spectral_start": !self.no_spectral_start, "oriented_start": !self.no_oriented_start,
             "k_sparse": self.k_sparse, "k": self.k, "dense": !self.sparse, "k_fit": self.k_fit, "mu_lap": self.mu_lap, "mu_orient": self.mu_orient, "mu_dcomm": self.mu_dcomm, "repair_rounds": self.repair_rounds, "final_candidates": self.final_candidates, "free_final": !self.no_free_final, "repair_factor": self.repair_factor, "repair_k_start": self.repair_k_start, "repair_anchor_weight": self.repair_anchor_weight, "repair_anchor_until": self.repair_anchor_until, "repair_anchor_trigger": self.repair_anchor_trigger,
             "wks": self.wks, "landmark_times": self.landmark_times, "landmark_weight": self.landmark_weight, "zoomout": !self.no_zoomout, "zoomout_step": self.zoomout_step, "start": self.start, "start_choice": self.start_choice, "final_power": self.final_power, "final_residual_power": self.final_residual_power, "final_seam_power": self.final_seam_power, "final_seam_floor": self.final_seam_floor, "retry_seam": self.retry_seam, "retry_turned": self.retry_turned, "retry_residual_ratio": self.retry_residual_ratio, "repair_start": self.repair_start, "retry_orientation": self.retry_orientation, "retry_margin": self.retry_margin, "retry_starts": self.retry_starts, "retry_screen_ratio": self.retry_screen_ratio, "refined_sparse": !self.sparse && !self.no_refined_sparse, "landmark_ratio": self.landmark_ratio, "zoomout_subsample": self.zoomout_subsample, "transport_iterations": self.transport_iterations, "transport_neighbours": self.transport_neighbours, "transport_epsilon": self.transport_epsilon, "transport_relax": self.transport_relax, "polish_from": self.polish_from, "exact_nn_max": self.exact_nn_max,
         })
@@ -469,6 +475,7 @@ fn write_outputs(dir: &Path, c: &Correspondence, shown: usize) -> Result<()> {
                 "orientation": orientation_name(cand.orientation),
                 "orientation_agreement": cand.orientation_agreement,
                 "spectral_start": cand.spectral_start,
+                "oriented_start": cand.oriented_start,
                 "descriptor_residual": cand.descriptor_residual,
                 "dense_refined": cand.dense_refined,
                 "repair_rounds": cand.repair_rounds,
@@ -1055,7 +1062,7 @@ fn bench_pair(ds: &Dataset, xa: &str, xb: &str, a: &Prepared, b: &Prepared, opts
         "candidates": c.sparse.candidates.iter().enumerate().map(|(r, k)| -> Result<serde_json::Value> { Ok(json!({
             "orientation": orientation_name(k.orientation), "cost": k.cost,
             "orientation_agreement": k.orientation_agreement, "dense_refined": k.dense_refined, "points": k.pairs.len(),
-            "descriptor_residual": k.descriptor_residual, "spectral_start": k.spectral_start,
+            "descriptor_residual": k.descriptor_residual, "spectral_start": k.spectral_start, "oriented_start": k.oriented_start,
             // The first candidate is the one scored above.
             "direct_mean": if r == 0 { es.direct.mean } else { eval::evaluate_sparse(&b.fm, b.area(), &k.pairs, &gt, Some(&a.mesh))?.direct.mean },
         })) }).collect::<Result<Vec<_>>>()?,

@@ -747,6 +747,7 @@ fn refined_candidate(a: &Prepared, b: &Prepared, pa: &Eigenpairs, pb: &Eigenpair
         orientation: if agreement >= 0.5 { Orientation::Preserving } else { Orientation::Reversing },
         orientation_agreement: agreement,
         spectral_start: landmark_free,
+        oriented_start: false,
         descriptor_residual: residual.is_finite().then_some(residual),
         dense_refined: true,
         repair_rounds: 0,

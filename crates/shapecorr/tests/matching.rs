@@ -219,9 +219,39 @@ fn the_sparse_repair_never_raises_the_cost() {
     let on = run(&a, &b, &MatchOptions { repair_rounds: 2, repair_factor: 1.2, ..base });
     let min = |r: &MatchResult| r.candidates.iter().map(|c| c.cost).fold(f64::INFINITY, f64::min);
     assert!(min(&on) <= min(&off) + 1e-9, "with repair {} > without {}", min(&on), min(&off));
-    // Each start's cost either stays or falls: the spectral start's candidate included.
-    let spectral = |r: &MatchResult| r.candidates.iter().find(|c| c.spectral_start).map(|c| c.cost);
-    if let (Some(x), Some(y)) = (spectral(&on), spectral(&off)) {
-        assert!(x <= y + 1e-9, "spectral start: with repair {x} > without {y}");
+    // Each start's cost either stays or falls: the spectral start's candidates included (the
+    // polished one and the oriented one).
+    for oriented in [false, true] {
+        let spectral = |r: &MatchResult| r.candidates.iter().find(|c| c.spectral_start && c.oriented_start == oriented).map(|c| c.cost);
+        if let (Some(x), Some(y)) = (spectral(&on), spectral(&off)) {
+            assert!(x <= y + 1e-9, "spectral start (oriented: {oriented}): with repair {x} > without {y}");
+        }
     }
+}
+
+/// The oriented start (the spectral start's own images polished with the orientation term)
+/// is a candidate of its own, labelled by the faces of its quick dense map: on the mirrored
+/// pair it is the direct map, labelled preserving. With the option off there is none.
+#[test]
+fn the_oriented_start_is_a_candidate_of_its_own() {
+    let (a, b, sym) = mirrored_pair();
+    let base = MatchOptions { fine: 32, candidates: 8, ..Default::default() };
+    let on = run(&a, &b, &base);
+    let oriented: Vec<&MatchCandidate> = on.candidates.iter().filter(|c| c.oriented_start).collect();
+    assert_eq!(oriented.len(), 1, "{} candidates", on.candidates.len());
+    let c = oriented[0];
+    assert!(c.spectral_start && c.descriptor_residual.is_some());
+    assert_eq!(c.orientation, Orientation::Preserving, "agreement {}", c.orientation_agreement);
+    assert!(c.orientation_agreement > 0.75, "agreement {}", c.orientation_agreement);
+    let e = error(&b, &c.pairs, &|i| sym[i]);
+    assert!(e < 0.03, "direct error {e}");
+    let off = run(&a, &b, &MatchOptions { oriented_start: false, ..base });
+    assert!(!off.candidates.is_empty() && off.candidates.iter().all(|c| !c.oriented_start));
+    // The others are the same candidates: the oriented one is added, never merged.
+    let costs = |r: &MatchResult| {
+        let mut v: Vec<f64> = r.candidates.iter().filter(|c| !c.oriented_start).map(|c| c.cost).collect();
+        v.sort_by(f64::total_cmp);
+        v
+    };
+    assert_eq!(costs(&on), costs(&off));
 }

@@ -87,6 +87,14 @@ pub struct MatchOptions {
     /// orientation-aware functional map without landmarks (WKS, orientation and
     /// commutativity terms, see [`crate::dense`]) after a quick ZoomOut to 50 functions.
     pub spectral_start: bool,
+    /// With the spectral start and the spectral polish: also polish the start's own images
+    /// (the landmark-free map's at A's samples, on vertices) with a fit that keeps the
+    /// orientation term, and label that candidate by its quick dense map: preserving when
+    /// the map keeps the orientation of more than half of A's area. The fit without the term,
+    /// which labels the other candidates, can anti-commute with the orientation operators on
+    /// a map that is right but has a part turned (michael4 -> michael5: the right candidate
+    /// labelled reversing, a half turn ranked first).
+    pub oriented_start: bool,
     /// How candidates are labelled orientation-preserving or -reversing.
     pub orientation_test: OrientationTest,
     /// The final, vertex-level step of every candidate.
@@ -164,6 +172,7 @@ impl Default for MatchOptions {
             bnb: BnbOptions::default(),
             relaxed: RelaxedOptions::default(),
             spectral_start: true,
+            oriented_start: true,
             orientation_test: OrientationTest::Spectral,
             polish: Polish::Spectral,
             refine_spectral: false,
@@ -199,6 +208,10 @@ pub struct MatchCandidate {
     /// Whether the correspondence grew from the spectral start (see
     /// [`MatchOptions::spectral_start`]) rather than from a coarse branch-and-bound solution.
     pub spectral_start: bool,
+    /// Whether this is the oriented start's candidate (see [`MatchOptions::oriented_start`]):
+    /// then `orientation_agreement` is the share of A's area whose faces its quick dense map
+    /// keeps.
+    pub oriented_start: bool,
     /// Mass-weighted mean L2 distance between the WKS (32 energies) of each vertex of A and
     /// that of its image under the candidate's quick dense map (see [`Polish::Spectral`]);
     /// lower is better. None with [`Polish::Metric`].
@@ -384,16 +397,19 @@ pub fn match_shapes(
     let kmax = a.pairs.values.len().min(b.pairs.values.len());
     let quick = ZoomOutOptions { k_end: 50.min(kmax), step: 5, subsample: opts.quick_subsample, transport: None };
     let want_solver = opts.spectral_start || opts.orientation_test == OrientationTest::Spectral || opts.polish == Polish::Spectral;
-    let spectral_stage = || -> Result<(Option<DenseSolver>, Option<Vec<usize>>, Option<Vec<usize>>, f64)> {
+    // The spectral start: per sample of A, the nearest sample of B to its image, and the
+    // image itself (a vertex of B).
+    type SpectralStart = (Vec<usize>, Vec<usize>);
+    let spectral_stage = || -> Result<(Option<DenseSolver>, Option<Vec<usize>>, Option<SpectralStart>, f64)> {
         let t = Instant::now();
         let solver = if want_solver { Some(DenseSolver::new(&da, &db, &DenseOptions { zoomout: None, ..DenseOptions::default() })?) } else { None };
         let quick_sub: Option<Vec<usize>> = solver.as_ref().and_then(|s| s.subsample(quick.subsample));
         // Each sample's image under the landmark-free map, moved to the nearest sample of B.
-        let spectral: Option<Vec<usize>> = match (&solver, opts.spectral_start) {
+        let spectral: Option<SpectralStart> = match (&solver, opts.spectral_start) {
             (Some(s), true) => {
                 let c0 = s.fit(&[])?;
                 let (_, images) = s.zoomout_at(&c0, &quick, quick_sub.as_deref(), &sa.samples);
-                Some(images.iter().map(|&v| (0..ny).min_by(|&p, &q| sb.rows[p][v].total_cmp(&sb.rows[q][v])).unwrap_or(0)).collect())
+                Some((images.iter().map(|&v| nearest_sample(&sb, v)).collect(), images))
             }
             _ => None,
         };
@@ -502,6 +518,8 @@ pub fn match_shapes(
         /// Indices into B's samples before the vertex polish.
         assignment: Vec<usize>,
         spectral: bool,
+        /// The candidate of [`MatchOptions::oriented_start`].
+        oriented: bool,
     }
     let mut results: Vec<Found> = Vec::new();
     // At most 64M distances (512 MB) of cached rows.
@@ -515,19 +533,28 @@ pub fn match_shapes(
         let t = Instant::now();
         let mut starts: Vec<(Vec<usize>, bool)> = starts.into_iter().map(|s| (s, false)).collect();
         if set_index == 0 {
-            if let Some(s) = &spectral {
+            if let Some((s, _)) = &spectral {
                 starts.push((s.clone(), true));
             }
         }
         // The candidates are polished independently (in parallel); the row cache is shared.
         progress(&format!("polishing {} candidates", starts.len()));
-        // The spectral polish from landmarks `(vertex of A, vertex of B)`.
-        let polish_from = |landmarks: &[(usize, usize)], assignment: Vec<usize>, signs: Option<Vec<i8>>, is_spectral: bool| -> Result<Found> {
+        // The spectral polish from landmarks `(vertex of A, vertex of B)`; `oriented`: the
+        // polish of [`MatchOptions::oriented_start`].
+        let polish_from = |landmarks: &[(usize, usize)], assignment: Vec<usize>, signs: Option<Vec<i8>>, is_spectral: bool, oriented: bool| -> Result<Found> {
             let linear = |i: usize, v: usize| vertex_linear(set, &sb, &bcost, mean, i, v);
             let s = solver.as_ref().expect("the spectral polish has a solver");
             // The quick dense map from `landmarks`, fitted without the orientation term (so
             // that either orientation can win), with its orientation score and residual.
+            // Oriented: fitted with the term, and scored by the share of A's area whose faces
+            // its quick map keeps (`2 share - 1`).
             let spectral_fit = |landmarks: &[(usize, usize)]| -> Result<(Vec<usize>, Option<f64>, f64)> {
+                if oriented {
+                    let full = s.zoomout(&s.fit(landmarks)?, &quick).images;
+                    let share = crate::dense::orientation_agreement(a.mesh, b.mesh, &full);
+                    let sub_images: Vec<usize> = sub.iter().map(|&v| full[v]).collect();
+                    return Ok((sa.samples.iter().map(|&v| full[v]).collect(), Some(2.0 * share - 1.0), residual(&sub_images)));
+                }
                 let c = s.fit_unoriented(landmarks)?;
                 let score = s.orientation_score(&c);
                 let (_, images) = s.zoomout_at(&c, &quick, Some(&sub), &rows);
@@ -553,7 +580,7 @@ pub fn match_shapes(
                 (images, orientation_score, dres, cost, rows_b) = (im, sc, r, c2, rows2);
                 repaired += 1;
             }
-            Ok(Found { repaired, descriptor_residual: dres, cost, orientation_score, images, signs, assignment, spectral: is_spectral })
+            Ok(Found { repaired, descriptor_residual: dres, cost, orientation_score, images, signs, assignment, spectral: is_spectral, oriented })
         };
         let refine_one = |(start, is_spectral): (Vec<usize>, bool)| -> Result<Found> {
             let assignment = if is_spectral && opts.refine_spectral { refine(&sa, &sb, ny, &bcost, start, opts).1 } else { start };
@@ -562,13 +589,19 @@ pub fn match_shapes(
             if !spectral_polish {
                 let images = polish(fm_b, &row_cache, &sa, &sb, ny, &assignment, opts, set, mean)?;
                 let (cost, _) = final_cost(&row_cache, fm_b, &sa, &images, opts.alpha, &linear)?;
-                return Ok(Found { repaired: 0, descriptor_residual: f64::NAN, cost, orientation_score: None, images, signs, assignment, spectral: is_spectral });
+                return Ok(Found { repaired: 0, descriptor_residual: f64::NAN, cost, orientation_score: None, images, signs, assignment, spectral: is_spectral, oriented: false });
             }
             let landmarks: Vec<(usize, usize)> = (0..nf).map(|i| (sa.samples[i], sb.samples[assignment[i]])).collect();
-            polish_from(&landmarks, assignment, signs, is_spectral)
+            polish_from(&landmarks, assignment, signs, is_spectral, false)
         };
         use rayon::prelude::*;
         let polished = starts.into_par_iter().map(refine_one).collect::<Result<Vec<_>>>()?;
+        if set_index == 0 && spectral_polish && opts.oriented_start {
+            if let Some((assignment, images)) = &spectral {
+                let landmarks: Vec<(usize, usize)> = sa.samples.iter().copied().zip(images.iter().copied()).collect();
+                results.push(polish_from(&landmarks, assignment.clone(), None, true, true)?);
+            }
+        }
         // Partial flips: where a preserving candidate P sends samples near where a reversing
         // candidate R sends them, P has that part mirrored (or the samples lie near the plane
         // of symmetry). P is refitted without those samples; the refit shares P's
@@ -601,7 +634,7 @@ pub fn match_shapes(
                             break;
                         };
                         let landmarks: Vec<(usize, usize)> = (0..nf).filter(|&i| !near[i]).map(|i| (sa.samples[i], src.images[i])).collect();
-                        let f = polish_from(&landmarks, p.assignment.clone(), p.signs.clone(), p.spectral)?;
+                        let f = polish_from(&landmarks, p.assignment.clone(), p.signs.clone(), p.spectral, false)?;
                         let better = f.cost < src.cost;
                         out.push(f);
                         if !better {
@@ -622,10 +655,13 @@ pub fn match_shapes(
     timings.push(("polish".to_string(), t_polish));
     results.sort_by(|x, y| x.cost.total_cmp(&y.cost));
     // Starts that converged to the same correspondence (images `distinct` apart or less on
-    // average) count once, at their lowest cost.
+    // average) count once, at their lowest cost. The oriented start's candidate always
+    // counts on its own: its map and label come from another fit than those of the polished
+    // spectral start, whose assignment it shares. (Merged with the cheaper of the two, it
+    // measured worse: 162 TOSCA_r pairs of dogs, michael and victoria, 6.45 against 6.28.)
     let mut unique: Vec<Found> = Vec::new();
     for r in results {
-        match unique.iter_mut().find(|u| same_correspondence(&sb, &u.assignment, &r.assignment, opts.distinct)) {
+        match unique.iter_mut().find(|u| !(u.oriented || r.oriented) && same_correspondence(&sb, &u.assignment, &r.assignment, opts.distinct)) {
             Some(u) => u.spectral |= r.spectral,
             None => unique.push(r),
         }
@@ -648,6 +684,7 @@ pub fn match_shapes(
             orientation: if share >= 0.5 { Orientation::Preserving } else { Orientation::Reversing },
             orientation_agreement: share,
             spectral_start: r.spectral,
+            oriented_start: r.oriented,
             descriptor_residual: r.descriptor_residual.is_finite().then_some(r.descriptor_residual),
             dense_refined: false,
             repair_rounds: r.repaired,
@@ -659,6 +696,11 @@ pub fn match_shapes(
     rank_candidates(&mut ranked, opts.residual_switch, opts.residual_cost_slack);
     ranked.truncate(opts.candidates.max(1));
     Ok(MatchResult { candidates: ranked, timings, bnb_nodes: nodes, bnb_proven_optimal: proven })
+}
+
+/// The sample of B nearest to vertex `v` of B (an index into `sb.samples`).
+fn nearest_sample(sb: &Side, v: usize) -> usize {
+    (0..sb.samples.len()).min_by(|&p, &q| sb.rows[p][v].total_cmp(&sb.rows[q][v])).unwrap_or(0)
 }
 
 /// Whether two assignments (indices into B's samples, one per sample of A) are the same
@@ -1006,7 +1048,7 @@ mod tests {
     use super::*;
 
     fn cand(cost: f64, orientation: Orientation, residual: f64) -> MatchCandidate {
-        MatchCandidate { cost, orientation, orientation_agreement: 0.5, spectral_start: false, descriptor_residual: Some(residual), dense_refined: false, repair_rounds: 0, sign_sequence: None, pairs: vec![(cost as usize, 0)] }
+        MatchCandidate { cost, orientation, orientation_agreement: 0.5, spectral_start: false, oriented_start: false, descriptor_residual: Some(residual), dense_refined: false, repair_rounds: 0, sign_sequence: None, pairs: vec![(cost as usize, 0)] }
     }
 
     /// Given by cost: a cheap reflection, a cheap preserving half turn with a high residual,
