@@ -93,7 +93,9 @@ pub struct MatchOptions {
     /// the map keeps the orientation of more than half of A's area. The fit without the term,
     /// which labels the other candidates, can anti-commute with the orientation operators on
     /// a map that is right but has a part turned (michael4 -> michael5: the right candidate
-    /// labelled reversing, a half turn ranked first).
+    /// labelled reversing, a half turn ranked first). It is repaired like the others,
+    /// partial flips included (its refits keep the orientation term and the label by faces),
+    /// and counts apart from them.
     pub oriented_start: bool,
     /// How candidates are labelled orientation-preserving or -reversing.
     pub orientation_test: OrientationTest,
@@ -595,11 +597,12 @@ pub fn match_shapes(
             polish_from(&landmarks, assignment, signs, is_spectral, false)
         };
         use rayon::prelude::*;
-        let polished = starts.into_par_iter().map(refine_one).collect::<Result<Vec<_>>>()?;
+        let mut polished = starts.into_par_iter().map(refine_one).collect::<Result<Vec<_>>>()?;
         if set_index == 0 && spectral_polish && opts.oriented_start {
             if let Some((assignment, images)) = &spectral {
                 let landmarks: Vec<(usize, usize)> = sa.samples.iter().copied().zip(images.iter().copied()).collect();
-                results.push(polish_from(&landmarks, assignment.clone(), None, true, true)?);
+                // It takes part in the partial-flip repair below like the others.
+                polished.push(polish_from(&landmarks, assignment.clone(), None, true, true)?);
             }
         }
         // Partial flips: where a preserving candidate P sends samples near where a reversing
@@ -614,12 +617,15 @@ pub fn match_shapes(
             order.sort_by(|x, y| x.cost.total_cmp(&y.cost));
             let mut reps: Vec<&Found> = Vec::new();
             for f in order {
-                if !reps.iter().any(|u| same_correspondence(&sb, &u.assignment, &f.assignment, opts.distinct)) {
+                if !reps.iter().any(|u| u.oriented == f.oriented && same_correspondence(&sb, &u.assignment, &f.assignment, opts.distinct)) {
                     reps.push(f);
                 }
             }
+            // The oriented start's candidate is refitted when it preserves the orientation,
+            // but never serves as the reflection R (so the other candidates are those made
+            // without it).
             let pairs: Vec<(&Found, &Found)> =
-                reps.iter().filter(|p| score(p) > 0.0).flat_map(|&p| reps.iter().filter(|r| score(r) < 0.0).map(move |&r| (p, r))).collect();
+                reps.iter().filter(|p| score(p) > 0.0).flat_map(|&p| reps.iter().filter(|r| score(r) < 0.0 && !r.oriented).map(move |&r| (p, r))).collect();
             // Up to `unflip_rounds` refits in a row, each from the previous one while `dis`
             // decreases; all share P's assignment, so the cheapest of them and P survives.
             let chains = pairs
@@ -634,7 +640,7 @@ pub fn match_shapes(
                             break;
                         };
                         let landmarks: Vec<(usize, usize)> = (0..nf).filter(|&i| !near[i]).map(|i| (sa.samples[i], src.images[i])).collect();
-                        let f = polish_from(&landmarks, p.assignment.clone(), p.signs.clone(), p.spectral, false)?;
+                        let f = polish_from(&landmarks, p.assignment.clone(), p.signs.clone(), p.spectral, p.oriented)?;
                         let better = f.cost < src.cost;
                         out.push(f);
                         if !better {
@@ -655,13 +661,14 @@ pub fn match_shapes(
     timings.push(("polish".to_string(), t_polish));
     results.sort_by(|x, y| x.cost.total_cmp(&y.cost));
     // Starts that converged to the same correspondence (images `distinct` apart or less on
-    // average) count once, at their lowest cost. The oriented start's candidate always
-    // counts on its own: its map and label come from another fit than those of the polished
-    // spectral start, whose assignment it shares. (Merged with the cheaper of the two, it
-    // measured worse: 162 TOSCA_r pairs of dogs, michael and victoria, 6.45 against 6.28.)
+    // average) count once, at their lowest cost. The oriented start's candidate (and its
+    // partial-flip refits) count apart from the others: its map and label come from another
+    // fit than those of the polished spectral start, whose assignment it shares. (Merged with
+    // the cheaper of the two, it measured worse: 162 TOSCA_r pairs of dogs, michael and
+    // victoria, 6.45 against 6.28.)
     let mut unique: Vec<Found> = Vec::new();
     for r in results {
-        match unique.iter_mut().find(|u| !(u.oriented || r.oriented) && same_correspondence(&sb, &u.assignment, &r.assignment, opts.distinct)) {
+        match unique.iter_mut().find(|u| u.oriented == r.oriented && same_correspondence(&sb, &u.assignment, &r.assignment, opts.distinct)) {
             Some(u) => u.spectral |= r.spectral,
             None => unique.push(r),
         }
