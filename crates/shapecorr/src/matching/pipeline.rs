@@ -679,6 +679,8 @@ pub fn match_shapes(
     for r in unique {
         let pairs: Vec<(usize, usize)> = (0..nf).map(|i| (sa.samples[i], r.images[i])).collect();
         let share = match (opts.orientation_test, &solver) {
+            // The oriented start's candidate keeps its label by faces, whatever the test.
+            _ if r.oriented => 0.5 * (r.orientation_score.unwrap_or(0.0) + 1.0),
             (OrientationTest::Spectral, Some(_)) if r.orientation_score.is_some() => 0.5 * (r.orientation_score.unwrap_or(0.0) + 1.0),
             (OrientationTest::Spectral, Some(s)) => {
                 let c = s.fit_unoriented(&pairs)?;
