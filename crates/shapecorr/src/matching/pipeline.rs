@@ -533,10 +533,15 @@ pub fn match_shapes(
         let mean = *mean;
         let bcost = |i: usize, y: usize| bmat[i * ny + y] / mean;
         let t = Instant::now();
-        let mut starts: Vec<(Vec<usize>, bool)> = starts.into_iter().map(|s| (s, false)).collect();
+        // (assignment, spectral start, oriented start).
+        let mut starts: Vec<(Vec<usize>, bool, bool)> = starts.into_iter().map(|s| (s, false, false)).collect();
         if set_index == 0 {
             if let Some((s, _)) = &spectral {
-                starts.push((s.clone(), true));
+                starts.push((s.clone(), true, false));
+                // The oriented start is polished beside the others, last.
+                if spectral_polish && opts.oriented_start {
+                    starts.push((s.clone(), true, true));
+                }
             }
         }
         // The candidates are polished independently (in parallel); the row cache is shared.
@@ -584,7 +589,12 @@ pub fn match_shapes(
             }
             Ok(Found { repaired, descriptor_residual: dres, cost, orientation_score, images, signs, assignment, spectral: is_spectral, oriented })
         };
-        let refine_one = |(start, is_spectral): (Vec<usize>, bool)| -> Result<Found> {
+        let refine_one = |(start, is_spectral, oriented): (Vec<usize>, bool, bool)| -> Result<Found> {
+            if oriented {
+                let images = &spectral.as_ref().expect("the oriented start has the spectral start's images").1;
+                let landmarks: Vec<(usize, usize)> = sa.samples.iter().copied().zip(images.iter().copied()).collect();
+                return polish_from(&landmarks, start, None, true, true);
+            }
             let assignment = if is_spectral && opts.refine_spectral { refine(&sa, &sb, ny, &bcost, start, opts).1 } else { start };
             let linear = |i: usize, v: usize| vertex_linear(set, &sb, &bcost, mean, i, v);
             let signs = if is_spectral { None } else { signs.clone() };
@@ -597,14 +607,9 @@ pub fn match_shapes(
             polish_from(&landmarks, assignment, signs, is_spectral, false)
         };
         use rayon::prelude::*;
-        let mut polished = starts.into_par_iter().map(refine_one).collect::<Result<Vec<_>>>()?;
-        if set_index == 0 && spectral_polish && opts.oriented_start {
-            if let Some((assignment, images)) = &spectral {
-                let landmarks: Vec<(usize, usize)> = sa.samples.iter().copied().zip(images.iter().copied()).collect();
-                // It takes part in the partial-flip repair below like the others.
-                polished.push(polish_from(&landmarks, assignment.clone(), None, true, true)?);
-            }
-        }
+        // The oriented start's candidate takes part in the partial-flip repair below like the
+        // others.
+        let polished = starts.into_par_iter().map(refine_one).collect::<Result<Vec<_>>>()?;
         // Partial flips: where a preserving candidate P sends samples near where a reversing
         // candidate R sends them, P has that part mirrored (or the samples lie near the plane
         // of symmetry). P is refitted without those samples; the refit shares P's
