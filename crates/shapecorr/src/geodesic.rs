@@ -62,6 +62,39 @@ pub struct FastMarching {
     /// reads them).
     incident: Vec<IncidentCorner>,
     incident_start: Vec<usize>,
+    /// The march's own vertex numbering (breadth-first over the edges, so that vertices the
+    /// front reaches one after the other lie near each other in memory): `order[i]` is the
+    /// mesh vertex of internal vertex `i`, `rank[v]` the internal vertex of mesh vertex `v`.
+    order: Vec<u32>,
+    rank: Vec<u32>,
+}
+
+/// A breadth-first order of the `n` vertices over the edges of `faces` (each component from
+/// its lowest vertex, neighbours in increasing index): returns `(order, rank)` with
+/// `order[rank[v]] == v`.
+fn breadth_first_order(n: usize, faces: &[[usize; 3]]) -> (Vec<u32>, Vec<u32>) {
+    let nb = vertex_neighbors(n, faces);
+    let mut rank = vec![u32::MAX; n];
+    let mut order = Vec::with_capacity(n);
+    for s in 0..n {
+        if rank[s] != u32::MAX {
+            continue;
+        }
+        rank[s] = order.len() as u32;
+        order.push(s as u32);
+        let mut head = order.len() - 1;
+        while head < order.len() {
+            let u = order[head] as usize;
+            head += 1;
+            for &w in &nb[u] {
+                if rank[w] == u32::MAX {
+                    rank[w] = order.len() as u32;
+                    order.push(w as u32);
+                }
+            }
+        }
+    }
+    (order, rank)
 }
 
 /// A [`Corner`] of vertex `v` in compact form (`c == u32::MAX`: no split).
@@ -137,9 +170,13 @@ impl FastMarching {
     /// non-manifold edges).
     pub fn new(mesh: &Mesh) -> Self {
         let n = mesh.num_vertices();
-        let p = &mesh.positions;
-        let faces: Vec<[usize; 3]> =
+        let faces_in: Vec<[usize; 3]> =
             mesh.faces.iter().copied().filter(|t| t[0] != t[1] && t[1] != t[2] && t[0] != t[2]).collect();
+        let (order, rank) = breadth_first_order(n, &faces_in);
+        // Everything below is in the internal numbering.
+        let pn: Vec<[f64; 3]> = order.iter().map(|&v| mesh.positions[v as usize]).collect();
+        let p = &pn;
+        let faces: Vec<[usize; 3]> = faces_in.iter().map(|t| t.map(|v| rank[v] as usize)).collect();
         let mut edge_faces: HashMap<(usize, usize), Vec<usize>> = HashMap::new();
         for (f, t) in faces.iter().enumerate() {
             for k in 0..3 {
@@ -187,7 +224,7 @@ impl FastMarching {
             }));
             incident_start.push(incident.len());
         }
-        FastMarching { positions: p.clone(), faces, incident, incident_start }
+        FastMarching { positions: mesh.positions.clone(), faces: faces_in, incident, incident_start, order, rank }
     }
 
     /// Arrival time at the corner's vertex through corner `c`, from the known (accepted)
@@ -268,12 +305,17 @@ impl FastMarching {
     /// the smaller index, as in [`march`].
     fn march(&self, seeds: &[(usize, f64)], radius: f64, bound: Option<&[f64]>, stop_at: Option<&[usize]>) -> Vec<f64> {
         let n = self.positions.len();
+        let seeds: Vec<(usize, f64)> = seeds.iter().map(|&(v, d)| (self.rank[v] as usize, d)).collect();
+        let bound: Option<Vec<f64>> = bound.map(|b| self.order.iter().map(|&v| b[v as usize]).collect());
+        let bound = bound.as_deref();
+        let stop_at: Option<Vec<usize>> = stop_at.map(|s| s.iter().map(|&v| self.rank[v] as usize).collect());
+        let stop_at = stop_at.as_deref();
         let mut t = vec![f64::INFINITY; n];
         // Accepted times; infinite until accepted.
         let mut known = vec![f64::INFINITY; n];
         let mut accepted = vec![false; n];
         let mut heap = FrontHeap::new(n);
-        for &(v, d) in seeds {
+        for &(v, d) in &seeds {
             let d = d.max(0.0);
             if d < t[v] {
                 t[v] = d;
@@ -295,12 +337,13 @@ impl FastMarching {
             }
             self.relax_from(u, &known, &accepted, &mut t, &mut heap, |_| {});
         }
-        for v in 0..n {
-            if !accepted[v] {
-                t[v] = f64::INFINITY;
+        let mut out = vec![f64::INFINITY; n];
+        for i in 0..n {
+            if accepted[i] {
+                out[self.order[i] as usize] = t[i];
             }
         }
-        t
+        out
     }
 
     /// One step of a march after `u` was accepted: each vertex `v` with a corner that uses `u`
@@ -344,6 +387,9 @@ impl FastMarching {
     /// reset only where the front went, so that a short march costs what it visits and not
     /// `O(V)` (the evaluation marches once per ground-truth row, mostly a few edges).
     fn march_to_nearest(&self, source: usize, targets: &[usize]) -> f64 {
+        let source = self.rank[source] as usize;
+        let targets: Vec<usize> = targets.iter().map(|&v| self.rank[v] as usize).collect();
+        let targets = &targets[..];
         thread_local! {
             static SCRATCH: std::cell::RefCell<Option<MarchScratch>> = const { std::cell::RefCell::new(None) };
         }

@@ -317,3 +317,59 @@ fn distance_to_nearest_equals_the_full_march() {
     let full = fm.distances(&[Source::Vertex(11)], f64::INFINITY).unwrap();
     assert_eq!(fm.distance_to_nearest(11, &[200]).unwrap(), full[200]);
 }
+
+/// The march numbers vertices its own way (breadth first, for memory locality), so a mesh and
+/// a vertex-permuted copy of it must give the same distances, vertex for vertex: full
+/// marches, bounded ones (farthest point sampling's), stopped ones and face sources, also on a
+/// mesh of two components.
+#[test]
+fn distances_do_not_depend_on_the_vertex_numbering() {
+    let mut rng = shapecorr::util::Rng::new(21);
+    let mut two = shapes::bumpy_sphere(2, 0.2);
+    let off = two.positions.len();
+    let g = shapes::grid(7, 5, 1.0, 1.0);
+    two.positions.extend(g.positions.iter().map(|p| [p[0] + 5.0, p[1], p[2]]));
+    two.faces.extend(g.faces.iter().map(|t| [t[0] + off, t[1] + off, t[2] + off]));
+    for m in [shapes::bumpy_sphere(3, 0.25), sheared_grid(12, 0.7), two] {
+        let n = m.num_vertices();
+        // perm[v]: the copy's index of vertex v.
+        let mut perm: Vec<usize> = (0..n).collect();
+        for i in (1..n).rev() {
+            perm.swap(i, rng.below(i + 1));
+        }
+        let mut positions = vec![[0.0; 3]; n];
+        for v in 0..n {
+            positions[perm[v]] = m.positions[v];
+        }
+        let faces: Vec<[usize; 3]> = m.faces.iter().map(|t| t.map(|v| perm[v])).collect();
+        let copy = Mesh::new(positions, faces).unwrap();
+        let (fa, fb) = (FastMarching::new(&m), FastMarching::new(&copy));
+        let close = |x: f64, y: f64| (x == y) || (x - y).abs() <= 1e-12 * x.abs().max(1.0);
+        for _ in 0..8 {
+            let s = rng.below(n);
+            let da = fa.distances(&[Source::Vertex(s)], f64::INFINITY).unwrap();
+            let db = fb.distances(&[Source::Vertex(perm[s])], f64::INFINITY).unwrap();
+            assert!((0..n).all(|v| close(da[v], db[perm[v]])), "source {s}");
+            // A bounded march: the bound is indexed by each mesh's own vertices.
+            let bound: Vec<f64> = (0..n).map(|v| 0.3 + 0.1 * (v % 3) as f64).collect();
+            let bound_b: Vec<f64> = {
+                let mut b = vec![0.0; n];
+                for v in 0..n {
+                    b[perm[v]] = bound[v];
+                }
+                b
+            };
+            let ba = fa.distances_below(&[Source::Vertex(s)], &bound).unwrap();
+            let bb = fb.distances_below(&[Source::Vertex(perm[s])], &bound_b).unwrap();
+            assert!((0..n).all(|v| close(ba[v], bb[perm[v]])), "bounded, source {s}");
+            let t = [rng.below(n), rng.below(n)];
+            let (na, nb) = (fa.distance_to_nearest(s, &t).unwrap(), fb.distance_to_nearest(perm[s], &[perm[t[0]], perm[t[1]]]).unwrap());
+            assert!(close(na, nb), "nearest of {t:?} from {s}: {na} against {nb}");
+        }
+        let f = rng.below(m.faces.len());
+        let bary = [0.2, 0.3, 0.5];
+        let da = fa.distances(&[Source::Face { face: f, bary }], f64::INFINITY).unwrap();
+        let db = fb.distances(&[Source::Face { face: f, bary }], f64::INFINITY).unwrap();
+        assert!((0..n).all(|v| close(da[v], db[perm[v]])), "face source {f}");
+    }
+}
