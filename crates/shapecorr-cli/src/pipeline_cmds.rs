@@ -8,7 +8,7 @@ use shapecorr::dense::transport::TransportOptions;
 use shapecorr::dense::{DenseOptions, ZoomOutOptions};
 use shapecorr::eval::{self, ErrorStats, Evaluation, GroundTruth, MapFile};
 use shapecorr::matching::pipeline::{DescriptorKind, Metric};
-use shapecorr::matching::{Constraint, MatchOptions, Orientation, OrientationTest, Polish, RelaxedOptions};
+use shapecorr::matching::{Constraint, MatchOptions, Orientation, OrientationTest, Polish, RelaxedOptions, SecondLook};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -86,6 +86,20 @@ pub struct PipelineArgs {
     /// Sparse stage: partial-flip refits in a row (each from the previous one while dis decreases).
     #[arg(long, default_value_t = MatchOptions::default().unflip_rounds)]
     pub unflip_rounds: usize,
+    /// Sparse stage (spectral polish): a second look when the cheapest candidate costs less
+    /// than this share of the first-ranked one: more coarse solutions (--second-look-starts)
+    /// and the cheapest undecided reversing candidates polished with the orientation term
+    /// (--second-look-oriented) join the candidates (0: off, the default; 0.9 is the measured
+    /// setting).
+    #[arg(long, default_value_t = 0.0)]
+    pub second_look_ratio: f64,
+    /// Sparse stage: coarse branch-and-bound solutions added by a second look.
+    #[arg(long, default_value_t = SecondLook::default().starts)]
+    pub second_look_starts: usize,
+    /// Sparse stage: reversing candidates (orientation agreement at least 0.3) polished again
+    /// with the orientation term by a second look.
+    #[arg(long, default_value_t = SecondLook::default().oriented)]
+    pub second_look_oriented: usize,
     /// Sparse stage: distinct coarse branch-and-bound solutions refined (at least --candidates).
     #[arg(long, default_value_t = MatchOptions::default().coarse_starts)]
     pub coarse_starts: usize,
@@ -269,6 +283,7 @@ impl PipelineArgs {
             ("--alpha", self.alpha, true),
             ("--unflip-radius", self.unflip_radius, true),
             ("--residual-switch", self.residual_switch, true),
+            ("--second-look-ratio", self.second_look_ratio, true),
             ("--mu-lap", self.mu_lap, true),
             ("--mu-orient", self.mu_orient, true),
             ("--mu-dcomm", self.mu_dcomm, true),
@@ -349,6 +364,7 @@ impl PipelineArgs {
             quick_subsample: self.sparse_subsample,
             unflip_radius: self.unflip_radius,
             unflip_rounds: self.unflip_rounds,
+            second_look: (self.second_look_ratio > 0.0).then_some(SecondLook { ratio: self.second_look_ratio, starts: self.second_look_starts, oriented: self.second_look_oriented, ..Default::default() }),
             relaxed: RelaxedOptions { rounds: self.relaxed_rounds, iterations: self.relaxed_iterations, ..Default::default() },
             ..Default::default()
         };
@@ -397,6 +413,7 @@ impl PipelineArgs {
         json!({
             "descriptor": self.descriptor, "metric": self.metric, "alpha": self.alpha, "coarse": self.coarse,
             "fine": self.fine(), "constraint": self.constraint, "candidates": self.candidates, "spectral_start": !self.no_spectral_start, "oriented_start": !self.no_oriented_start,
+            "second_look_ratio": self.second_look_ratio, "second_look_starts": self.second_look_starts, "second_look_oriented": self.second_look_oriented,
             "k_sparse": self.k_sparse, "k": self.k, "dense": !self.sparse, "k_fit": self.k_fit, "mu_lap": self.mu_lap, "mu_orient": self.mu_orient, "mu_dcomm": self.mu_dcomm, "repair_rounds": self.repair_rounds, "final_candidates": self.final_candidates, "free_final": !self.no_free_final, "repair_factor": self.repair_factor, "repair_k_start": self.repair_k_start, "repair_anchor_weight": self.repair_anchor_weight, "repair_anchor_until": self.repair_anchor_until, "repair_anchor_trigger": self.repair_anchor_trigger,
             "wks": self.wks, "landmark_times": self.landmark_times, "landmark_weight": self.landmark_weight, "zoomout": !self.no_zoomout, "zoomout_step": self.zoomout_step, "start": self.start, "start_choice": self.start_choice, "final_power": self.final_power, "final_residual_power": self.final_residual_power, "final_seam_power": self.final_seam_power, "final_seam_floor": self.final_seam_floor, "retry_seam": self.retry_seam, "retry_turned": self.retry_turned, "retry_residual_ratio": self.retry_residual_ratio, "repair_start": self.repair_start, "retry_orientation": self.retry_orientation, "retry_margin": self.retry_margin, "retry_starts": self.retry_starts, "retry_screen_ratio": self.retry_screen_ratio, "refined_sparse": !self.sparse && !self.no_refined_sparse, "landmark_ratio": self.landmark_ratio, "zoomout_subsample": self.zoomout_subsample, "transport_iterations": self.transport_iterations, "transport_neighbours": self.transport_neighbours, "transport_epsilon": self.transport_epsilon, "transport_relax": self.transport_relax, "polish_from": self.polish_from, "exact_nn_max": self.exact_nn_max,
         })
@@ -674,6 +691,7 @@ pub fn run_match(x: &Prepared, y: &Prepared, names: (&str, &str), out: &Path, p:
         "parameters": p.parameters(),
         "seconds": timings,
         "branch_and_bound": { "nodes": c.sparse.bnb_nodes, "proven_optimal": c.sparse.bnb_proven_optimal, "node_limit": opts.sparse.bnb.node_limit },
+        "second_look": c.sparse.second_look,
         "dense": c.dense.as_ref().map(|d| json!({
             "screening": screening_json(&c),
             "finals": finals_json(&c),
@@ -1054,7 +1072,7 @@ fn bench_pair(ds: &Dataset, xa: &str, xb: &str, a: &Prepared, b: &Prepared, opts
         }
     }
     let json = json!({
-        "a": xa, "b": xb, "seconds": secs, "spectra_seconds": spectra,
+        "a": xa, "b": xb, "seconds": secs, "spectra_seconds": spectra, "second_look": c.sparse.second_look,
         "end_to_end_seconds": secs + a.seconds + b.seconds,
         "timings": c.timings.iter().map(|(k, v)| (k.clone(), json!(v))).collect::<serde_json::Map<_, _>>(),
         "sparse": evaluation_json(&es),

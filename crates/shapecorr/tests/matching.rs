@@ -255,3 +255,29 @@ fn the_oriented_start_is_a_candidate_of_its_own() {
     };
     assert_eq!(costs(&on), costs(&off));
 }
+
+/// A second look (see [`SecondLook`]) only adds candidates. Never taken (ratio 0), the
+/// candidates are those without the option (the coarse solutions it keeps aside change
+/// nothing). Forced (any cost ratio is doubtful), it is reported, the cheapest candidate
+/// costs no more than before, and on the mirrored pair the first candidate is still the
+/// direct map.
+#[test]
+fn a_second_look_only_adds_candidates() {
+    let (a, b, sym) = mirrored_pair();
+    let base = MatchOptions { fine: 32, candidates: 16, second_look: None, ..Default::default() };
+    let off = run(&a, &b, &base);
+    assert!(!off.second_look);
+    let key = |r: &MatchResult| r.candidates.iter().map(|c| (c.cost.to_bits(), c.pairs.clone(), c.orientation)).collect::<Vec<_>>();
+    let never = run(&a, &b, &MatchOptions { second_look: Some(SecondLook { ratio: 0.0, ..Default::default() }), ..base.clone() });
+    assert!(!never.second_look);
+    assert_eq!(key(&never), key(&off));
+    let forced = run(&a, &b, &MatchOptions { second_look: Some(SecondLook { ratio: f64::INFINITY, starts: 2, oriented: 2, min_agreement: 0.0 }), ..base });
+    assert!(forced.second_look);
+    assert!(forced.timings.iter().any(|(k, _)| k == "second_look"));
+    let cheapest = |r: &MatchResult| r.candidates.iter().map(|c| c.cost).fold(f64::INFINITY, f64::min);
+    assert!(cheapest(&forced) <= cheapest(&off), "{} against {}", cheapest(&forced), cheapest(&off));
+    let first = &forced.candidates[0];
+    assert_eq!(first.orientation, Orientation::Preserving);
+    let e = error(&b, &first.pairs, &|i| sym[i]);
+    assert!(e < 0.03, "direct error {e}");
+}

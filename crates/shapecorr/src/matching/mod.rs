@@ -9,6 +9,6 @@ pub mod qap;
 pub mod relaxed;
 
 pub use bnb::{branch_and_bound, brute_force, BnbOptions, BnbResult};
-pub use pipeline::{match_shapes, MatchCandidate, MatchOptions, MatchResult, MatchShape, Orientation, OrientationTest, Polish};
+pub use pipeline::{match_shapes, MatchCandidate, MatchOptions, MatchResult, MatchShape, Orientation, OrientationTest, Polish, SecondLook};
 pub use qap::{Constraint, Qap};
 pub use relaxed::{relaxed_refine, RelaxedOptions, RelaxedResult};

@@ -126,6 +126,42 @@ pub struct MatchOptions {
     pub unflip_radius: f64,
     /// Partial-flip refits in a row (each from the previous one while `dis` decreases).
     pub unflip_rounds: usize,
+    /// A second look (spectral polish only; see [`SecondLook`]); None (the default): off.
+    pub second_look: Option<SecondLook>,
+}
+
+/// A second look at a doubtful ranking ([`MatchOptions::second_look`]). After the polish,
+/// the candidates are ranked once; when the cheapest of them costs less than `ratio` times the
+/// first-ranked one, the ranking is doubtful: on TOSCA_r's victoria and on FAUST_r the first
+/// is then often a half turn (chest onto back: it keeps the orientation and costs more),
+/// while a cheaper candidate that is right is labelled reversing (an undecided agreement of
+/// 0.35-0.48, from a fit that has no orientation term), or was never made because the right
+/// coarse solution was not among the refined ones. Then the stage
+/// - refines and polishes `starts` more distinct coarse branch-and-bound solutions, and
+/// - polishes the `oriented` cheapest reversing candidates whose orientation agreement is at
+///   least `min_agreement` again, as the oriented start is polished: their images are the
+///   landmarks of a fit with the orientation term, labelled by the share of A's area whose
+///   faces the quick dense map keeps ([`MatchCandidate::oriented_start`]).
+///
+/// The new candidates are repaired and ranked like the others, but get no partial-flip
+/// refits (with them: TOSCA_r victoria 7.88 against 7.59 without, and more time).
+///
+/// Off by default: on the full benchmarks (`--sparse`, `--second-look-ratio 0.9`) it took the
+/// mean error x100 of TOSCA_r from 4.82 to 4.54 (victoria 8.69 -> 7.59) and of FAUST_r from
+/// 3.42 to 2.92, but pairs that take the look (23% and 20%) take 1.57 and 1.15 times as long
+/// (medians), against the 2 s per pair (see the README).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SecondLook {
+    pub ratio: f64,
+    pub starts: usize,
+    pub oriented: usize,
+    pub min_agreement: f64,
+}
+
+impl Default for SecondLook {
+    fn default() -> Self {
+        SecondLook { ratio: 0.9, starts: 2, oriented: 2, min_agreement: 0.3 }
+    }
 }
 
 /// The last step of each candidate, from sample points of B to vertices of B.
@@ -185,6 +221,7 @@ impl Default for MatchOptions {
             quick_subsample: 1000,
             unflip_radius: 0.1,
             unflip_rounds: 1,
+            second_look: None,
         }
     }
 }
@@ -241,6 +278,9 @@ pub struct MatchResult {
     pub bnb_nodes: usize,
     /// Whether every coarse branch and bound finished under its node limit.
     pub bnb_proven_optimal: bool,
+    /// Whether the ranking was doubtful, so that the stage took a second look (see
+    /// [`MatchOptions::second_look`]).
+    pub second_look: bool,
 }
 
 /// Shared per-shape data: samples, their distance rows and matrix (scaled by sqrt(area)).
@@ -418,6 +458,8 @@ pub fn match_shapes(
         Ok((solver, quick_sub, spectral, t.elapsed().as_secs_f64()))
     };
     let nf = opts.fine;
+    // Whether coarse solutions are kept for a second look (spectral polish only).
+    let second_look = opts.second_look.is_some() && opts.polish == Polish::Spectral && want_solver;
     // Per descriptor set: the nf x ny descriptor distances and their mean.
     let bmats: Vec<(Vec<f64>, f64)> = sets
         .iter()
@@ -432,7 +474,9 @@ pub fn match_shapes(
     // `distinct` apart on average. Solutions found for earlier sign sequences are excluded too,
     // so that each sequence yields its own correspondence.
     // Each coarse solution is then refined hierarchically (in parallel; no spectral input).
-    let coarse_stage = || -> (Vec<Vec<Vec<usize>>>, usize, bool, f64, f64) {
+    // Per set: the refined coarse solutions, and those kept for a second look (unrefined).
+    #[allow(clippy::type_complexity)]
+    let coarse_stage = || -> (Vec<(Vec<Vec<usize>>, Vec<Vec<usize>>)>, usize, bool, f64, f64) {
         use rayon::prelude::*;
         let t = Instant::now();
         let (mut nodes, mut proven) = (0, true);
@@ -451,8 +495,10 @@ pub fn match_shapes(
                 constraint: opts.constraint,
             };
             let wanted = if set.signs.is_some() { 1 } else { opts.candidates.max(opts.coarse_starts) };
+            // Coarse solutions kept for a second look (found now: the branch and bound is cheap).
+            let extra = if set.signs.is_none() && second_look { opts.second_look.map_or(0, |l| l.starts) } else { 0 };
             let mut starts: Vec<Vec<usize>> = Vec::new();
-            while starts.len() < wanted {
+            while starts.len() < wanted + extra {
                 let mut exclude = found.clone();
                 exclude.extend(starts.iter().cloned());
                 let o = BnbOptions { keep: 1, distinct: opts.distinct, exclude, ..opts.bnb.clone() };
@@ -464,17 +510,18 @@ pub fn match_shapes(
                     None => break,
                 }
             }
+            let more = starts.split_off(starts.len().min(wanted));
             found.extend(starts.iter().cloned());
-            per_set.push(starts);
+            per_set.push((starts, more));
         }
         let t_bnb = t.elapsed().as_secs_f64();
         let t = Instant::now();
         let refined = per_set
             .into_iter()
             .zip(&bmats)
-            .map(|(starts, (bmat, mean))| {
+            .map(|((starts, more), (bmat, mean))| {
                 let bcost = |i: usize, y: usize| bmat[i * ny + y] / mean;
-                starts.into_par_iter().map(|s| refine(&sa, &sb, ny, &bcost, s, opts).1).collect()
+                (starts.into_par_iter().map(|s| refine(&sa, &sb, ny, &bcost, s, opts).1).collect(), more)
             })
             .collect();
         (refined, nodes, proven, t_bnb, t.elapsed().as_secs_f64())
@@ -522,13 +569,16 @@ pub fn match_shapes(
         spectral: bool,
         /// The candidate of [`MatchOptions::oriented_start`].
         oriented: bool,
+        /// Made by a second look (see [`SecondLook`]).
+        looked: bool,
     }
     let mut results: Vec<Found> = Vec::new();
     // At most 64M distances (512 MB) of cached rows.
     let row_cache = RowCache::new(&sb, 1 << 26);
     let fm_b: &dyn DistanceRows = b.rows.unwrap_or(b.fm);
     let mut t_polish = 0.0;
-    for (set_index, ((set, (bmat, mean)), starts)) in sets.iter().zip(&bmats).zip(refined_starts).enumerate() {
+    let mut looked = false;
+    for (set_index, ((set, (bmat, mean)), (starts, more_starts))) in sets.iter().zip(&bmats).zip(refined_starts).enumerate() {
         let signs = &set.signs;
         let mean = *mean;
         let bcost = |i: usize, y: usize| bmat[i * ny + y] / mean;
@@ -587,7 +637,7 @@ pub fn match_shapes(
                 (images, orientation_score, dres, cost, rows_b) = (im, sc, r, c2, rows2);
                 repaired += 1;
             }
-            Ok(Found { repaired, descriptor_residual: dres, cost, orientation_score, images, signs, assignment, spectral: is_spectral, oriented })
+            Ok(Found { repaired, descriptor_residual: dres, cost, orientation_score, images, signs, assignment, spectral: is_spectral, oriented, looked: false })
         };
         let refine_one = |(start, is_spectral, oriented): (Vec<usize>, bool, bool)| -> Result<Found> {
             if oriented {
@@ -601,7 +651,7 @@ pub fn match_shapes(
             if !spectral_polish {
                 let images = polish(fm_b, &row_cache, &sa, &sb, ny, &assignment, opts, set, mean)?;
                 let (cost, _) = final_cost(&row_cache, fm_b, &sa, &images, opts.alpha, &linear)?;
-                return Ok(Found { repaired: 0, descriptor_residual: f64::NAN, cost, orientation_score: None, images, signs, assignment, spectral: is_spectral, oriented: false });
+                return Ok(Found { repaired: 0, descriptor_residual: f64::NAN, cost, orientation_score: None, images, signs, assignment, spectral: is_spectral, oriented: false, looked: false });
             }
             let landmarks: Vec<(usize, usize)> = (0..nf).map(|i| (sa.samples[i], sb.samples[assignment[i]])).collect();
             polish_from(&landmarks, assignment, signs, is_spectral, false)
@@ -609,7 +659,61 @@ pub fn match_shapes(
         use rayon::prelude::*;
         // The oriented start's candidate takes part in the partial-flip repair below like the
         // others.
-        let polished = starts.into_par_iter().map(refine_one).collect::<Result<Vec<_>>>()?;
+        let mut polished = starts.into_par_iter().map(refine_one).collect::<Result<Vec<_>>>()?;
+        // A second look when the ranking is doubtful (see [`SecondLook`]).
+        // Doubtful: the cheapest candidate costs less than `ratio` times the first-ranked one.
+        let doubtful = |ratio: f64| {
+            let mut prov: Vec<MatchCandidate> = polished
+                .iter()
+                .map(|f| MatchCandidate {
+                    cost: f.cost,
+                    orientation: if f.orientation_score.unwrap_or(0.0) >= 0.0 { Orientation::Preserving } else { Orientation::Reversing },
+                    orientation_agreement: 0.5,
+                    spectral_start: false,
+                    oriented_start: false,
+                    descriptor_residual: f.descriptor_residual.is_finite().then_some(f.descriptor_residual),
+                    dense_refined: false,
+                    repair_rounds: 0,
+                    sign_sequence: None,
+                    pairs: Vec::new(),
+                })
+                .collect();
+            prov.sort_by(|x, y| x.cost.total_cmp(&y.cost));
+            let cheapest = prov.first().map_or(f64::INFINITY, |c| c.cost);
+            rank_candidates(&mut prov, opts.residual_switch, opts.residual_cost_slack);
+            prov.first().is_some_and(|c| cheapest < ratio * c.cost)
+        };
+        if let Some(look) = opts.second_look.filter(|l| spectral_polish && set_index == 0 && doubtful(l.ratio)) {
+            looked = true;
+            let t_look = Instant::now();
+            progress("second look: more coarse solutions and oriented polishes");
+            let bcost = |i: usize, y: usize| bmat[i * ny + y] / mean;
+            let extra = more_starts.into_par_iter().map(|s| refine_one((refine(&sa, &sb, ny, &bcost, s, opts).1, false, false))).collect::<Result<Vec<_>>>()?;
+            let mut extra = extra;
+            extra.iter_mut().for_each(|f| f.looked = true);
+            polished.extend(extra);
+            // The cheapest undecided reversing candidates, one per distinct correspondence.
+            let min_score = 2.0 * look.min_agreement - 1.0;
+            let mut order: Vec<&Found> = polished.iter().filter(|f| !f.oriented && f.orientation_score.is_some_and(|x| x < 0.0 && x >= min_score)).collect();
+            order.sort_by(|x, y| x.cost.total_cmp(&y.cost));
+            let mut reps: Vec<&Found> = Vec::new();
+            for f in order {
+                if reps.len() < look.oriented && !reps.iter().any(|u| same_correspondence(&sb, &u.assignment, &f.assignment, opts.distinct)) {
+                    reps.push(f);
+                }
+            }
+            let oriented = reps
+                .par_iter()
+                .map(|f| {
+                    let landmarks: Vec<(usize, usize)> = sa.samples.iter().copied().zip(f.images.iter().copied()).collect();
+                    polish_from(&landmarks, f.assignment.clone(), f.signs.clone(), f.spectral, true)
+                })
+                .collect::<Result<Vec<_>>>()?;
+            let mut oriented = oriented;
+            oriented.iter_mut().for_each(|f| f.looked = true);
+            polished.extend(oriented);
+            timings.push(("second_look".to_string(), t_look.elapsed().as_secs_f64()));
+        }
         // Partial flips: where a preserving candidate P sends samples near where a reversing
         // candidate R sends them, P has that part mirrored (or the samples lie near the plane
         // of symmetry). P is refitted without those samples; the refit shares P's
@@ -630,7 +734,7 @@ pub fn match_shapes(
             // but never serves as the reflection R (so the other candidates are those made
             // without it).
             let pairs: Vec<(&Found, &Found)> =
-                reps.iter().filter(|p| score(p) > 0.0).flat_map(|&p| reps.iter().filter(|r| score(r) < 0.0 && !r.oriented).map(move |&r| (p, r))).collect();
+                reps.iter().filter(|p| score(p) > 0.0 && !p.looked).flat_map(|&p| reps.iter().filter(|r| score(r) < 0.0 && !r.oriented).map(move |&r| (p, r))).collect();
             // Up to `unflip_rounds` refits in a row, each from the previous one while `dis`
             // decreases; all share P's assignment, so the cheapest of them and P survives.
             let chains = pairs
@@ -709,7 +813,7 @@ pub fn match_shapes(
     timings.push(("orientation".to_string(), t.elapsed().as_secs_f64()));
     rank_candidates(&mut ranked, opts.residual_switch, opts.residual_cost_slack);
     ranked.truncate(opts.candidates.max(1));
-    Ok(MatchResult { candidates: ranked, timings, bnb_nodes: nodes, bnb_proven_optimal: proven })
+    Ok(MatchResult { candidates: ranked, timings, bnb_nodes: nodes, bnb_proven_optimal: proven, second_look: looked })
 }
 
 /// The sample of B nearest to vertex `v` of B (an index into `sb.samples`).
