@@ -134,8 +134,8 @@ pub struct MatchOptions {
 /// the candidates are ranked once; when the cheapest of them costs less than `ratio` times the
 /// first-ranked one, the ranking is doubtful: on TOSCA_r's victoria and on FAUST_r the first
 /// is then often a half turn (chest onto back: it keeps the orientation and costs more),
-/// while a cheaper candidate that is right is labelled reversing (an undecided agreement of
-/// 0.35-0.48, from a fit that has no orientation term), or was never made because the right
+/// while a cheaper candidate that is right is labelled reversing (an undecided agreement,
+/// mostly 0.38-0.44, from a fit that has no orientation term), or was never made because the right
 /// coarse solution was not among the refined ones. Then the stage
 /// - refines and polishes `starts` more distinct coarse branch-and-bound solutions, and
 /// - polishes the `oriented` cheapest reversing candidates whose orientation agreement is at
@@ -688,8 +688,7 @@ pub fn match_shapes(
             let t_look = Instant::now();
             progress("second look: more coarse solutions and oriented polishes");
             let bcost = |i: usize, y: usize| bmat[i * ny + y] / mean;
-            let extra = more_starts.into_par_iter().map(|s| refine_one((refine(&sa, &sb, ny, &bcost, s, opts).1, false, false))).collect::<Result<Vec<_>>>()?;
-            let mut extra = extra;
+            let mut extra = more_starts.into_par_iter().map(|s| refine_one((refine(&sa, &sb, ny, &bcost, s, opts).1, false, false))).collect::<Result<Vec<_>>>()?;
             extra.iter_mut().for_each(|f| f.looked = true);
             polished.extend(extra);
             // The cheapest undecided reversing candidates, one per distinct correspondence.
@@ -702,14 +701,13 @@ pub fn match_shapes(
                     reps.push(f);
                 }
             }
-            let oriented = reps
+            let mut oriented = reps
                 .par_iter()
                 .map(|f| {
                     let landmarks: Vec<(usize, usize)> = sa.samples.iter().copied().zip(f.images.iter().copied()).collect();
                     polish_from(&landmarks, f.assignment.clone(), f.signs.clone(), f.spectral, true)
                 })
                 .collect::<Result<Vec<_>>>()?;
-            let mut oriented = oriented;
             oriented.iter_mut().for_each(|f| f.looked = true);
             polished.extend(oriented);
             timings.push(("second_look".to_string(), t_look.elapsed().as_secs_f64()));
