@@ -302,14 +302,11 @@ impl FastMarching {
     /// [`march`]. When `u` is accepted, each vertex `v` with a corner that uses `u` gets the
     /// best update through those corners (the others cannot have changed). The heap holds the
     /// distance's bits (non-negative floats order as their bits) and the vertex, so ties go to
-    /// the smaller index, as in [`march`].
+    /// the smaller (internal) index, as in [`march`].
     fn march(&self, seeds: &[(usize, f64)], radius: f64, bound: Option<&[f64]>, stop_at: Option<&[usize]>) -> Vec<f64> {
         let n = self.positions.len();
+        // Seeds are mapped in; `bound` and `stop_at` (mesh numbering) are read through `order`.
         let seeds: Vec<(usize, f64)> = seeds.iter().map(|&(v, d)| (self.rank[v] as usize, d)).collect();
-        let bound: Option<Vec<f64>> = bound.map(|b| self.order.iter().map(|&v| b[v as usize]).collect());
-        let bound = bound.as_deref();
-        let stop_at: Option<Vec<usize>> = stop_at.map(|s| s.iter().map(|&v| self.rank[v] as usize).collect());
-        let stop_at = stop_at.as_deref();
         let mut t = vec![f64::INFINITY; n];
         // Accepted times; infinite until accepted.
         let mut known = vec![f64::INFINITY; n];
@@ -329,10 +326,10 @@ impl FastMarching {
             }
             accepted[u] = true;
             known[u] = d;
-            if stop_at.is_some_and(|s| s.contains(&u)) {
+            if stop_at.is_some_and(|s| s.contains(&(self.order[u] as usize))) {
                 break;
             }
-            if bound.is_some_and(|b| d >= b[u]) {
+            if bound.is_some_and(|b| d >= b[self.order[u] as usize]) {
                 continue;
             }
             self.relax_from(u, &known, &accepted, &mut t, &mut heap, |_| {});

@@ -572,6 +572,18 @@ pub fn match_shapes(
         /// Made by a second look (see [`SecondLook`]).
         looked: bool,
     }
+    /// `found` by cost, one per correspondence: a candidate is left out when a cheaper one of
+    /// the same kind (oriented start or not) has the same correspondence.
+    fn cheapest_distinct<'f>(sb: &Side, distinct: f64, mut found: Vec<&'f Found>) -> Vec<&'f Found> {
+        found.sort_by(|x, y| x.cost.total_cmp(&y.cost));
+        let mut reps: Vec<&Found> = Vec::new();
+        for f in found {
+            if !reps.iter().any(|u| u.oriented == f.oriented && same_correspondence(sb, &u.assignment, &f.assignment, distinct)) {
+                reps.push(f);
+            }
+        }
+        reps
+    }
     let mut results: Vec<Found> = Vec::new();
     // At most 64M distances (512 MB) of cached rows.
     let row_cache = RowCache::new(&sb, 1 << 26);
@@ -693,14 +705,8 @@ pub fn match_shapes(
             polished.extend(extra);
             // The cheapest undecided reversing candidates, one per distinct correspondence.
             let min_score = 2.0 * look.min_agreement - 1.0;
-            let mut order: Vec<&Found> = polished.iter().filter(|f| !f.oriented && f.orientation_score.is_some_and(|x| x < 0.0 && x >= min_score)).collect();
-            order.sort_by(|x, y| x.cost.total_cmp(&y.cost));
-            let mut reps: Vec<&Found> = Vec::new();
-            for f in order {
-                if reps.len() < look.oriented && !reps.iter().any(|u| same_correspondence(&sb, &u.assignment, &f.assignment, opts.distinct)) {
-                    reps.push(f);
-                }
-            }
+            let mut reps = cheapest_distinct(&sb, opts.distinct, polished.iter().filter(|f| !f.oriented && f.orientation_score.is_some_and(|x| x < 0.0 && x >= min_score)).collect());
+            reps.truncate(look.oriented);
             let mut oriented = reps
                 .par_iter()
                 .map(|f| {
@@ -720,14 +726,7 @@ pub fn match_shapes(
         if spectral_polish && opts.unflip_radius > 0.0 && opts.unflip_rounds > 0 {
             let score = |f: &Found| f.orientation_score.unwrap_or(0.0);
             // Candidates that will count once (see below) are repaired once, from the cheapest.
-            let mut order: Vec<&Found> = polished.iter().collect();
-            order.sort_by(|x, y| x.cost.total_cmp(&y.cost));
-            let mut reps: Vec<&Found> = Vec::new();
-            for f in order {
-                if !reps.iter().any(|u| u.oriented == f.oriented && same_correspondence(&sb, &u.assignment, &f.assignment, opts.distinct)) {
-                    reps.push(f);
-                }
-            }
+            let reps = cheapest_distinct(&sb, opts.distinct, polished.iter().collect());
             // The oriented start's candidate is refitted when it preserves the orientation,
             // but never serves as the reflection R (so the other candidates are those made
             // without it).
