@@ -89,10 +89,11 @@ pub struct PipelineArgs {
     /// Sparse stage (spectral polish): a second look when the cheapest candidate costs less
     /// than this share of the first-ranked one: more coarse solutions (--second-look-starts)
     /// and the cheapest undecided reversing candidates polished with the orientation term
-    /// (--second-look-oriented) join the candidates (0: off, the default; 0.9 is the measured
-    /// setting).
-    #[arg(long, default_value_t = 0.0)]
-    pub second_look_ratio: f64,
+    /// (--second-look-oriented) join the candidates (0: off). Default 0.9 with --sparse; off
+    /// in the whole pipeline, whose sparse stage keeps the seed's candidates (and with
+    /// --spectral-sparse was measured without it).
+    #[arg(long)]
+    pub second_look_ratio: Option<f64>,
     /// Sparse stage: coarse branch-and-bound solutions added by a second look.
     #[arg(long, default_value_t = SecondLook::default().starts)]
     pub second_look_starts: usize,
@@ -283,7 +284,7 @@ impl PipelineArgs {
             ("--alpha", self.alpha, true),
             ("--unflip-radius", self.unflip_radius, true),
             ("--residual-switch", self.residual_switch, true),
-            ("--second-look-ratio", self.second_look_ratio, true),
+            ("--second-look-ratio", self.second_look_ratio(), true),
             ("--mu-lap", self.mu_lap, true),
             ("--mu-orient", self.mu_orient, true),
             ("--mu-dcomm", self.mu_dcomm, true),
@@ -364,7 +365,7 @@ impl PipelineArgs {
             quick_subsample: self.sparse_subsample,
             unflip_radius: self.unflip_radius,
             unflip_rounds: self.unflip_rounds,
-            second_look: (self.second_look_ratio > 0.0).then_some(SecondLook { ratio: self.second_look_ratio, starts: self.second_look_starts, oriented: self.second_look_oriented, ..Default::default() }),
+            second_look: (self.second_look_ratio() > 0.0).then_some(SecondLook { ratio: self.second_look_ratio(), starts: self.second_look_starts, oriented: self.second_look_oriented, ..Default::default() }),
             relaxed: RelaxedOptions { rounds: self.relaxed_rounds, iterations: self.relaxed_iterations, ..Default::default() },
             ..Default::default()
         };
@@ -404,6 +405,12 @@ impl PipelineArgs {
         self.fine.unwrap_or(if self.sparse { 64 } else { 32 })
     }
 
+    /// The second look's ratio: 0.9 ([`SecondLook::default`]) with `--sparse`, 0 (off) in the
+    /// whole pipeline, unless given.
+    fn second_look_ratio(&self) -> f64 {
+        self.second_look_ratio.unwrap_or(if self.sparse { SecondLook::default().ratio } else { 0.0 })
+    }
+
     /// Eigenpairs each shape needs.
     fn eigenpairs(&self) -> usize {
         if self.sparse { self.k_sparse } else { self.k.max(self.k_sparse).max(self.k_fit) }
@@ -413,7 +420,7 @@ impl PipelineArgs {
         json!({
             "descriptor": self.descriptor, "metric": self.metric, "alpha": self.alpha, "coarse": self.coarse,
             "fine": self.fine(), "constraint": self.constraint, "candidates": self.candidates, "spectral_start": !self.no_spectral_start, "oriented_start": !self.no_oriented_start,
-            "second_look_ratio": self.second_look_ratio, "second_look_starts": self.second_look_starts, "second_look_oriented": self.second_look_oriented,
+            "second_look_ratio": self.second_look_ratio(), "second_look_starts": self.second_look_starts, "second_look_oriented": self.second_look_oriented,
             "k_sparse": self.k_sparse, "k": self.k, "dense": !self.sparse, "k_fit": self.k_fit, "mu_lap": self.mu_lap, "mu_orient": self.mu_orient, "mu_dcomm": self.mu_dcomm, "repair_rounds": self.repair_rounds, "final_candidates": self.final_candidates, "free_final": !self.no_free_final, "repair_factor": self.repair_factor, "repair_k_start": self.repair_k_start, "repair_anchor_weight": self.repair_anchor_weight, "repair_anchor_until": self.repair_anchor_until, "repair_anchor_trigger": self.repair_anchor_trigger,
             "wks": self.wks, "landmark_times": self.landmark_times, "landmark_weight": self.landmark_weight, "zoomout": !self.no_zoomout, "zoomout_step": self.zoomout_step, "start": self.start, "start_choice": self.start_choice, "final_power": self.final_power, "final_residual_power": self.final_residual_power, "final_seam_power": self.final_seam_power, "final_seam_floor": self.final_seam_floor, "retry_seam": self.retry_seam, "retry_turned": self.retry_turned, "retry_residual_ratio": self.retry_residual_ratio, "repair_start": self.repair_start, "retry_orientation": self.retry_orientation, "retry_margin": self.retry_margin, "retry_starts": self.retry_starts, "retry_screen_ratio": self.retry_screen_ratio, "refined_sparse": !self.sparse && !self.no_refined_sparse, "landmark_ratio": self.landmark_ratio, "zoomout_subsample": self.zoomout_subsample, "transport_iterations": self.transport_iterations, "transport_neighbours": self.transport_neighbours, "transport_epsilon": self.transport_epsilon, "transport_relax": self.transport_relax, "polish_from": self.polish_from, "exact_nn_max": self.exact_nn_max,
         })

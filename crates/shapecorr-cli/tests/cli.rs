@@ -203,12 +203,17 @@ fn match_writes_its_files_and_protects_existing_output() {
     let s: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
     assert!(s["branch_and_bound"]["proven_optimal"].is_boolean());
     assert!(s["seconds"]["total"].as_f64().unwrap() > 0.0);
+    // The second look is on by default with --sparse, off in the whole pipeline (below).
+    assert_eq!(s["parameters"]["second_look_ratio"].as_f64(), Some(0.9), "{s}");
     // The directory is now non-empty: refused without --force, accepted with it.
     let again = bin().arg("match").arg(&a).arg(&b).arg("--out").arg(&out).args(["--fine", "20", "--quiet"]).output().unwrap();
     assert_eq!(again.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&again.stderr).contains("--force"));
     let forced = bin().arg("match").arg(&a).arg(&b).arg("--out").arg(&out).args(["--fine", "20", "--quiet", "--force"]).status().unwrap();
     assert!(forced.success());
+    let s: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(s["parameters"]["second_look_ratio"].as_f64(), Some(0.0), "{s}");
+    assert_eq!(s["second_look"], false);
 }
 
 #[test]

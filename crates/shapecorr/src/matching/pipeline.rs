@@ -126,7 +126,7 @@ pub struct MatchOptions {
     pub unflip_radius: f64,
     /// Partial-flip refits in a row (each from the previous one while `dis` decreases).
     pub unflip_rounds: usize,
-    /// A second look (spectral polish only; see [`SecondLook`]); None (the default): off.
+    /// A second look (spectral polish only; see [`SecondLook`]); on by default, None: off.
     pub second_look: Option<SecondLook>,
 }
 
@@ -146,10 +146,11 @@ pub struct MatchOptions {
 /// The new candidates are repaired and ranked like the others, but get no partial-flip
 /// refits (with them: TOSCA_r victoria 7.88 against 7.59 without, and more time).
 ///
-/// Off by default: on the full benchmarks (`--sparse`, `--second-look-ratio 0.9`) it took the
-/// mean error x100 of TOSCA_r from 4.82 to 4.54 (victoria 8.69 -> 7.59) and of FAUST_r from
-/// 3.42 to 2.92, but pairs that take the look (23% and 20%) take 1.57 and 1.15 times as long
-/// (medians), against the 2 s per pair (see the README).
+/// On by default (ratio 0.9, 2 starts, 2 oriented polishes, agreement floor 0.3): on the full
+/// benchmarks (`--sparse`) it took the mean error x100 of TOSCA_r from 4.82 to 4.54 (victoria
+/// 8.69 -> 7.59) and of FAUST_r from 3.42 to 2.92. Pairs that take the look (23% and 20%)
+/// take 1.57 and 1.15 times as long (medians); over all pairs the median time is about the
+/// same (see the README).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct SecondLook {
     pub ratio: f64,
@@ -221,7 +222,7 @@ impl Default for MatchOptions {
             quick_subsample: 1000,
             unflip_radius: 0.1,
             unflip_rounds: 1,
-            second_look: None,
+            second_look: Some(SecondLook::default()),
         }
     }
 }
