@@ -101,6 +101,10 @@ pub struct PipelineArgs {
     /// with the orientation term by a second look.
     #[arg(long, default_value_t = SecondLook::default().oriented)]
     pub second_look_oriented: usize,
+    /// Sparse stage: repair rounds of the candidates a second look makes (0 measured as good
+    /// as 2 and faster).
+    #[arg(long, default_value_t = SecondLook::default().repair_rounds)]
+    pub second_look_repair_rounds: usize,
     /// Sparse stage: distinct coarse branch-and-bound solutions refined (at least --candidates).
     #[arg(long, default_value_t = MatchOptions::default().coarse_starts)]
     pub coarse_starts: usize,
@@ -365,7 +369,7 @@ impl PipelineArgs {
             quick_subsample: self.sparse_subsample,
             unflip_radius: self.unflip_radius,
             unflip_rounds: self.unflip_rounds,
-            second_look: (self.second_look_ratio() > 0.0).then_some(SecondLook { ratio: self.second_look_ratio(), starts: self.second_look_starts, oriented: self.second_look_oriented, ..Default::default() }),
+            second_look: (self.second_look_ratio() > 0.0).then_some(SecondLook { ratio: self.second_look_ratio(), starts: self.second_look_starts, oriented: self.second_look_oriented, repair_rounds: self.second_look_repair_rounds, ..Default::default() }),
             relaxed: RelaxedOptions { rounds: self.relaxed_rounds, iterations: self.relaxed_iterations, ..Default::default() },
             ..Default::default()
         };
@@ -420,7 +424,7 @@ impl PipelineArgs {
         json!({
             "descriptor": self.descriptor, "metric": self.metric, "alpha": self.alpha, "coarse": self.coarse,
             "fine": self.fine(), "constraint": self.constraint, "candidates": self.candidates, "spectral_start": !self.no_spectral_start, "oriented_start": !self.no_oriented_start,
-            "second_look_ratio": self.second_look_ratio(), "second_look_starts": self.second_look_starts, "second_look_oriented": self.second_look_oriented,
+            "second_look_ratio": self.second_look_ratio(), "second_look_starts": self.second_look_starts, "second_look_oriented": self.second_look_oriented, "second_look_repair_rounds": self.second_look_repair_rounds,
             "k_sparse": self.k_sparse, "k": self.k, "dense": !self.sparse, "k_fit": self.k_fit, "mu_lap": self.mu_lap, "mu_orient": self.mu_orient, "mu_dcomm": self.mu_dcomm, "repair_rounds": self.repair_rounds, "final_candidates": self.final_candidates, "free_final": !self.no_free_final, "repair_factor": self.repair_factor, "repair_k_start": self.repair_k_start, "repair_anchor_weight": self.repair_anchor_weight, "repair_anchor_until": self.repair_anchor_until, "repair_anchor_trigger": self.repair_anchor_trigger,
             "wks": self.wks, "landmark_times": self.landmark_times, "landmark_weight": self.landmark_weight, "zoomout": !self.no_zoomout, "zoomout_step": self.zoomout_step, "start": self.start, "start_choice": self.start_choice, "final_power": self.final_power, "final_residual_power": self.final_residual_power, "final_seam_power": self.final_seam_power, "final_seam_floor": self.final_seam_floor, "retry_seam": self.retry_seam, "retry_turned": self.retry_turned, "retry_residual_ratio": self.retry_residual_ratio, "repair_start": self.repair_start, "retry_orientation": self.retry_orientation, "retry_margin": self.retry_margin, "retry_starts": self.retry_starts, "retry_screen_ratio": self.retry_screen_ratio, "refined_sparse": !self.sparse && !self.no_refined_sparse, "landmark_ratio": self.landmark_ratio, "zoomout_subsample": self.zoomout_subsample, "transport_iterations": self.transport_iterations, "transport_neighbours": self.transport_neighbours, "transport_epsilon": self.transport_epsilon, "transport_relax": self.transport_relax, "polish_from": self.polish_from, "exact_nn_max": self.exact_nn_max,
         })

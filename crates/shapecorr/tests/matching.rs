@@ -271,13 +271,16 @@ fn a_second_look_only_adds_candidates() {
     let never = run(&a, &b, &MatchOptions { second_look: Some(SecondLook { ratio: 0.0, ..Default::default() }), ..base.clone() });
     assert!(!never.second_look);
     assert_eq!(key(&never), key(&off));
-    let forced = run(&a, &b, &MatchOptions { second_look: Some(SecondLook { ratio: f64::INFINITY, starts: 2, oriented: 2, min_agreement: 0.0 }), ..base });
-    assert!(forced.second_look);
-    assert!(forced.timings.iter().any(|(k, _)| k == "second_look"));
-    let cheapest = |r: &MatchResult| r.candidates.iter().map(|c| c.cost).fold(f64::INFINITY, f64::min);
-    assert!(cheapest(&forced) <= cheapest(&off), "{} against {}", cheapest(&forced), cheapest(&off));
-    let first = &forced.candidates[0];
-    assert_eq!(first.orientation, Orientation::Preserving);
-    let e = error(&b, &first.pairs, &|i| sym[i]);
-    assert!(e < 0.03, "direct error {e}");
+    // With and without repair rounds for the look's candidates (0 is the default).
+    for repair_rounds in [0, 1] {
+        let forced = run(&a, &b, &MatchOptions { second_look: Some(SecondLook { ratio: f64::INFINITY, starts: 2, oriented: 2, min_agreement: 0.0, repair_rounds }), ..base.clone() });
+        assert!(forced.second_look);
+        assert!(forced.timings.iter().any(|(k, _)| k == "second_look"));
+        let cheapest = |r: &MatchResult| r.candidates.iter().map(|c| c.cost).fold(f64::INFINITY, f64::min);
+        assert!(cheapest(&forced) <= cheapest(&off), "{} against {}", cheapest(&forced), cheapest(&off));
+        let first = &forced.candidates[0];
+        assert_eq!(first.orientation, Orientation::Preserving);
+        let e = error(&b, &first.pairs, &|i| sym[i]);
+        assert!(e < 0.03, "direct error {e} (repair rounds {repair_rounds})");
+    }
 }

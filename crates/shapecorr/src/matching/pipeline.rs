@@ -143,8 +143,11 @@ pub struct MatchOptions {
 ///   landmarks of a fit with the orientation term, labelled by the share of A's area whose
 ///   faces the quick dense map keeps ([`MatchCandidate::oriented_start`]).
 ///
-/// The new candidates are repaired and ranked like the others, but get no partial-flip
-/// refits (with them: TOSCA_r victoria 7.88 against 7.59 without, and more time).
+/// The new candidates are ranked like the others, but get no partial-flip refits (with them:
+/// TOSCA_r victoria 7.88 against 7.59 without, and more time), and `repair_rounds` repair
+/// rounds (0 by default: on the pairs that take the look, the same first candidates on
+/// FAUST_r and slightly better ones on TOSCA_r than with the stage's 2, in about 0.7 times the
+/// look's time).
 ///
 /// On by default (ratio 0.9, 2 starts, 2 oriented polishes, agreement floor 0.3): on the full
 /// benchmarks (`--sparse`) it took the mean error x100 of TOSCA_r from 4.82 to 4.54 (victoria
@@ -157,11 +160,13 @@ pub struct SecondLook {
     pub starts: usize,
     pub oriented: usize,
     pub min_agreement: f64,
+    /// Repair rounds of the look's candidates (see [`MatchOptions::repair_rounds`]).
+    pub repair_rounds: usize,
 }
 
 impl Default for SecondLook {
     fn default() -> Self {
-        SecondLook { ratio: 0.9, starts: 2, oriented: 2, min_agreement: 0.3 }
+        SecondLook { ratio: 0.9, starts: 2, oriented: 2, min_agreement: 0.3, repair_rounds: 0 }
     }
 }
 
@@ -609,9 +614,9 @@ pub fn match_shapes(
         }
         // The candidates are polished independently (in parallel); the row cache is shared.
         progress(&format!("polishing {} candidates", starts.len()));
-        // The spectral polish from landmarks `(vertex of A, vertex of B)`; `oriented`: the
-        // polish of [`MatchOptions::oriented_start`].
-        let polish_from = |landmarks: &[(usize, usize)], assignment: Vec<usize>, signs: Option<Vec<i8>>, is_spectral: bool, oriented: bool| -> Result<Found> {
+        // The spectral polish from landmarks `(vertex of A, vertex of B)`, with up to `rounds`
+        // repair rounds; `oriented`: the polish of [`MatchOptions::oriented_start`].
+        let polish_from = |landmarks: &[(usize, usize)], assignment: Vec<usize>, signs: Option<Vec<i8>>, is_spectral: bool, oriented: bool, rounds: usize| -> Result<Found> {
             let linear = |i: usize, v: usize| vertex_linear(set, &sb, &bcost, mean, i, v);
             let s = solver.as_ref().expect("the spectral polish has a solver");
             // The quick dense map from `landmarks`, fitted without the orientation term (so
@@ -635,7 +640,7 @@ pub fn match_shapes(
             // Repair: matches whose distances disagree with the rest are dropped, the map
             // is refitted to the others, and kept when `dis` decreases.
             let mut repaired = 0usize;
-            for _ in 0..opts.repair_rounds {
+            for _ in 0..rounds {
                 let d: Vec<Vec<f64>> = (0..nf).map(|i| (0..nf).map(|m| if m == i { 0.0 } else { (sa.dist[i * nf + m] - rows_b[i][m]).abs() }).collect()).collect();
                 let keep = crate::dense::repair::consistent_samples(&d, opts.repair_factor, 0.01);
                 if keep.iter().all(|&k| k) {
@@ -652,11 +657,11 @@ pub fn match_shapes(
             }
             Ok(Found { repaired, descriptor_residual: dres, cost, orientation_score, images, signs, assignment, spectral: is_spectral, oriented, looked: false })
         };
-        let refine_one = |(start, is_spectral, oriented): (Vec<usize>, bool, bool)| -> Result<Found> {
+        let refine_one = |(start, is_spectral, oriented): (Vec<usize>, bool, bool), rounds: usize| -> Result<Found> {
             if oriented {
                 let images = &spectral.as_ref().expect("the oriented start has the spectral start's images").1;
                 let landmarks: Vec<(usize, usize)> = sa.samples.iter().copied().zip(images.iter().copied()).collect();
-                return polish_from(&landmarks, start, None, true, true);
+                return polish_from(&landmarks, start, None, true, true, rounds);
             }
             let assignment = if is_spectral && opts.refine_spectral { refine(&sa, &sb, ny, &bcost, start, opts).1 } else { start };
             let linear = |i: usize, v: usize| vertex_linear(set, &sb, &bcost, mean, i, v);
@@ -667,12 +672,12 @@ pub fn match_shapes(
                 return Ok(Found { repaired: 0, descriptor_residual: f64::NAN, cost, orientation_score: None, images, signs, assignment, spectral: is_spectral, oriented: false, looked: false });
             }
             let landmarks: Vec<(usize, usize)> = (0..nf).map(|i| (sa.samples[i], sb.samples[assignment[i]])).collect();
-            polish_from(&landmarks, assignment, signs, is_spectral, false)
+            polish_from(&landmarks, assignment, signs, is_spectral, false, rounds)
         };
         use rayon::prelude::*;
         // The oriented start's candidate takes part in the partial-flip repair below like the
         // others.
-        let mut polished = starts.into_par_iter().map(refine_one).collect::<Result<Vec<_>>>()?;
+        let mut polished = starts.into_par_iter().map(|s| refine_one(s, opts.repair_rounds)).collect::<Result<Vec<_>>>()?;
         // A second look when the ranking is doubtful (see [`SecondLook`]).
         // Doubtful: the cheapest candidate costs less than `ratio` times the first-ranked one.
         let doubtful = |ratio: f64| {
@@ -701,7 +706,7 @@ pub fn match_shapes(
             let t_look = Instant::now();
             progress("second look: more coarse solutions and oriented polishes");
             let bcost = |i: usize, y: usize| bmat[i * ny + y] / mean;
-            let mut extra = more_starts.into_par_iter().map(|s| refine_one((refine(&sa, &sb, ny, &bcost, s, opts).1, false, false))).collect::<Result<Vec<_>>>()?;
+            let mut extra = more_starts.into_par_iter().map(|s| refine_one((refine(&sa, &sb, ny, &bcost, s, opts).1, false, false), look.repair_rounds)).collect::<Result<Vec<_>>>()?;
             extra.iter_mut().for_each(|f| f.looked = true);
             polished.extend(extra);
             // The cheapest undecided reversing candidates, one per distinct correspondence.
@@ -712,7 +717,7 @@ pub fn match_shapes(
                 .par_iter()
                 .map(|f| {
                     let landmarks: Vec<(usize, usize)> = sa.samples.iter().copied().zip(f.images.iter().copied()).collect();
-                    polish_from(&landmarks, f.assignment.clone(), f.signs.clone(), f.spectral, true)
+                    polish_from(&landmarks, f.assignment.clone(), f.signs.clone(), f.spectral, true, look.repair_rounds)
                 })
                 .collect::<Result<Vec<_>>>()?;
             oriented.iter_mut().for_each(|f| f.looked = true);
@@ -747,7 +752,7 @@ pub fn match_shapes(
                             break;
                         };
                         let landmarks: Vec<(usize, usize)> = (0..nf).filter(|&i| !near[i]).map(|i| (sa.samples[i], src.images[i])).collect();
-                        let f = polish_from(&landmarks, p.assignment.clone(), p.signs.clone(), p.spectral, p.oriented)?;
+                        let f = polish_from(&landmarks, p.assignment.clone(), p.signs.clone(), p.spectral, p.oriented, opts.repair_rounds)?;
                         let better = f.cost < src.cost;
                         out.push(f);
                         if !better {
