@@ -149,11 +149,12 @@ pub struct MatchOptions {
 /// FAUST_r and slightly better ones on TOSCA_r than with the stage's 2, in about 0.7 times the
 /// look's time).
 ///
-/// On by default (ratio 0.9, 2 starts, 2 oriented polishes, agreement floor 0.3): on the full
-/// benchmarks (`--sparse`) it took the mean error x100 of TOSCA_r from 4.82 to 4.54 (victoria
-/// 8.69 -> 7.59) and of FAUST_r from 3.42 to 2.92. Pairs that take the look (23% and 20%)
-/// take 1.57 and 1.15 times as long (medians); over all pairs the median time is about the
-/// same (see the README).
+/// On by default (ratio 0.9, 2 starts, 2 oriented polishes, agreement floor 0.3, no repair
+/// rounds): on the full benchmarks (`--sparse`) it took the mean error x100 of TOSCA_r from
+/// 4.82 to 4.53 (victoria 8.69 -> 7.59) and of FAUST_r from 3.42 to 2.92. Pairs that take the
+/// look (23% and 20%) took 1.44 and 1.46 times as long (medians, with 2 repair rounds; without
+/// them the look itself takes 0.65 and 0.99 times as long); over all pairs the median ratios
+/// were 0.98 and 1.09 (see the README).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct SecondLook {
     pub ratio: f64,
