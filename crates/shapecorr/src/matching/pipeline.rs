@@ -706,7 +706,6 @@ pub fn match_shapes(
             looked = true;
             let t_look = Instant::now();
             progress("second look: more coarse solutions and oriented polishes");
-            let bcost = |i: usize, y: usize| bmat[i * ny + y] / mean;
             let mut extra = more_starts.into_par_iter().map(|s| refine_one((refine(&sa, &sb, ny, &bcost, s, opts).1, false, false), look.repair_rounds)).collect::<Result<Vec<_>>>()?;
             extra.iter_mut().for_each(|f| f.looked = true);
             polished.extend(extra);
