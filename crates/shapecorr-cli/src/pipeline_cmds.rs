@@ -1088,13 +1088,18 @@ fn bench_pair(ds: &Dataset, xa: &str, xb: &str, a: &Prepared, b: &Prepared, opts
         "timings": c.timings.iter().map(|(k, v)| (k.clone(), json!(v))).collect::<serde_json::Map<_, _>>(),
         "sparse": evaluation_json(&es),
         "dense": ed.as_ref().map(evaluation_json),
-        "candidates": c.sparse.candidates.iter().enumerate().map(|(r, k)| -> Result<serde_json::Value> { Ok(json!({
-            "orientation": orientation_name(k.orientation), "cost": k.cost,
-            "orientation_agreement": k.orientation_agreement, "dense_refined": k.dense_refined, "points": k.pairs.len(),
-            "descriptor_residual": k.descriptor_residual, "spectral_start": k.spectral_start, "oriented_start": k.oriented_start,
+        "candidates": c.sparse.candidates.iter().enumerate().map(|(r, k)| -> Result<serde_json::Value> {
             // The first candidate is the one scored above.
-            "direct_mean": if r == 0 { es.direct.mean } else { eval::evaluate_sparse(&b.fm, b.area(), &k.pairs, &gt, Some(&a.mesh))?.direct.mean },
-        })) }).collect::<Result<Vec<_>>>()?,
+            let e = if r == 0 { es.clone() } else { eval::evaluate_sparse(&b.fm, b.area(), &k.pairs, &gt, Some(&a.mesh))? };
+            Ok(json!({
+                "orientation": orientation_name(k.orientation), "cost": k.cost,
+                "orientation_agreement": k.orientation_agreement, "dense_refined": k.dense_refined, "points": k.pairs.len(),
+                "descriptor_residual": k.descriptor_residual, "spectral_start": k.spectral_start, "oriented_start": k.oriented_start,
+                // With symmetric credit too (null without B.sym.vts): a reflection has a large
+                // direct and a small symmetric error, a front/back flip or a half turn both large.
+                "direct_mean": e.direct.mean, "symmetric_mean": e.symmetric.as_ref().map(|s| s.mean),
+            }))
+        }).collect::<Result<Vec<_>>>()?,
         "screening": screening_json(&c),
         "repair": repair_json(&c),
         "polish": polish_json(&c),

@@ -297,6 +297,16 @@ fn dense_match_eval_and_bench() {
     assert!(bo.join("curve.png").is_file());
     let table = std::fs::read_to_string(bo.join("summary.md")).unwrap();
     assert!(table.contains("| all | 2 |"), "{table}");
+    // Each candidate's errors: direct, and with symmetric credit (never above the direct one);
+    // the first candidate's are the sparse evaluation's.
+    let cands = one.0["candidates"].as_array().unwrap();
+    assert!(!cands.is_empty());
+    assert_eq!(cands[0]["direct_mean"], one.0["sparse"]["direct"]["mean"]);
+    assert_eq!(cands[0]["symmetric_mean"], one.0["sparse"]["symmetric"]["mean"]);
+    for c in cands {
+        let (e, s) = (c["direct_mean"].as_f64().unwrap(), c["symmetric_mean"].as_f64().unwrap());
+        assert!(s <= e + 1e-12, "{c}");
+    }
     let two = bench(&d.join("bench2"), "2");
     for (x, y) in [(&one.0, &two.0), (&one.1, &two.1)] {
         assert_eq!(x["dense"], y["dense"]);
