@@ -105,6 +105,19 @@ pub struct PipelineArgs {
     /// as 2 and faster).
     #[arg(long, default_value_t = SecondLook::default().repair_rounds)]
     pub second_look_repair_rounds: usize,
+    /// Sparse stage: reversing candidates (any agreement) that a second look polishes with
+    /// loose landmarks (heat kernel maps at --second-look-loose-time only) and the
+    /// orientation term; the cheapest result is kept (0: off). A front/back flip of a human
+    /// becomes the direct map this way.
+    #[arg(long, default_value_t = SecondLook::default().loose)]
+    pub second_look_loose: usize,
+    /// Sparse stage: the diffusion time of the loose landmarks (units of the area).
+    #[arg(long, default_value_t = SecondLook::default().loose_time)]
+    pub second_look_loose_time: f64,
+    /// Sparse stage: a loose-landmark candidate is ranked first only if it costs at most this
+    /// many times the first candidate of the ranking without it.
+    #[arg(long, default_value_t = SecondLook::default().loose_cost_ratio)]
+    pub second_look_loose_ratio: f64,
     /// Sparse stage: distinct coarse branch-and-bound solutions refined (at least --candidates).
     #[arg(long, default_value_t = MatchOptions::default().coarse_starts)]
     pub coarse_starts: usize,
@@ -289,6 +302,8 @@ impl PipelineArgs {
             ("--unflip-radius", self.unflip_radius, true),
             ("--residual-switch", self.residual_switch, true),
             ("--second-look-ratio", self.second_look_ratio(), true),
+            ("--second-look-loose-time", self.second_look_loose_time, true),
+            ("--second-look-loose-ratio", self.second_look_loose_ratio, true),
             ("--mu-lap", self.mu_lap, true),
             ("--mu-orient", self.mu_orient, true),
             ("--mu-dcomm", self.mu_dcomm, true),
@@ -369,7 +384,16 @@ impl PipelineArgs {
             quick_subsample: self.sparse_subsample,
             unflip_radius: self.unflip_radius,
             unflip_rounds: self.unflip_rounds,
-            second_look: (self.second_look_ratio() > 0.0).then_some(SecondLook { ratio: self.second_look_ratio(), starts: self.second_look_starts, oriented: self.second_look_oriented, repair_rounds: self.second_look_repair_rounds, ..Default::default() }),
+            second_look: (self.second_look_ratio() > 0.0).then_some(SecondLook {
+                ratio: self.second_look_ratio(),
+                starts: self.second_look_starts,
+                oriented: self.second_look_oriented,
+                repair_rounds: self.second_look_repair_rounds,
+                loose: self.second_look_loose,
+                loose_time: self.second_look_loose_time,
+                loose_cost_ratio: self.second_look_loose_ratio,
+                ..Default::default()
+            }),
             relaxed: RelaxedOptions { rounds: self.relaxed_rounds, iterations: self.relaxed_iterations, ..Default::default() },
             ..Default::default()
         };
@@ -425,6 +449,7 @@ impl PipelineArgs {
             "descriptor": self.descriptor, "metric": self.metric, "alpha": self.alpha, "coarse": self.coarse,
             "fine": self.fine(), "constraint": self.constraint, "candidates": self.candidates, "spectral_start": !self.no_spectral_start, "oriented_start": !self.no_oriented_start,
             "second_look_ratio": self.second_look_ratio(), "second_look_starts": self.second_look_starts, "second_look_oriented": self.second_look_oriented, "second_look_repair_rounds": self.second_look_repair_rounds,
+            "second_look_loose": self.second_look_loose, "second_look_loose_time": self.second_look_loose_time, "second_look_loose_ratio": self.second_look_loose_ratio,
             "k_sparse": self.k_sparse, "k": self.k, "dense": !self.sparse, "k_fit": self.k_fit, "mu_lap": self.mu_lap, "mu_orient": self.mu_orient, "mu_dcomm": self.mu_dcomm, "repair_rounds": self.repair_rounds, "final_candidates": self.final_candidates, "free_final": !self.no_free_final, "repair_factor": self.repair_factor, "repair_k_start": self.repair_k_start, "repair_anchor_weight": self.repair_anchor_weight, "repair_anchor_until": self.repair_anchor_until, "repair_anchor_trigger": self.repair_anchor_trigger,
             "wks": self.wks, "landmark_times": self.landmark_times, "landmark_weight": self.landmark_weight, "zoomout": !self.no_zoomout, "zoomout_step": self.zoomout_step, "start": self.start, "start_choice": self.start_choice, "final_power": self.final_power, "final_residual_power": self.final_residual_power, "final_seam_power": self.final_seam_power, "final_seam_floor": self.final_seam_floor, "retry_seam": self.retry_seam, "retry_turned": self.retry_turned, "retry_residual_ratio": self.retry_residual_ratio, "repair_start": self.repair_start, "retry_orientation": self.retry_orientation, "retry_margin": self.retry_margin, "retry_starts": self.retry_starts, "retry_screen_ratio": self.retry_screen_ratio, "refined_sparse": !self.sparse && !self.no_refined_sparse, "landmark_ratio": self.landmark_ratio, "zoomout_subsample": self.zoomout_subsample, "transport_iterations": self.transport_iterations, "transport_neighbours": self.transport_neighbours, "transport_epsilon": self.transport_epsilon, "transport_relax": self.transport_relax, "polish_from": self.polish_from, "exact_nn_max": self.exact_nn_max,
         })
@@ -504,6 +529,7 @@ fn write_outputs(dir: &Path, c: &Correspondence, shown: usize) -> Result<()> {
                 "orientation_agreement": cand.orientation_agreement,
                 "spectral_start": cand.spectral_start,
                 "oriented_start": cand.oriented_start,
+                "loose_landmarks": cand.loose_landmarks,
                 "descriptor_residual": cand.descriptor_residual,
                 "dense_refined": cand.dense_refined,
                 "repair_rounds": cand.repair_rounds,
@@ -1095,6 +1121,7 @@ fn bench_pair(ds: &Dataset, xa: &str, xb: &str, a: &Prepared, b: &Prepared, opts
                 "orientation": orientation_name(k.orientation), "cost": k.cost,
                 "orientation_agreement": k.orientation_agreement, "dense_refined": k.dense_refined, "points": k.pairs.len(),
                 "descriptor_residual": k.descriptor_residual, "spectral_start": k.spectral_start, "oriented_start": k.oriented_start,
+                "loose_landmarks": k.loose_landmarks,
                 // With symmetric credit too (null without B.sym.vts): a reflection has a large
                 // direct and a small symmetric error, a front/back flip or a half turn both large.
                 "direct_mean": e.direct.mean, "symmetric_mean": e.symmetric.as_ref().map(|s| s.mean),

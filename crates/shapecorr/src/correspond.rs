@@ -753,6 +753,7 @@ fn refined_candidate(a: &Prepared, b: &Prepared, pa: &Eigenpairs, pb: &Eigenpair
         oriented_start: false,
         descriptor_residual: residual.is_finite().then_some(residual),
         dense_refined: true,
+        loose_landmarks: false,
         repair_rounds: 0,
         sign_sequence: None,
         pairs,

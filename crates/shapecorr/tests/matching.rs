@@ -271,10 +271,13 @@ fn a_second_look_only_adds_candidates() {
     let never = run(&a, &b, &MatchOptions { second_look: Some(SecondLook { ratio: 0.0, ..Default::default() }), ..base.clone() });
     assert!(!never.second_look);
     assert_eq!(key(&never), key(&off));
-    // With and without repair rounds for the look's candidates (0 is the default).
-    for repair_rounds in [0, 1] {
-        let forced = run(&a, &b, &MatchOptions { second_look: Some(SecondLook { ratio: f64::INFINITY, starts: 2, oriented: 2, min_agreement: 0.0, repair_rounds }), ..base.clone() });
+    // With and without repair rounds for the look's candidates (0 is the default), with and
+    // without loose-landmark polishes (2 by default; the cheapest one is kept).
+    for (repair_rounds, loose) in [(0, 2), (1, 0)] {
+        let look = SecondLook { ratio: f64::INFINITY, starts: 2, oriented: 2, min_agreement: 0.0, repair_rounds, loose, ..Default::default() };
+        let forced = run(&a, &b, &MatchOptions { second_look: Some(look), ..base.clone() });
         assert!(forced.second_look);
+        assert_eq!(forced.candidates.iter().filter(|c| c.loose_landmarks).count(), loose.min(1));
         assert!(forced.timings.iter().any(|(k, _)| k == "second_look"));
         let cheapest = |r: &MatchResult| r.candidates.iter().map(|c| c.cost).fold(f64::INFINITY, f64::min);
         assert!(cheapest(&forced) <= cheapest(&off), "{} against {}", cheapest(&forced), cheapest(&off));

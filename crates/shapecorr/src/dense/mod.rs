@@ -269,6 +269,12 @@ impl<'a> DenseSolver<'a> {
         self.fit_weighted(landmarks, 0.0)
     }
 
+    /// As [`DenseSolver::fit`] with the landmarks' heat kernel maps at `times` instead of the
+    /// options' (units of A's and B's area, as [`DenseOptions::landmark_times`]).
+    pub fn fit_at_times(&self, landmarks: &[(usize, usize)], times: &[f64]) -> Result<Mat<f64>> {
+        self.fit_weighted_at(landmarks, self.opts.mu_orient, times)
+    }
+
     /// How a functional map `c_ba` (`kA x kB`, B to A; its leading `k_fit x k_fit` block is
     /// used) treats the orientation operators `O` of the WKS descriptors:
     /// `s = sum <C O_B, O_A C>_F / sum (|C O_B|^2 + |O_A C|^2) / 2`, in `[-1, 1]`. A direct
@@ -297,12 +303,16 @@ impl<'a> DenseSolver<'a> {
     }
 
     fn fit_weighted(&self, landmarks: &[(usize, usize)], mu_orient: f64) -> Result<Mat<f64>> {
+        self.fit_weighted_at(landmarks, mu_orient, &self.opts.landmark_times)
+    }
+
+    fn fit_weighted_at(&self, landmarks: &[(usize, usize)], mu_orient: f64, times: &[f64]) -> Result<Mat<f64>> {
         let (na, nb, k) = (self.pa.nrows(), self.pb.nrows(), self.k);
         if let Some(&(i, j)) = landmarks.iter().find(|&&(i, j)| i >= na || j >= nb) {
             return Err(Error::InvalidArgument(format!("landmark ({i}, {j}) out of range ({na} and {nb} vertices)")));
         }
         let mut cols: Vec<(Vec<f64>, Vec<f64>)> = self.wks.clone();
-        for &t in &self.opts.landmark_times {
+        for &t in times {
             for &(i, j) in landmarks {
                 // Coefficients of the heat kernel h_t(x, .) are exp(-lambda t) phi(x).
                 let ca: Vec<f64> = (0..k).map(|c| (-self.la[c] * t).exp() * self.pa[(i, c)]).collect();

@@ -137,11 +137,13 @@ pub struct MatchOptions {
 /// while a cheaper candidate that is right is labelled reversing (an undecided agreement,
 /// mostly 0.38-0.44, from a fit that has no orientation term), or was never made because the right
 /// coarse solution was not among the refined ones. Then the stage
-/// - refines and polishes `starts` more distinct coarse branch-and-bound solutions, and
+/// - refines and polishes `starts` more distinct coarse branch-and-bound solutions,
 /// - polishes the `oriented` cheapest reversing candidates whose orientation agreement is at
 ///   least `min_agreement` again, as the oriented start is polished: their images are the
 ///   landmarks of a fit with the orientation term, labelled by the share of A's area whose
-///   faces the quick dense map keeps ([`MatchCandidate::oriented_start`]).
+///   faces the quick dense map keeps ([`MatchCandidate::oriented_start`]), and
+/// - polishes the `loose` cheapest reversing candidates with loose landmarks (see
+///   [`SecondLook::loose`]).
 ///
 /// The new candidates are ranked like the others, but get no partial-flip refits (with them:
 /// TOSCA_r victoria 7.88 against 7.59 without, and more time), and `repair_rounds` repair
@@ -154,7 +156,10 @@ pub struct MatchOptions {
 /// 4.82 to 4.53 (victoria 8.69 -> 7.59) and of FAUST_r from 3.42 to 2.92. Pairs that take the
 /// look (23% and 20%) took 1.44 and 1.46 times as long (medians, with 2 repair rounds; without
 /// them the look itself takes 0.65 and 0.99 times as long); over all pairs the median ratios
-/// were 0.98 and 1.09 (see the README).
+/// were 0.98 and 1.09 (see the README). The loose-landmark polishes (2, diffusion time 0.05,
+/// cost ratio 1.2) then took TOSCA_r to 4.42 (michael 4.06, victoria 7.25, cat 4.42) and
+/// FAUST_r to 2.61, at median per-pair time ratios of 1.07 and 1.10 on the pairs that take the
+/// look.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct SecondLook {
     pub ratio: f64,
@@ -163,11 +168,26 @@ pub struct SecondLook {
     pub min_agreement: f64,
     /// Repair rounds of the look's candidates (see [`MatchOptions::repair_rounds`]).
     pub repair_rounds: usize,
+    /// Loose-landmark polishes: the `loose` cheapest reversing candidates (any agreement) are
+    /// polished as the oriented start is, but their images are landmarks only through heat
+    /// kernel maps at the one diffusion time `loose_time` (units of the area; the default
+    /// landmark times are 0.002 and 0.01), so that they fix where each part goes but not on
+    /// which side of the body: the orientation term decides that. A front/back flip of a
+    /// human (chest onto back, every point about 0.1 sqrt(area) off, labelled reversing and
+    /// often the cheapest candidate) then becomes the direct map.
+    /// [`MatchCandidate::loose_landmarks`] marks them; they count apart from the other
+    /// candidates.
+    pub loose: usize,
+    pub loose_time: f64,
+    /// A loose-landmark candidate is ranked first only if it costs at most this many times
+    /// the first of the ranking without them (on the quadrupeds they turn clean reflections
+    /// into partial flips that cost 1.2-1.5 times as much but have a lower WKS residual).
+    pub loose_cost_ratio: f64,
 }
 
 impl Default for SecondLook {
     fn default() -> Self {
-        SecondLook { ratio: 0.9, starts: 2, oriented: 2, min_agreement: 0.3, repair_rounds: 0 }
+        SecondLook { ratio: 0.9, starts: 2, oriented: 2, min_agreement: 0.3, repair_rounds: 0, loose: 2, loose_time: 0.05, loose_cost_ratio: 1.2 }
     }
 }
 
@@ -266,6 +286,9 @@ pub struct MatchCandidate {
     /// [`crate::correspond::CorrespondOptions::refined_sparse`]) rather than a solution of the
     /// sparse stage. Its `descriptor_residual` is then the dense stage's WKS residual.
     pub dense_refined: bool,
+    /// Whether this is a loose-landmark polish of the second look ([`SecondLook::loose`]);
+    /// then `orientation_agreement` is by faces, as for the oriented start.
+    pub loose_landmarks: bool,
     /// Repair rounds that were accepted (see [`MatchOptions::repair_rounds`]).
     pub repair_rounds: usize,
     /// The sign sequence used (eigsign descriptor), indexed like the eigenpairs.
@@ -578,6 +601,9 @@ pub fn match_shapes(
         oriented: bool,
         /// Made by a second look (see [`SecondLook`]).
         looked: bool,
+        /// The second look's loose-landmark polish of a reversing candidate
+        /// ([`SecondLook::loose`]).
+        loose: bool,
     }
     /// `found` by cost, one per correspondence: a candidate is left out when a cheaper one of
     /// the same kind (oriented start or not) has the same correspondence.
@@ -585,7 +611,7 @@ pub fn match_shapes(
         found.sort_by(|x, y| x.cost.total_cmp(&y.cost));
         let mut reps: Vec<&Found> = Vec::new();
         for f in found {
-            if !reps.iter().any(|u| u.oriented == f.oriented && same_correspondence(sb, &u.assignment, &f.assignment, distinct)) {
+            if !reps.iter().any(|u| u.oriented == f.oriented && u.loose == f.loose && same_correspondence(sb, &u.assignment, &f.assignment, distinct)) {
                 reps.push(f);
             }
         }
@@ -617,7 +643,7 @@ pub fn match_shapes(
         progress(&format!("polishing {} candidates", starts.len()));
         // The spectral polish from landmarks `(vertex of A, vertex of B)`, with up to `rounds`
         // repair rounds; `oriented`: the polish of [`MatchOptions::oriented_start`].
-        let polish_from = |landmarks: &[(usize, usize)], assignment: Vec<usize>, signs: Option<Vec<i8>>, is_spectral: bool, oriented: bool, rounds: usize| -> Result<Found> {
+        let polish_from_at = |landmarks: &[(usize, usize)], assignment: Vec<usize>, signs: Option<Vec<i8>>, is_spectral: bool, oriented: bool, rounds: usize, times: Option<&[f64]>| -> Result<Found> {
             let linear = |i: usize, v: usize| vertex_linear(set, &sb, &bcost, mean, i, v);
             let s = solver.as_ref().expect("the spectral polish has a solver");
             // The quick dense map from `landmarks`, fitted without the orientation term (so
@@ -626,7 +652,11 @@ pub fn match_shapes(
             // its quick map keeps (`2 share - 1`).
             let spectral_fit = |landmarks: &[(usize, usize)]| -> Result<(Vec<usize>, Option<f64>, f64)> {
                 if oriented {
-                    let full = s.zoomout(&s.fit(landmarks)?, &quick).images;
+                    let c0 = match times {
+                        Some(t) => s.fit_at_times(landmarks, t)?,
+                        None => s.fit(landmarks)?,
+                    };
+                    let full = s.zoomout(&c0, &quick).images;
                     let share = crate::dense::orientation_agreement(a.mesh, b.mesh, &full);
                     let sub_images: Vec<usize> = sub.iter().map(|&v| full[v]).collect();
                     return Ok((sa.samples.iter().map(|&v| full[v]).collect(), Some(2.0 * share - 1.0), residual(&sub_images)));
@@ -656,7 +686,10 @@ pub fn match_shapes(
                 (images, orientation_score, dres, cost, rows_b) = (im, sc, r, c2, rows2);
                 repaired += 1;
             }
-            Ok(Found { repaired, descriptor_residual: dres, cost, orientation_score, images, signs, assignment, spectral: is_spectral, oriented, looked: false })
+            Ok(Found { repaired, descriptor_residual: dres, cost, orientation_score, images, signs, assignment, spectral: is_spectral, oriented, looked: false, loose: times.is_some() })
+        };
+        let polish_from = |landmarks: &[(usize, usize)], assignment: Vec<usize>, signs: Option<Vec<i8>>, is_spectral: bool, oriented: bool, rounds: usize| -> Result<Found> {
+            polish_from_at(landmarks, assignment, signs, is_spectral, oriented, rounds, None)
         };
         let refine_one = |(start, is_spectral, oriented): (Vec<usize>, bool, bool), rounds: usize| -> Result<Found> {
             if oriented {
@@ -670,7 +703,7 @@ pub fn match_shapes(
             if !spectral_polish {
                 let images = polish(fm_b, &row_cache, &sa, &sb, ny, &assignment, opts, set, mean)?;
                 let (cost, _) = final_cost(&row_cache, fm_b, &sa, &images, opts.alpha, &linear)?;
-                return Ok(Found { repaired: 0, descriptor_residual: f64::NAN, cost, orientation_score: None, images, signs, assignment, spectral: is_spectral, oriented: false, looked: false });
+                return Ok(Found { repaired: 0, descriptor_residual: f64::NAN, cost, orientation_score: None, images, signs, assignment, spectral: is_spectral, oriented: false, looked: false, loose: false });
             }
             let landmarks: Vec<(usize, usize)> = (0..nf).map(|i| (sa.samples[i], sb.samples[assignment[i]])).collect();
             polish_from(&landmarks, assignment, signs, is_spectral, false, rounds)
@@ -692,6 +725,7 @@ pub fn match_shapes(
                     oriented_start: false,
                     descriptor_residual: f.descriptor_residual.is_finite().then_some(f.descriptor_residual),
                     dense_refined: false,
+                    loose_landmarks: false,
                     repair_rounds: 0,
                     sign_sequence: None,
                     pairs: Vec::new(),
@@ -720,6 +754,21 @@ pub fn match_shapes(
                     polish_from(&landmarks, f.assignment.clone(), f.signs.clone(), f.spectral, true, look.repair_rounds)
                 })
                 .collect::<Result<Vec<_>>>()?;
+            // Loose-landmark polishes of the cheapest reversing candidates (see
+            // [`SecondLook::loose`]).
+            if look.loose > 0 {
+                let mut reps = cheapest_distinct(&sb, opts.distinct, polished.iter().filter(|f| !f.oriented && f.orientation_score.is_some_and(|x| x < 0.0)).collect());
+                reps.truncate(look.loose);
+                let times = [look.loose_time];
+                let loose = reps
+                    .par_iter()
+                    .map(|f| {
+                        let landmarks: Vec<(usize, usize)> = sa.samples.iter().copied().zip(f.images.iter().copied()).collect();
+                        polish_from_at(&landmarks, f.assignment.clone(), f.signs.clone(), f.spectral, true, look.repair_rounds, Some(&times))
+                    })
+                    .collect::<Result<Vec<_>>>()?;
+                oriented.extend(loose);
+            }
             oriented.iter_mut().for_each(|f| f.looked = true);
             polished.extend(oriented);
             timings.push(("second_look".to_string(), t_look.elapsed().as_secs_f64()));
@@ -780,7 +829,7 @@ pub fn match_shapes(
     // victoria, 6.45 against 6.28.)
     let mut unique: Vec<Found> = Vec::new();
     for r in results {
-        match unique.iter_mut().find(|u| u.oriented == r.oriented && same_correspondence(&sb, &u.assignment, &r.assignment, opts.distinct)) {
+        match unique.iter_mut().find(|u| u.oriented == r.oriented && u.loose == r.loose && (r.loose || same_correspondence(&sb, &u.assignment, &r.assignment, opts.distinct))) {
             Some(u) => u.spectral |= r.spectral,
             None => unique.push(r),
         }
@@ -808,6 +857,7 @@ pub fn match_shapes(
             oriented_start: r.oriented,
             descriptor_residual: r.descriptor_residual.is_finite().then_some(r.descriptor_residual),
             dense_refined: false,
+            loose_landmarks: r.loose,
             repair_rounds: r.repaired,
             sign_sequence: r.signs,
             pairs,
@@ -815,6 +865,9 @@ pub fn match_shapes(
     }
     timings.push(("orientation".to_string(), t.elapsed().as_secs_f64()));
     rank_candidates(&mut ranked, opts.residual_switch, opts.residual_cost_slack);
+    if let Some(look) = opts.second_look {
+        loose_first_within(&mut ranked, look.loose_cost_ratio, opts.residual_switch, opts.residual_cost_slack);
+    }
     ranked.truncate(opts.candidates.max(1));
     Ok(MatchResult { candidates: ranked, timings, bnb_nodes: nodes, bnb_proven_optimal: proven, second_look: looked })
 }
@@ -870,6 +923,22 @@ pub(crate) fn rank_candidates(c: &mut Vec<MatchCandidate>, switch: f64, slack: f
     let head = c.remove(first);
     c.insert(0, head);
     reflected_second(c);
+}
+
+/// After [`rank_candidates`]: when the head is a loose-landmark candidate
+/// ([`SecondLook::loose`]) that costs more than `ratio` times the head of the ranking without
+/// them, that ranking is used instead, the loose-landmark candidates after it by cost.
+pub(crate) fn loose_first_within(c: &mut Vec<MatchCandidate>, ratio: f64, switch: f64, slack: f64) {
+    let Some(head) = c.first().filter(|h| h.loose_landmarks) else { return };
+    let head_cost = head.cost;
+    let (mut rest, mut loose): (Vec<MatchCandidate>, Vec<MatchCandidate>) = c.iter().cloned().partition(|x| !x.loose_landmarks);
+    rest.sort_by(|x, y| x.cost.total_cmp(&y.cost));
+    rank_candidates(&mut rest, switch, slack);
+    if rest.first().is_some_and(|f| head_cost > ratio * f.cost) {
+        loose.sort_by(|x, y| x.cost.total_cmp(&y.cost));
+        rest.extend(loose);
+        *c = rest;
+    }
 }
 
 /// Moves the first candidate (after the head) whose orientation differs from the head's to
@@ -1169,7 +1238,7 @@ mod tests {
     use super::*;
 
     fn cand(cost: f64, orientation: Orientation, residual: f64) -> MatchCandidate {
-        MatchCandidate { cost, orientation, orientation_agreement: 0.5, spectral_start: false, oriented_start: false, descriptor_residual: Some(residual), dense_refined: false, repair_rounds: 0, sign_sequence: None, pairs: vec![(cost as usize, 0)] }
+        MatchCandidate { cost, orientation, orientation_agreement: 0.5, spectral_start: false, oriented_start: false, descriptor_residual: Some(residual), dense_refined: false, loose_landmarks: false, repair_rounds: 0, sign_sequence: None, pairs: vec![(cost as usize, 0)] }
     }
 
     /// Given by cost: a cheap reflection, a cheap preserving half turn with a high residual,
@@ -1204,6 +1273,34 @@ mod tests {
         c.push(cand(150.0, Orientation::Preserving, 0.2));
         rank_candidates(&mut c, 0.8, 1.5);
         assert_eq!(c[0].cost, 150.0);
+    }
+
+    /// A loose-landmark candidate with the lowest residual goes first only while it costs at
+    /// most `ratio` times the first of the ranking without it; otherwise that ranking stands
+    /// and the loose-landmark candidates follow it.
+    #[test]
+    fn a_loose_landmark_candidate_goes_first_only_within_its_cost_ratio() {
+        let loose = |cost: f64| MatchCandidate { loose_landmarks: true, ..cand(cost, Orientation::Preserving, 0.2) };
+        // Without it the true map (130, residual 0.28) would be first.
+        for (cost, first) in [(150.0, 150.0), (160.0, 130.0)] {
+            let mut c = fixture();
+            c.push(loose(cost));
+            rank_candidates(&mut c, 0.8, 1.5);
+            assert_eq!(c[0].cost, cost, "rank_candidates alone takes the lowest residual");
+            loose_first_within(&mut c, 1.2, 0.8, 1.5);
+            assert_eq!(c[0].cost, first);
+            assert_eq!(c.len(), 5);
+            if first != cost {
+                let costs: Vec<f64> = c.iter().map(|x| x.cost).collect();
+                assert_eq!(costs, vec![130.0, 100.0, 110.0, 140.0, cost]);
+            }
+        }
+        // A head that is not a loose-landmark candidate is left alone.
+        let mut c = fixture();
+        rank_candidates(&mut c, 0.8, 1.5);
+        let before: Vec<f64> = c.iter().map(|x| x.cost).collect();
+        loose_first_within(&mut c, 1.2, 0.8, 1.5);
+        assert_eq!(c.iter().map(|x| x.cost).collect::<Vec<_>>(), before);
     }
 
     #[test]
