@@ -176,7 +176,8 @@ pub struct SecondLook {
     /// human (chest onto back, every point about 0.1 sqrt(area) off, labelled reversing and
     /// often the cheapest candidate) then becomes the direct map.
     /// [`MatchCandidate::loose_landmarks`] marks them; they count apart from the other
-    /// candidates.
+    /// candidates, and only the cheapest of them is kept (with both ranked, one at a lower
+    /// residual but wrong took the place of a right one).
     pub loose: usize,
     pub loose_time: f64,
     /// A loose-landmark candidate is ranked first only if it costs at most this many times
