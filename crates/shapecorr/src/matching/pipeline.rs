@@ -606,6 +606,15 @@ pub fn match_shapes(
         /// ([`SecondLook::loose`]).
         loose: bool,
     }
+    /// The fit behind a spectral polish: without the orientation term (labelled by the
+    /// commutation score), with it (the oriented start's polish, labelled by faces), or with
+    /// it and the landmarks at one diffusion time only ([`SecondLook::loose`]).
+    #[derive(Clone, Copy, PartialEq)]
+    enum Fit {
+        Unoriented,
+        Oriented,
+        Loose(f64),
+    }
     /// `found` by cost, one per correspondence: a candidate is left out when a cheaper one of
     /// the same kind (oriented start or not) has the same correspondence.
     fn cheapest_distinct<'f>(sb: &Side, distinct: f64, mut found: Vec<&'f Found>) -> Vec<&'f Found> {
@@ -643,8 +652,9 @@ pub fn match_shapes(
         // The candidates are polished independently (in parallel); the row cache is shared.
         progress(&format!("polishing {} candidates", starts.len()));
         // The spectral polish from landmarks `(vertex of A, vertex of B)`, with up to `rounds`
-        // repair rounds; `oriented`: the polish of [`MatchOptions::oriented_start`].
-        let polish_from_at = |landmarks: &[(usize, usize)], assignment: Vec<usize>, signs: Option<Vec<i8>>, is_spectral: bool, oriented: bool, rounds: usize, times: Option<&[f64]>| -> Result<Found> {
+        // repair rounds, by the fit `fit`.
+        let polish_from = |landmarks: &[(usize, usize)], assignment: Vec<usize>, signs: Option<Vec<i8>>, is_spectral: bool, fit: Fit, rounds: usize| -> Result<Found> {
+            let oriented = fit != Fit::Unoriented;
             let linear = |i: usize, v: usize| vertex_linear(set, &sb, &bcost, mean, i, v);
             let s = solver.as_ref().expect("the spectral polish has a solver");
             // The quick dense map from `landmarks`, fitted without the orientation term (so
@@ -653,9 +663,9 @@ pub fn match_shapes(
             // its quick map keeps (`2 share - 1`).
             let spectral_fit = |landmarks: &[(usize, usize)]| -> Result<(Vec<usize>, Option<f64>, f64)> {
                 if oriented {
-                    let c0 = match times {
-                        Some(t) => s.fit_at_times(landmarks, t)?,
-                        None => s.fit(landmarks)?,
+                    let c0 = match fit {
+                        Fit::Loose(t) => s.fit_at_times(landmarks, &[t])?,
+                        _ => s.fit(landmarks)?,
                     };
                     let full = s.zoomout(&c0, &quick).images;
                     let share = crate::dense::orientation_agreement(a.mesh, b.mesh, &full);
@@ -687,16 +697,13 @@ pub fn match_shapes(
                 (images, orientation_score, dres, cost, rows_b) = (im, sc, r, c2, rows2);
                 repaired += 1;
             }
-            Ok(Found { repaired, descriptor_residual: dres, cost, orientation_score, images, signs, assignment, spectral: is_spectral, oriented, looked: false, loose: times.is_some() })
-        };
-        let polish_from = |landmarks: &[(usize, usize)], assignment: Vec<usize>, signs: Option<Vec<i8>>, is_spectral: bool, oriented: bool, rounds: usize| -> Result<Found> {
-            polish_from_at(landmarks, assignment, signs, is_spectral, oriented, rounds, None)
+            Ok(Found { repaired, descriptor_residual: dres, cost, orientation_score, images, signs, assignment, spectral: is_spectral, oriented, looked: false, loose: matches!(fit, Fit::Loose(_)) })
         };
         let refine_one = |(start, is_spectral, oriented): (Vec<usize>, bool, bool), rounds: usize| -> Result<Found> {
             if oriented {
                 let images = &spectral.as_ref().expect("the oriented start has the spectral start's images").1;
                 let landmarks: Vec<(usize, usize)> = sa.samples.iter().copied().zip(images.iter().copied()).collect();
-                return polish_from(&landmarks, start, None, true, true, rounds);
+                return polish_from(&landmarks, start, None, true, Fit::Oriented, rounds);
             }
             let assignment = if is_spectral && opts.refine_spectral { refine(&sa, &sb, ny, &bcost, start, opts).1 } else { start };
             let linear = |i: usize, v: usize| vertex_linear(set, &sb, &bcost, mean, i, v);
@@ -707,7 +714,7 @@ pub fn match_shapes(
                 return Ok(Found { repaired: 0, descriptor_residual: f64::NAN, cost, orientation_score: None, images, signs, assignment, spectral: is_spectral, oriented: false, looked: false, loose: false });
             }
             let landmarks: Vec<(usize, usize)> = (0..nf).map(|i| (sa.samples[i], sb.samples[assignment[i]])).collect();
-            polish_from(&landmarks, assignment, signs, is_spectral, false, rounds)
+            polish_from(&landmarks, assignment, signs, is_spectral, Fit::Unoriented, rounds)
         };
         use rayon::prelude::*;
         // The oriented start's candidate takes part in the partial-flip repair below like the
@@ -752,7 +759,7 @@ pub fn match_shapes(
                 .par_iter()
                 .map(|f| {
                     let landmarks: Vec<(usize, usize)> = sa.samples.iter().copied().zip(f.images.iter().copied()).collect();
-                    polish_from(&landmarks, f.assignment.clone(), f.signs.clone(), f.spectral, true, look.repair_rounds)
+                    polish_from(&landmarks, f.assignment.clone(), f.signs.clone(), f.spectral, Fit::Oriented, look.repair_rounds)
                 })
                 .collect::<Result<Vec<_>>>()?;
             // Loose-landmark polishes of the cheapest reversing candidates (see
@@ -760,12 +767,11 @@ pub fn match_shapes(
             if look.loose > 0 {
                 let mut reps = cheapest_distinct(&sb, opts.distinct, polished.iter().filter(|f| !f.oriented && f.orientation_score.is_some_and(|x| x < 0.0)).collect());
                 reps.truncate(look.loose);
-                let times = [look.loose_time];
                 let loose = reps
                     .par_iter()
                     .map(|f| {
                         let landmarks: Vec<(usize, usize)> = sa.samples.iter().copied().zip(f.images.iter().copied()).collect();
-                        polish_from_at(&landmarks, f.assignment.clone(), f.signs.clone(), f.spectral, true, look.repair_rounds, Some(&times))
+                        polish_from(&landmarks, f.assignment.clone(), f.signs.clone(), f.spectral, Fit::Loose(look.loose_time), look.repair_rounds)
                     })
                     .collect::<Result<Vec<_>>>()?;
                 oriented.extend(loose);
@@ -802,7 +808,9 @@ pub fn match_shapes(
                             break;
                         };
                         let landmarks: Vec<(usize, usize)> = (0..nf).filter(|&i| !near[i]).map(|i| (sa.samples[i], src.images[i])).collect();
-                        let f = polish_from(&landmarks, p.assignment.clone(), p.signs.clone(), p.spectral, p.oriented, opts.repair_rounds)?;
+                        // (P is never a loose-landmark candidate: those are the look's.)
+                        let fit = if p.oriented { Fit::Oriented } else { Fit::Unoriented };
+                        let f = polish_from(&landmarks, p.assignment.clone(), p.signs.clone(), p.spectral, fit, opts.repair_rounds)?;
                         let better = f.cost < src.cost;
                         out.push(f);
                         if !better {
@@ -827,7 +835,8 @@ pub fn match_shapes(
     // partial-flip refits) count apart from the others: its map and label come from another
     // fit than those of the polished spectral start, whose assignment it shares. (Merged with
     // the cheaper of the two, it measured worse: 162 TOSCA_r pairs of dogs, michael and
-    // victoria, 6.45 against 6.28.)
+    // victoria, 6.45 against 6.28.) The loose-landmark candidates count apart too, and only
+    // the cheapest of them, whatever its correspondence.
     let mut unique: Vec<Found> = Vec::new();
     for r in results {
         match unique.iter_mut().find(|u| u.oriented == r.oriented && u.loose == r.loose && (r.loose || same_correspondence(&sb, &u.assignment, &r.assignment, opts.distinct))) {
