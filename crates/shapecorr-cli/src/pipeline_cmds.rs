@@ -211,6 +211,20 @@ pub struct PipelineArgs {
     /// (inf: no such test).
     #[arg(long, default_value_t = CorrespondOptions::default().retry_screen_ratio)]
     pub retry_screen_ratio: f64,
+    /// Dense stage: the cheapest sparse candidates labelled reversing that are screened again
+    /// with loose landmarks (heat kernel maps at `--loose-time` only; the orientation term
+    /// then turns a front/back flip into the direct map); the best of them that keeps the
+    /// orientation may be taken to the full map too (see --loose-screen-ratio); 0: none.
+    #[arg(long, default_value_t = CorrespondOptions::default().loose_starts)]
+    pub loose_starts: usize,
+    /// Heat time of the loose starts' landmarks (units of area).
+    #[arg(long, default_value_t = CorrespondOptions::default().loose_time)]
+    pub loose_time: f64,
+    /// The best loose start is finished only when its screened score is below this times the
+    /// chosen start's, and kept only when it scores lower without raising the WKS residual by
+    /// more than --retry-residual-ratio (inf: finished whenever one keeps the orientation).
+    #[arg(long, default_value_t = CorrespondOptions::default().loose_screen_ratio)]
+    pub loose_screen_ratio: f64,
     /// Skip ZoomOut (use the pointwise map of the fitted functional map).
     #[arg(long)]
     pub no_zoomout: bool,
@@ -318,6 +332,8 @@ impl PipelineArgs {
             ("--retry-turned", self.retry_turned, true),
             ("--retry-residual-ratio", self.retry_residual_ratio, true),
             ("--retry-screen-ratio", self.retry_screen_ratio, true),
+            ("--loose-time", self.loose_time, true),
+            ("--loose-screen-ratio", self.loose_screen_ratio, true),
             ("--transport-epsilon", self.transport_epsilon, true),
             ("--transport-relax", self.transport_relax, true),
             ("--repair-factor", self.repair_factor, true),
@@ -327,6 +343,11 @@ impl PipelineArgs {
         for (name, v, nonnegative) in numbers {
             if v.is_nan() || (nonnegative && v < 0.0) {
                 bail!("{name} must be a number{}, got {v}", if nonnegative { " >= 0" } else { "" });
+            }
+        }
+        for (name, t) in [("--loose-time", self.loose_time), ("--second-look-loose-time", self.second_look_loose_time)] {
+            if !(t > 0.0 && t.is_finite()) {
+                bail!("{name} must be a positive heat time, got {t}");
             }
         }
         let descriptor = match self.descriptor.as_str() {
@@ -426,7 +447,7 @@ impl PipelineArgs {
             o => bail!("unknown --repair-start '{o}': embedding or fit"),
         };
         let repair = Some(shapecorr::dense::repair::RepairOptions { rounds: self.repair_rounds, outlier_factor: self.repair_factor, k_start: self.repair_k_start, start: repair_start, anchor_weight: self.repair_anchor_weight, anchor_until: self.repair_anchor_until, anchor_trigger: self.repair_anchor_trigger, ..Default::default() });
-        Ok(CorrespondOptions { sparse, k_sparse: self.k_sparse, dense, start, landmark_ratio: self.landmark_ratio, repair, final_candidates: self.final_candidates, free_final: !self.no_free_final, choice, final_orientation_power: self.final_power, final_residual_power: self.final_residual_power, final_seam_power: self.final_seam_power, final_seam_floor: self.final_seam_floor, retry_seam: self.retry_seam, retry_turned: self.retry_turned, retry_residual_ratio: self.retry_residual_ratio, retry_orientation: self.retry_orientation, retry_margin: self.retry_margin, retry_starts: self.retry_starts, retry_screen_ratio: self.retry_screen_ratio, spectral_sparse: self.spectral_sparse, refined_sparse: !self.no_refined_sparse, polish: (self.transport_iterations > 0).then_some(PolishOptions { transport: TransportOptions { neighbours: self.transport_neighbours, epsilon: self.transport_epsilon, iterations: self.transport_iterations, relax: self.transport_relax }, from: self.polish_from, ..Default::default() }), ..Default::default() })
+        Ok(CorrespondOptions { sparse, k_sparse: self.k_sparse, dense, start, landmark_ratio: self.landmark_ratio, repair, final_candidates: self.final_candidates, free_final: !self.no_free_final, choice, final_orientation_power: self.final_power, final_residual_power: self.final_residual_power, final_seam_power: self.final_seam_power, final_seam_floor: self.final_seam_floor, retry_seam: self.retry_seam, retry_turned: self.retry_turned, retry_residual_ratio: self.retry_residual_ratio, retry_orientation: self.retry_orientation, retry_margin: self.retry_margin, retry_starts: self.retry_starts, retry_screen_ratio: self.retry_screen_ratio, loose_starts: self.loose_starts, loose_time: self.loose_time, loose_screen_ratio: self.loose_screen_ratio, spectral_sparse: self.spectral_sparse, refined_sparse: !self.no_refined_sparse, polish: (self.transport_iterations > 0).then_some(PolishOptions { transport: TransportOptions { neighbours: self.transport_neighbours, epsilon: self.transport_epsilon, iterations: self.transport_iterations, relax: self.transport_relax }, from: self.polish_from, ..Default::default() }), ..Default::default() })
     }
 
     fn fine(&self) -> usize {
@@ -451,7 +472,7 @@ impl PipelineArgs {
             "second_look_ratio": self.second_look_ratio(), "second_look_starts": self.second_look_starts, "second_look_oriented": self.second_look_oriented, "second_look_repair_rounds": self.second_look_repair_rounds,
             "second_look_loose": self.second_look_loose, "second_look_loose_time": self.second_look_loose_time, "second_look_loose_ratio": self.second_look_loose_ratio,
             "k_sparse": self.k_sparse, "k": self.k, "dense": !self.sparse, "k_fit": self.k_fit, "mu_lap": self.mu_lap, "mu_orient": self.mu_orient, "mu_dcomm": self.mu_dcomm, "repair_rounds": self.repair_rounds, "final_candidates": self.final_candidates, "free_final": !self.no_free_final, "repair_factor": self.repair_factor, "repair_k_start": self.repair_k_start, "repair_anchor_weight": self.repair_anchor_weight, "repair_anchor_until": self.repair_anchor_until, "repair_anchor_trigger": self.repair_anchor_trigger,
-            "wks": self.wks, "landmark_times": self.landmark_times, "landmark_weight": self.landmark_weight, "zoomout": !self.no_zoomout, "zoomout_step": self.zoomout_step, "start": self.start, "start_choice": self.start_choice, "final_power": self.final_power, "final_residual_power": self.final_residual_power, "final_seam_power": self.final_seam_power, "final_seam_floor": self.final_seam_floor, "retry_seam": self.retry_seam, "retry_turned": self.retry_turned, "retry_residual_ratio": self.retry_residual_ratio, "repair_start": self.repair_start, "retry_orientation": self.retry_orientation, "retry_margin": self.retry_margin, "retry_starts": self.retry_starts, "retry_screen_ratio": self.retry_screen_ratio, "refined_sparse": !self.sparse && !self.no_refined_sparse, "landmark_ratio": self.landmark_ratio, "zoomout_subsample": self.zoomout_subsample, "transport_iterations": self.transport_iterations, "transport_neighbours": self.transport_neighbours, "transport_epsilon": self.transport_epsilon, "transport_relax": self.transport_relax, "polish_from": self.polish_from, "exact_nn_max": self.exact_nn_max,
+            "wks": self.wks, "landmark_times": self.landmark_times, "landmark_weight": self.landmark_weight, "zoomout": !self.no_zoomout, "zoomout_step": self.zoomout_step, "start": self.start, "start_choice": self.start_choice, "final_power": self.final_power, "final_residual_power": self.final_residual_power, "final_seam_power": self.final_seam_power, "final_seam_floor": self.final_seam_floor, "retry_seam": self.retry_seam, "retry_turned": self.retry_turned, "retry_residual_ratio": self.retry_residual_ratio, "repair_start": self.repair_start, "retry_orientation": self.retry_orientation, "retry_margin": self.retry_margin, "retry_starts": self.retry_starts, "retry_screen_ratio": self.retry_screen_ratio, "loose_starts": self.loose_starts, "loose_time": self.loose_time, "loose_screen_ratio": self.loose_screen_ratio, "refined_sparse": !self.sparse && !self.no_refined_sparse, "landmark_ratio": self.landmark_ratio, "zoomout_subsample": self.zoomout_subsample, "transport_iterations": self.transport_iterations, "transport_neighbours": self.transport_neighbours, "transport_epsilon": self.transport_epsilon, "transport_relax": self.transport_relax, "polish_from": self.polish_from, "exact_nn_max": self.exact_nn_max,
         })
     }
 }
@@ -536,10 +557,10 @@ fn write_outputs(dir: &Path, c: &Correspondence, shown: usize) -> Result<()> {
                 "sign_sequence": cand.sign_sequence,
                 "pairs": cand.pairs.iter().map(|(i, j)| [*i, *j]).collect::<Vec<_>>(),
             });
-            if let Some(d) = c.screening.iter().find(|s| s.source == Some(i)) {
+            if let Some(d) = c.screening.iter().find(|s| s.source == Some(i) && !s.loose) {
                 v["dense_orientation_agreement"] = json!(d.orientation_agreement);
                 v["dense_distortion"] = json!(d.distortion);
-                v["dense_chosen"] = json!(c.chosen.map(|k| c.screening[k].source) == Some(Some(i)));
+                v["dense_chosen"] = json!(c.chosen.map(|k| (c.screening[k].source, c.screening[k].loose)) == Some((Some(i), false)));
             }
             v
         })
@@ -560,7 +581,7 @@ fn write_outputs(dir: &Path, c: &Correspondence, shown: usize) -> Result<()> {
 
 fn screening_json(c: &Correspondence) -> serde_json::Value {
     json!(c.screening.iter().enumerate().map(|(k, s)| json!({
-        "landmarks": s.source.map(|i| format!("sparse candidate {}", i + 1)).unwrap_or_else(|| "none".into()),
+        "landmarks": s.source.map(|i| format!("sparse candidate {}{}", i + 1, if s.loose { ", loose" } else { "" })).unwrap_or_else(|| "none".into()),
         "orientation_agreement": s.orientation_agreement,
         "distortion": s.distortion,
         "support": s.support,

@@ -128,6 +128,22 @@ pub struct CorrespondOptions {
     /// The last step: ZoomOut again from the kept map with entropic-transport pointwise maps
     /// (see [`PolishOptions`]); None: off.
     pub polish: Option<PolishOptions>,
+    /// Loose starts: the `loose_starts` cheapest sparse candidates labelled reversing are also
+    /// screened with their matches as landmarks only through heat kernel maps at
+    /// `loose_time` (units of area; the fit's orientation term then decides front from back).
+    /// A front/back flip of a body (chest onto back) is labelled reversing; with loose
+    /// landmarks its fit becomes the direct map. Loose starts take no part in the choice of
+    /// the first start: the one with the lowest screened score (distortion over orientation
+    /// agreement to `final_orientation_power`) among those that keep the orientation is
+    /// taken to the full map beside the chosen start (see `loose_screen_ratio`). 0: none.
+    pub loose_starts: usize,
+    /// See [`CorrespondOptions::loose_starts`].
+    pub loose_time: f64,
+    /// The best loose start is finished only when its screened score is below this times the
+    /// chosen start's (`f64::INFINITY`: always); its map is kept only when it also scores
+    /// lower than the maps finished before it and its WKS residual is at most
+    /// `retry_residual_ratio` times theirs.
+    pub loose_screen_ratio: f64,
 }
 
 /// The transport polish of the kept dense map ([`CorrespondOptions::polish`]): its functional
@@ -196,6 +212,11 @@ pub const RETRY_SEAM: f64 = f64::INFINITY;
 /// Default of [`CorrespondOptions::retry_turned`] (see the README for the measurements).
 pub const RETRY_TURNED: f64 = 0.1;
 pub const RETRY_RESIDUAL_RATIO: f64 = 1.05;
+/// Defaults of [`CorrespondOptions::loose_starts`], [`CorrespondOptions::loose_time`] and
+/// [`CorrespondOptions::loose_screen_ratio`] (see the README for the measurements).
+pub const LOOSE_STARTS: usize = 2;
+pub const LOOSE_TIME: f64 = 0.05;
+pub const LOOSE_SCREEN_RATIO: f64 = 1.0;
 /// Default of [`CorrespondOptions::retry_screen_ratio`].
 pub const RETRY_SCREEN_RATIO: f64 = 1.0;
 
@@ -214,7 +235,7 @@ pub enum Start {
 
 impl Default for CorrespondOptions {
     fn default() -> Self {
-        CorrespondOptions { sparse: MatchOptions { second_look: None, ..MatchOptions::default() }, k_sparse: 50, dense: Some(DenseOptions::default()), screen_candidates: 4, screen_samples: 32, start: Start::Auto, landmark_ratio: LANDMARK_RATIO, repair: Some(RepairOptions::default()), repair_samples: 64, final_candidates: 1, free_final: true, choice: StartChoice::Ranks, final_orientation_power: 4, final_residual_power: 3.0, final_seam_power: FINAL_SEAM_POWER, final_seam_floor: FINAL_SEAM_FLOOR, retry_orientation: RETRY_ORIENTATION, retry_margin: RETRY_MARGIN, retry_seam: RETRY_SEAM, retry_turned: RETRY_TURNED, retry_residual_ratio: RETRY_RESIDUAL_RATIO, retry_starts: RETRY_STARTS, retry_screen_ratio: RETRY_SCREEN_RATIO, spectral_sparse: false, refined_sparse: true, polish: Some(PolishOptions::default()) }
+        CorrespondOptions { sparse: MatchOptions { second_look: None, ..MatchOptions::default() }, k_sparse: 50, dense: Some(DenseOptions::default()), screen_candidates: 4, screen_samples: 32, start: Start::Auto, landmark_ratio: LANDMARK_RATIO, repair: Some(RepairOptions::default()), repair_samples: 64, final_candidates: 1, free_final: true, choice: StartChoice::Ranks, final_orientation_power: 4, final_residual_power: 3.0, final_seam_power: FINAL_SEAM_POWER, final_seam_floor: FINAL_SEAM_FLOOR, retry_orientation: RETRY_ORIENTATION, retry_margin: RETRY_MARGIN, retry_seam: RETRY_SEAM, retry_turned: RETRY_TURNED, retry_residual_ratio: RETRY_RESIDUAL_RATIO, retry_starts: RETRY_STARTS, retry_screen_ratio: RETRY_SCREEN_RATIO, spectral_sparse: false, refined_sparse: true, polish: Some(PolishOptions::default()), loose_starts: LOOSE_STARTS, loose_time: LOOSE_TIME, loose_screen_ratio: LOOSE_SCREEN_RATIO }
     }
 }
 
@@ -224,6 +245,8 @@ impl Default for CorrespondOptions {
 pub struct Screening {
     /// The sparse candidate whose matches were the landmarks (None: no landmarks).
     pub source: Option<usize>,
+    /// The landmarks were loose (see [`CorrespondOptions::loose_starts`]).
+    pub loose: bool,
     /// Area-weighted share of faces whose orientation the quick map keeps (1: direct map).
     pub orientation_agreement: f64,
     /// Mean `|d_A(s_i, s_j) - d_B(T s_i, T s_j)|` over pairs of farthest-point samples of A,
@@ -237,15 +260,17 @@ pub struct Screening {
 /// What [`correspond`] returns.
 pub struct Correspondence {
     pub sparse: MatchResult,
-    /// Screening of the landmark-free map, then of each sparse candidate (empty without dense).
+    /// Screening of the landmark-free map, then of each sparse candidate, then the loose starts
+    /// ([`Screening::loose`], [`CorrespondOptions::loose_starts`]); empty without dense.
     pub screening: Vec<Screening>,
     /// The dense map (ZoomOut to the full basis) from the chosen candidate.
     pub dense: Option<DenseMap>,
     /// Index into `screening` of the start whose full map was kept. The first start is chosen
     /// by [`CorrespondOptions::choice`]; with `free_final`, the landmark-free start (index 0)
-    /// is finished too; runners-up by the same rule (among the quick maps that keep the
-    /// orientation, agreement at least 0.5, or all if none does), up to `final_candidates`
-    /// starts, follow. Each is taken to the full map and repaired; the final map with the least
+    /// is finished too; then the best loose start (see `loose_screen_ratio`); runners-up by the
+    /// same rule (among the quick maps without loose landmarks that keep the orientation,
+    /// agreement at least 0.5, or all if none does), up to `final_candidates` starts without
+    /// loose landmarks, follow. Each is taken to the full map and repaired; the final map with the least
     /// sample distortion over orientation agreement to the power
     /// `final_orientation_power`, times the WKS residual to `final_residual_power`, times its
     /// seam length (floored at `final_seam_floor`) to `final_seam_power`, is kept.
@@ -377,7 +402,7 @@ pub fn correspond(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progress
                 let wks = if opts.final_residual_power != 0.0 { Some(WksResidual::new(a, b)?) } else { None };
                 let quick = solver.quick_zoomout();
                 let free = match opts.start {
-                    Start::Auto | Start::LandmarkFree => Some(screen_start(&solver, a, b, rows_b, &all, ns, &quick, &[], None)?),
+                    Start::Auto | Start::LandmarkFree => Some(screen_start(&solver, a, b, rows_b, &all, ns, &quick, &[], None, None)?),
                     Start::Sparse => None,
                 };
                 Ok(Setup { solver, all, seconds, wks, free })
@@ -421,23 +446,32 @@ pub fn correspond(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progress
             let mut sample_rows: Vec<Vec<Vec<f64>>> = Vec::new();
             // Screened: the landmark-free fit (already, during the sparse stage), then each sparse
             // candidate's.
-            let sources: Vec<Option<usize>> = match opts.start {
+            let mut sources: Vec<Option<usize>> = match opts.start {
                 Start::Auto => std::iter::once(None).chain((0..sparse.candidates.len()).map(Some)).collect(),
                 Start::LandmarkFree => vec![None],
                 Start::Sparse => vec![Some(0)],
             };
+            // Then the loose starts (marked by their index in `sources`).
+            let plain = sources.len();
+            if opts.start == Start::Auto && opts.loose_starts > 0 {
+                let mut rev: Vec<usize> = (0..sparse.candidates.len()).filter(|&i| sparse.candidates[i].orientation == Orientation::Reversing).collect();
+                rev.sort_by(|&x, &y| sparse.candidates[x].cost.total_cmp(&sparse.candidates[y].cost).then(x.cmp(&y)));
+                sources.extend(rev.into_iter().take(opts.loose_starts).map(Some));
+            }
             // The starts are screened independently, in parallel.
             progress(&format!("dense stage: screening {} starts", sources.len()));
             let mut free = free;
-            let screen = |src: &Option<usize>| -> Result<Quick> {
+            let loose_times = [opts.loose_time];
+            let screen = |&(n, src): &(usize, Option<usize>)| -> Result<Quick> {
                 let landmarks: &[(usize, usize)] = match src {
                     None => &[],
-                    Some(ci) => &sparse.candidates[*ci].pairs,
+                    Some(ci) => &sparse.candidates[ci].pairs,
                 };
-                screen_start(solver, a, b, rows_b, &all, ns, &quick, landmarks, *src)
+                let times = (n >= plain).then_some(&loose_times[..]);
+                screen_start(solver, a, b, rows_b, &all, ns, &quick, landmarks, src, times)
             };
             use rayon::prelude::*;
-            let todo: Vec<Option<usize>> = sources.iter().copied().filter(|s| s.is_some() || free.is_none()).collect();
+            let todo: Vec<(usize, Option<usize>)> = sources.iter().copied().enumerate().filter(|s| s.1.is_some() || free.is_none()).collect();
             let mut screened = todo.par_iter().map(screen).collect::<Vec<_>>().into_iter();
             for src in &sources {
                 let q = match free.take_if(|_| src.is_none()) {
@@ -463,9 +497,15 @@ pub fn correspond(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progress
                     }
                 }
             }
-            let direct: Vec<usize> = (0..m).filter(|&i| screening[i].orientation_agreement >= 0.5).collect();
-            let pool: Vec<usize> = if direct.is_empty() { (0..m).collect() } else { direct };
-            let support = |i: usize| pool.iter().filter(|&&j| j != i).map(|&j| dis[i][j]).fold(f64::INFINITY, f64::min);
+            // (Loose starts are not in the pool: they are only finished beside the chosen start,
+            // below.)
+            let direct: Vec<usize> = (0..plain).filter(|&i| screening[i].orientation_agreement >= 0.5).collect();
+            let pool: Vec<usize> = if direct.is_empty() { (0..plain).collect() } else { direct };
+            // (A loose start's support, which is only reported, leaves out the plain start of
+            // its own candidate: they share their landmarks.)
+            let src: Vec<Option<usize>> = screening.iter().map(|s| s.source).collect();
+            let twins = |i: usize, j: usize| src[i].is_some() && src[i] == src[j];
+            let support = |i: usize| pool.iter().filter(|&&j| j != i && !twins(i, j)).map(|&j| dis[i][j]).fold(f64::INFINITY, f64::min);
             for i in 0..m {
                 screening[i].support = support(i);
             }
@@ -479,7 +519,7 @@ pub fn correspond(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progress
                 // A partly flipped map loses orientation agreement while its distortion at a few
                 // samples barely changes; but on FAUST_r a half turn often keeps as much
                 // orientation as the true map (see the README for the measurements).
-                StartChoice::Orientation => by_orientation(&(0..m).collect::<Vec<_>>()),
+                StartChoice::Orientation => by_orientation(&(0..plain).collect::<Vec<_>>()),
                 StartChoice::Ranks => {
                     // A map far less distorted than every other (an exact isometry found) wins
                     // outright; otherwise the best sum of the ranks by support and by distortion.
@@ -498,14 +538,24 @@ pub fn correspond(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progress
                 }
             };
             timings.push(("dense_screening".to_string(), t.elapsed().as_secs_f64()));
-            // Runners-up: the same rule among the rest, skipping starts that landed where an
-            // earlier one did (mean disagreement below 0.02).
             let mut starts: Vec<usize> = chosen.into_iter().collect();
             if opts.free_final && opts.start == Start::Auto && chosen.is_some_and(|c| c != 0) && screening[0].orientation_agreement >= 0.5 {
                 starts.push(0);
             }
+            // The best loose start that keeps the orientation, when its screened score is below
+            // `loose_screen_ratio` times the chosen start's, unless it landed where a start taken
+            // did (mean disagreement below 0.02).
+            if let (Start::Auto, Some(c)) = (opts.start, chosen) {
+                let screened = |i: usize| oriented_distortion(screening[i].distortion, screening[i].orientation_agreement, opts.final_orientation_power);
+                let best_loose = (plain..m).filter(|&i| screening[i].orientation_agreement >= 0.5).min_by(|&x, &y| screened(x).total_cmp(&screened(y)).then(x.cmp(&y)));
+                if let Some(l) = best_loose.filter(|&l| screened(l) < opts.loose_screen_ratio * screened(c) && starts.iter().all(|&s| l != s && dis[l][s] >= 0.02)) {
+                    starts.push(l);
+                }
+            }
+            // Runners-up: the same rule among the rest, skipping starts that landed where an
+            // earlier one did (a loose start does not count among the `final_candidates`).
             let mut rest: Vec<usize> = pool.clone();
-            while starts.len() < opts.final_candidates.max(1) {
+            while starts.iter().filter(|&&s| s < plain).count() < opts.final_candidates.max(1) {
                 rest.retain(|&i| starts.iter().all(|&s| i != s && dis[i][s] >= 0.02));
                 if rest.is_empty() {
                     break;
@@ -530,7 +580,10 @@ pub fn correspond(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progress
             for (n, &ci) in starts.iter().enumerate() {
                 progress(&format!("dense stage: full map from start {} of {}", n + 1, starts.len()));
                 let f = finish(ci, format!("dense_final_{}", n + 1))?;
-                if best.as_ref().is_none_or(|(_, b)| f.score < b.score) {
+                // (A loose start's map, like a retried one, must not raise the WKS residual: a
+                // half turn of a body can be less distorted than the right map.)
+                let residual_ok = ci < plain || best.as_ref().is_none_or(|(_, b)| !(f.residual > opts.retry_residual_ratio * b.residual));
+                if residual_ok && best.as_ref().is_none_or(|(_, b)| f.score < b.score) {
                     best = Some((ci, f));
                 }
             }
@@ -673,10 +726,13 @@ impl Finished {
 /// Screens one start: the fit from `landmarks`, the quick ZoomOut, its orientation agreement
 /// and its distortion at the first `ns` samples of `all` (see [`Screening`]).
 #[allow(clippy::too_many_arguments)]
-fn screen_start(solver: &DenseSolver<'_>, a: &Prepared, b: &Prepared, rows: &dyn DistanceRows, all: &SampleMetric, ns: usize, quick: &ZoomOutOptions, landmarks: &[(usize, usize)], source: Option<usize>) -> Result<Quick> {
+fn screen_start(solver: &DenseSolver<'_>, a: &Prepared, b: &Prepared, rows: &dyn DistanceRows, all: &SampleMetric, ns: usize, quick: &ZoomOutOptions, landmarks: &[(usize, usize)], source: Option<usize>, loose_times: Option<&[f64]>) -> Result<Quick> {
     let (samples, rows_a) = (&all.samples[..ns], &all.rows[..ns]);
     let sb = 1.0 / b.area().sqrt();
-    let c0 = solver.fit(landmarks)?;
+    let c0 = match loose_times {
+        Some(t) => solver.fit_at_times(landmarks, t)?,
+        None => solver.fit(landmarks)?,
+    };
     let z = solver.zoomout(&c0, quick);
     let images: Vec<usize> = samples.iter().map(|&s| z.images[s]).collect();
     let rows_b = rows.rows_each(&images)?;
@@ -692,6 +748,7 @@ fn screen_start(solver: &DenseSolver<'_>, a: &Prepared, b: &Prepared, rows: &dyn
     }
     let screening = Screening {
         source,
+        loose: loose_times.is_some(),
         orientation_agreement: orientation_agreement(&a.mesh, &b.mesh, &z.images),
         distortion: if cnt > 0 { sum / cnt as f64 } else { f64::INFINITY },
         support: f64::INFINITY,

@@ -7,6 +7,7 @@ use shapecorr::dense::{dense_map, orientation_agreement, DenseMap, DenseOptions,
 use shapecorr::eval::{self, ErrorStats, GroundTruth, MapFile};
 use shapecorr::geodesic::FastMarching;
 use shapecorr::util::Rng;
+use shapecorr::matching::Orientation;
 use shapecorr::{shapes, Mesh};
 
 fn quick_options() -> CorrespondOptions {
@@ -600,4 +601,65 @@ fn recovered_maps_have_no_seam_and_a_swap_of_halves_tears() {
     }).collect();
     let t = seam_length(&a, &b, &swapped, SEAM_STRETCH);
     assert!(t > 0.5 && t > 20.0 * s, "seam of the swapped map {t} (recovered {s})");
+}
+
+/// A thin bumpy slab, mirror-symmetric through z = 0 (a "front" and a "back" close to each
+/// other, as a body's chest and back), and its vertex-permuted copy: vertex `i` of the slab is
+/// `perm[i]` of the copy.
+fn thin_slab() -> (Prepared, Prepared, Vec<usize>) {
+    let bumps: [([f64; 2], f64); 3] = [([1.0, 0.0], 0.5), ([0.0, 1.0], 0.3), ([-0.7, -0.7], 0.2)];
+    let mut m = shapes::icosphere(3, 1.0);
+    for p in &mut m.positions {
+        let r = 1.0 + bumps.iter().map(|(c, a)| a * (-((p[0] - c[0]).powi(2) + (p[1] - c[1]).powi(2)) / 0.2).exp()).sum::<f64>();
+        *p = [1.6 * p[0] * r, p[1] * r, 0.25 * p[2]];
+    }
+    let perm = Rng::new(7).permutation(m.num_vertices());
+    let b = m.permuted(&perm);
+    (Prepared::new(m, 60).unwrap(), Prepared::new(b, 60).unwrap(), perm)
+}
+
+/// Loose starts only add screened starts: one per reversing sparse candidate (the cheapest
+/// `loose_starts`), after the plain ones, which keep their figures; when none may be finished,
+/// the map is the one without them. On the thin slab the
+/// front/back reflection is a reversing candidate whose plain quick map turns the faces over;
+/// with loose landmarks (heat kernel maps at t = 0.05 of the area only) the orientation term
+/// turns it into the direct map: every face kept, no distortion.
+#[test]
+fn loose_starts_screen_reversing_candidates_again_as_direct_maps() {
+    let (pa, pb, perm) = thin_slab();
+    let mut o = quick_options();
+    // (The sparse candidates as the screening saw them: no refined candidate put first.)
+    o.refined_sparse = false;
+    o.loose_starts = 0;
+    let plain = correspond(&pa, &pb, &o, &mut |_| {}).unwrap();
+    assert!(plain.screening.iter().all(|s| !s.loose));
+    o.loose_starts = 2;
+    let c = correspond(&pa, &pb, &o, &mut |_| {}).unwrap();
+    let cands = &c.sparse.candidates;
+    let mut reversing: Vec<usize> = (0..cands.len()).filter(|&i| cands[i].orientation == Orientation::Reversing).collect();
+    reversing.sort_by(|&x, &y| cands[x].cost.total_cmp(&cands[y].cost));
+    reversing.truncate(2);
+    assert!(!reversing.is_empty(), "the slab's reflection is among the sparse candidates");
+    let n = plain.screening.len();
+    assert_eq!(c.screening.len(), n + reversing.len());
+    for (p, s) in plain.screening.iter().zip(&c.screening) {
+        assert_eq!((p.source, p.loose, p.orientation_agreement.to_bits(), p.distortion.to_bits()), (s.source, s.loose, s.orientation_agreement.to_bits(), s.distortion.to_bits()));
+    }
+    for (s, &ci) in c.screening[n..].iter().zip(&reversing) {
+        assert!(s.loose);
+        assert_eq!(s.source, Some(ci));
+        let twin = c.screening[..n].iter().find(|t| t.source == Some(ci)).expect("its plain start");
+        assert!(twin.orientation_agreement < 0.5, "the plain start of a reversing candidate: agreement {}", twin.orientation_agreement);
+        assert!(s.orientation_agreement > 0.95 && s.distortion < 1e-3, "the loose start: agreement {}, distortion {}", s.orientation_agreement, s.distortion);
+    }
+    let d = c.dense.expect("dense map");
+    let e = errors(&pb.mesh, &d.map.images, &perm).mean;
+    assert!(e < 0.01, "mean error {e}");
+    // Loose starts take no part in the choice: when none may be finished, the kept start and
+    // its map are those without loose starts.
+    o.loose_screen_ratio = 0.0;
+    let never = correspond(&pa, &pb, &o, &mut |_| {}).unwrap();
+    assert_eq!(never.chosen, plain.chosen);
+    assert_eq!(never.finals.len(), plain.finals.len());
+    assert_eq!(never.dense.expect("dense map").map.images, plain.dense.expect("dense map").map.images);
 }
