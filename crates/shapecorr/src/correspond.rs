@@ -545,8 +545,10 @@ pub fn correspond(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progress
             // The best loose start that keeps the orientation, when its screened score is below
             // `loose_screen_ratio` times the chosen start's, unless it landed where a start taken
             // did (mean disagreement below 0.02).
+            // A screened start's score: distortion at the screening samples over orientation
+            // agreement to the final score's power (before the repair, without the residual).
+            let screened = |i: usize| oriented_distortion(screening[i].distortion, screening[i].orientation_agreement, opts.final_orientation_power);
             if let (Start::Auto, Some(c)) = (opts.start, chosen) {
-                let screened = |i: usize| oriented_distortion(screening[i].distortion, screening[i].orientation_agreement, opts.final_orientation_power);
                 let best_loose = (plain..m).filter(|&i| screening[i].orientation_agreement >= 0.5).min_by(|&x, &y| screened(x).total_cmp(&screened(y)).then(x.cmp(&y)));
                 if let Some(l) = best_loose.filter(|&l| screened(l) < opts.loose_screen_ratio * screened(c) && starts.iter().all(|&s| l != s && dis[l][s] >= 0.02)) {
                     starts.push(l);
@@ -609,7 +611,6 @@ pub fn correspond(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progress
                 // The first `retry_starts` of them by their screened score: distortion over
                 // orientation agreement to the final score's power (stable: ties keep the
                 // order of the start choice).
-                let screened = |i: usize| oriented_distortion(screening[i].distortion, screening[i].orientation_agreement, opts.final_orientation_power);
                 more.sort_by(|&x, &y| screened(x).total_cmp(&screened(y)));
                 if opts.retry_starts > 0 {
                     more.truncate(opts.retry_starts);

@@ -755,27 +755,18 @@ pub fn match_shapes(
             let min_score = 2.0 * look.min_agreement - 1.0;
             let mut reps = cheapest_distinct(&sb, opts.distinct, polished.iter().filter(|f| !f.oriented && f.orientation_score.is_some_and(|x| x < 0.0 && x >= min_score)).collect());
             reps.truncate(look.oriented);
-            let mut oriented = reps
+            // Then the loose-landmark polishes of the cheapest reversing candidates, any
+            // agreement (see [`SecondLook::loose`]); both kinds are polished in one parallel batch.
+            let mut loose = cheapest_distinct(&sb, opts.distinct, polished.iter().filter(|f| !f.oriented && f.orientation_score.is_some_and(|x| x < 0.0)).collect());
+            loose.truncate(look.loose);
+            let jobs: Vec<(&Found, Fit)> = reps.into_iter().map(|f| (f, Fit::Oriented)).chain(loose.into_iter().map(|f| (f, Fit::Loose(look.loose_time)))).collect();
+            let mut oriented = jobs
                 .par_iter()
-                .map(|f| {
+                .map(|&(f, fit)| {
                     let landmarks: Vec<(usize, usize)> = sa.samples.iter().copied().zip(f.images.iter().copied()).collect();
-                    polish_from(&landmarks, f.assignment.clone(), f.signs.clone(), f.spectral, Fit::Oriented, look.repair_rounds)
+                    polish_from(&landmarks, f.assignment.clone(), f.signs.clone(), f.spectral, fit, look.repair_rounds)
                 })
                 .collect::<Result<Vec<_>>>()?;
-            // Loose-landmark polishes of the cheapest reversing candidates (see
-            // [`SecondLook::loose`]).
-            if look.loose > 0 {
-                let mut reps = cheapest_distinct(&sb, opts.distinct, polished.iter().filter(|f| !f.oriented && f.orientation_score.is_some_and(|x| x < 0.0)).collect());
-                reps.truncate(look.loose);
-                let loose = reps
-                    .par_iter()
-                    .map(|f| {
-                        let landmarks: Vec<(usize, usize)> = sa.samples.iter().copied().zip(f.images.iter().copied()).collect();
-                        polish_from(&landmarks, f.assignment.clone(), f.signs.clone(), f.spectral, Fit::Loose(look.loose_time), look.repair_rounds)
-                    })
-                    .collect::<Result<Vec<_>>>()?;
-                oriented.extend(loose);
-            }
             oriented.iter_mut().for_each(|f| f.looked = true);
             polished.extend(oriented);
             timings.push(("second_look".to_string(), t_look.elapsed().as_secs_f64()));
