@@ -235,6 +235,14 @@ pub struct PipelineArgs {
     /// Repair: a sample is inconsistent above this many times the median distortion.
     #[arg(long, default_value_t = shapecorr::dense::repair::RepairOptions::default().outlier_factor)]
     pub repair_factor: f64,
+    /// Repair: a candidate replaces the map only when its WKS residual is at most this times
+    /// the map's (inf: not tested).
+    #[arg(long, default_value_t = shapecorr::dense::repair::RepairOptions::default().residual_ratio)]
+    pub repair_residual_ratio: f64,
+    /// Repair: the residual test rejects a candidate even when it shortens the seam (by
+    /// default only candidates that also lengthen it are rejected).
+    #[arg(long)]
+    pub repair_residual_any_seam: bool,
     /// Do not also finish the landmark-free start when a start with landmarks is chosen.
     #[arg(long)]
     pub no_free_final: bool,
@@ -337,6 +345,7 @@ impl PipelineArgs {
             ("--transport-epsilon", self.transport_epsilon, true),
             ("--transport-relax", self.transport_relax, true),
             ("--repair-factor", self.repair_factor, true),
+            ("--repair-residual-ratio", self.repair_residual_ratio, true),
             ("--repair-anchor-weight", self.repair_anchor_weight, true),
             ("--repair-anchor-trigger", self.repair_anchor_trigger, false),
         ];
@@ -446,7 +455,7 @@ impl PipelineArgs {
             "fit" => shapecorr::dense::repair::RepairStart::Fit,
             o => bail!("unknown --repair-start '{o}': embedding or fit"),
         };
-        let repair = Some(shapecorr::dense::repair::RepairOptions { rounds: self.repair_rounds, outlier_factor: self.repair_factor, k_start: self.repair_k_start, start: repair_start, anchor_weight: self.repair_anchor_weight, anchor_until: self.repair_anchor_until, anchor_trigger: self.repair_anchor_trigger, ..Default::default() });
+        let repair = Some(shapecorr::dense::repair::RepairOptions { rounds: self.repair_rounds, outlier_factor: self.repair_factor, k_start: self.repair_k_start, start: repair_start, anchor_weight: self.repair_anchor_weight, anchor_until: self.repair_anchor_until, anchor_trigger: self.repair_anchor_trigger, residual_ratio: self.repair_residual_ratio, residual_seam: !self.repair_residual_any_seam, ..Default::default() });
         Ok(CorrespondOptions { sparse, k_sparse: self.k_sparse, dense, start, landmark_ratio: self.landmark_ratio, repair, final_candidates: self.final_candidates, free_final: !self.no_free_final, choice, final_orientation_power: self.final_power, final_residual_power: self.final_residual_power, final_seam_power: self.final_seam_power, final_seam_floor: self.final_seam_floor, retry_seam: self.retry_seam, retry_turned: self.retry_turned, retry_residual_ratio: self.retry_residual_ratio, retry_orientation: self.retry_orientation, retry_margin: self.retry_margin, retry_starts: self.retry_starts, retry_screen_ratio: self.retry_screen_ratio, loose_starts: self.loose_starts, loose_time: self.loose_time, loose_screen_ratio: self.loose_screen_ratio, spectral_sparse: self.spectral_sparse, refined_sparse: !self.no_refined_sparse, polish: (self.transport_iterations > 0).then_some(PolishOptions { transport: TransportOptions { neighbours: self.transport_neighbours, epsilon: self.transport_epsilon, iterations: self.transport_iterations, relax: self.transport_relax }, from: self.polish_from, ..Default::default() }), ..Default::default() })
     }
 
@@ -471,7 +480,7 @@ impl PipelineArgs {
             "fine": self.fine(), "constraint": self.constraint, "candidates": self.candidates, "spectral_start": !self.no_spectral_start, "oriented_start": !self.no_oriented_start,
             "second_look_ratio": self.second_look_ratio(), "second_look_starts": self.second_look_starts, "second_look_oriented": self.second_look_oriented, "second_look_repair_rounds": self.second_look_repair_rounds,
             "second_look_loose": self.second_look_loose, "second_look_loose_time": self.second_look_loose_time, "second_look_loose_ratio": self.second_look_loose_ratio,
-            "k_sparse": self.k_sparse, "k": self.k, "dense": !self.sparse, "k_fit": self.k_fit, "mu_lap": self.mu_lap, "mu_orient": self.mu_orient, "mu_dcomm": self.mu_dcomm, "repair_rounds": self.repair_rounds, "final_candidates": self.final_candidates, "free_final": !self.no_free_final, "repair_factor": self.repair_factor, "repair_k_start": self.repair_k_start, "repair_anchor_weight": self.repair_anchor_weight, "repair_anchor_until": self.repair_anchor_until, "repair_anchor_trigger": self.repair_anchor_trigger,
+            "k_sparse": self.k_sparse, "k": self.k, "dense": !self.sparse, "k_fit": self.k_fit, "mu_lap": self.mu_lap, "mu_orient": self.mu_orient, "mu_dcomm": self.mu_dcomm, "repair_rounds": self.repair_rounds, "final_candidates": self.final_candidates, "free_final": !self.no_free_final, "repair_factor": self.repair_factor, "repair_k_start": self.repair_k_start, "repair_anchor_weight": self.repair_anchor_weight, "repair_anchor_until": self.repair_anchor_until, "repair_anchor_trigger": self.repair_anchor_trigger, "repair_residual_ratio": self.repair_residual_ratio, "repair_residual_any_seam": self.repair_residual_any_seam,
             "wks": self.wks, "landmark_times": self.landmark_times, "landmark_weight": self.landmark_weight, "zoomout": !self.no_zoomout, "zoomout_step": self.zoomout_step, "start": self.start, "start_choice": self.start_choice, "final_power": self.final_power, "final_residual_power": self.final_residual_power, "final_seam_power": self.final_seam_power, "final_seam_floor": self.final_seam_floor, "retry_seam": self.retry_seam, "retry_turned": self.retry_turned, "retry_residual_ratio": self.retry_residual_ratio, "repair_start": self.repair_start, "retry_orientation": self.retry_orientation, "retry_margin": self.retry_margin, "retry_starts": self.retry_starts, "retry_screen_ratio": self.retry_screen_ratio, "loose_starts": self.loose_starts, "loose_time": self.loose_time, "loose_screen_ratio": self.loose_screen_ratio, "refined_sparse": !self.sparse && !self.no_refined_sparse, "landmark_ratio": self.landmark_ratio, "zoomout_subsample": self.zoomout_subsample, "transport_iterations": self.transport_iterations, "transport_neighbours": self.transport_neighbours, "transport_epsilon": self.transport_epsilon, "transport_relax": self.transport_relax, "polish_from": self.polish_from, "exact_nn_max": self.exact_nn_max,
         })
     }
@@ -609,7 +618,9 @@ fn repair_json(c: &Correspondence) -> serde_json::Value {
     json!(c.repair.iter().map(|r| json!({
         "outliers": r.outliers, "turned": r.turned, "distortion_before": r.distortion_before,
         "distortion_after": r.distortion_after, "orientation_before": r.orientation_before,
-        "orientation_after": r.orientation_after, "accepted": r.accepted, "anchored": r.anchored,
+        "orientation_after": r.orientation_after, "residual_before": r.residual_before, "residual_after": r.residual_after,
+        "seam_before": r.seam_before, "seam_after": r.seam_after,
+        "accepted": r.accepted, "anchored": r.anchored,
     })).collect::<Vec<_>>())
 }
 

@@ -766,7 +766,8 @@ fn finish_start(solver: &DenseSolver<'_>, b: &Prepared, rows: &dyn DistanceRows,
     let mut rounds = Vec::new();
     let mut distortion = 0.0;
     if let Some(metric) = metric {
-        (dm, rounds, distortion) = repair(solver, rows, b.area(), metric, dm, repair_opts)?;
+        let res = wks.map(|w| move |images: &[usize]| w.of(images));
+        (dm, rounds, distortion) = repair(solver, rows, b.area(), metric, dm, repair_opts, res.as_ref().map(|f| f as &(dyn Fn(&[usize]) -> f64 + Sync)))?;
     }
     let seconds = t.elapsed().as_secs_f64();
     // Less distortion wins; a map that turns faces over pays for it.

@@ -462,13 +462,28 @@ fn repair_restores_a_map_with_a_part_sent_elsewhere() {
         // one's orientation (a trigger of -1): either of the two restores the map.
         let anchor_triggers: &[f64] = if kind == RepairStart::Embedding { &[0.1, -1.0] } else { &[0.1] };
         for &anchor_trigger in anchor_triggers {
-            let (fixed, rounds, distortion) = repair(&solver, &b.fm, b.area(), &metric, start(), &RepairOptions { start: kind, anchor_weight: 30.0, anchor_trigger, ..Default::default() }).unwrap();
+            let (fixed, rounds, distortion) = repair(&solver, &b.fm, b.area(), &metric, start(), &RepairOptions { start: kind, anchor_weight: 30.0, anchor_trigger, ..Default::default() }, None).unwrap();
             assert!(rounds[0].outliers > 0 && rounds[0].accepted, "{kind:?}: {rounds:?}");
             assert_eq!(rounds[0].anchored.is_some(), anchor_trigger < 0.0, "{kind:?}, trigger {anchor_trigger}: {rounds:?}");
             assert!(distortion < rounds[0].distortion_before, "{kind:?}");
             let after = errors(&b.mesh, &fixed.map.images, &truth).mean;
             assert!(after < 0.02, "{kind:?}, trigger {anchor_trigger}: repaired map error {after} (before {before})");
         }
+    }
+    // The residual test: a residual that doubles with the candidate (1 for the corrupted map,
+    // 2 for any other) stops the repair at a ratio of 1.25 and keeps the map as it was; at 2.5
+    // or inf (not tested) the candidate replaces it. With the seam condition (the default) the
+    // candidate replaces it anyway, since it mends the tear at the tip's border.
+    let rises = |m: &[usize]| if m == images.as_slice() { 1.0 } else { 2.0 };
+    for (ratio, residual_seam, replaced) in [(1.25, false, false), (2.5, false, true), (f64::INFINITY, false, true), (1.25, true, true)] {
+        let (kept, rounds, _) = repair(&solver, &b.fm, b.area(), &metric, start(), &RepairOptions { residual_ratio: ratio, residual_seam, ..Default::default() }, Some(&rises)).unwrap();
+        assert_eq!(rounds[0].accepted, replaced, "ratio {ratio}, seam {residual_seam}: {rounds:?}");
+        assert_eq!(kept.map.images == images, !replaced, "ratio {ratio}");
+        assert_eq!(rounds[0].seam_after.is_some(), ratio == 1.25 && residual_seam, "ratio {ratio}, seam {residual_seam}: {rounds:?}");
+        if let (Some(sb), Some(sa)) = (rounds[0].seam_before, rounds[0].seam_after) {
+            assert!(sa < sb && sb > 0.0, "the corrupted map is torn, the repaired one less: {sb} -> {sa}");
+        }
+        assert_eq!(rounds[0].residual_after, ratio.is_finite().then_some(2.0), "ratio {ratio}");
     }
 }
 
@@ -525,7 +540,7 @@ fn repair_leaves_an_exact_map_alone() {
         zoomout_iterations: 0,
         timings: Vec::new(),
     };
-    let (kept, rounds, distortion) = repair(&solver, &b.fm, b.area(), &metric, start, &RepairOptions::default()).unwrap();
+    let (kept, rounds, distortion) = repair(&solver, &b.fm, b.area(), &metric, start, &RepairOptions::default(), None).unwrap();
     assert_eq!(kept.map.images, ids);
     assert!(rounds.iter().all(|r| !r.accepted), "{rounds:?}");
     assert!(distortion < 0.01, "distortion of an exact isometry {distortion}");

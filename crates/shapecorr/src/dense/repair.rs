@@ -9,8 +9,9 @@
 //! geodesic distances to those landmarks (global, so it tells the left arm from the right; or,
 //! with [`RepairStart::Fit`], fits a functional map with them as landmarks), runs ZoomOut from
 //! it and keeps the result when its [`score`] (distortion over orientation agreement squared)
-//! is lower. Samples in parts that turn over (a local reflection) count as
-//! inconsistent too.
+//! is lower and, given a descriptor residual, the result does not both raise it by more than
+//! [`RepairOptions::residual_ratio`] and lengthen the seam. Samples in parts that turn over
+//! (a local reflection) count as inconsistent too.
 //!
 //! Cost per round: one fast march per sample on B and one ZoomOut; memory `O(S V)` for `S`
 //! samples.
@@ -62,6 +63,18 @@ pub struct RepairOptions {
     /// The anchored candidate is made when the first one's orientation agreement is more than
     /// this below the repaired map's.
     pub anchor_trigger: f64,
+    /// A candidate that scores lower replaces the map only when its descriptor residual (the
+    /// residual function given to [`repair`]) is at most this times the map's (`inf`, or no
+    /// residual function: not tested), or (with `residual_seam`) its seam
+    /// ([`super::seam::seam_length`]) is no longer than the map's. Default 1.25: on the full
+    /// benchmarks it mended the maps onto FAUST_r's arms-raised shape, whose repair candidates
+    /// tore the shoulders while lowering the sample distortion (FAUST_r 2.13 -> 2.01, TOSCA_r
+    /// 2.90 -> 2.90; see the README).
+    pub residual_ratio: f64,
+    /// See `residual_ratio`: a candidate is rejected by its residual only when it also
+    /// lengthens the seam (it tore the map rather than mending a part sent to its twin, which
+    /// shortens the seam but may raise the residual, which is blind to left and right).
+    pub residual_seam: bool,
 }
 
 /// The start of a repair round's candidate (see [`RepairOptions::start`]).
@@ -89,6 +102,8 @@ impl Default for RepairOptions {
             anchor_weight: 0.0,
             anchor_until: 50,
             anchor_trigger: 0.1,
+            residual_ratio: 1.25,
+            residual_seam: true,
         }
     }
 }
@@ -106,6 +121,14 @@ pub struct RepairRound {
     /// Orientation agreement (see [`super::orientation_agreement`]) before and after.
     pub orientation_before: f64,
     pub orientation_after: f64,
+    /// Descriptor residual of the map before and of the candidate, when tested (see
+    /// [`RepairOptions::residual_ratio`]).
+    pub residual_before: Option<f64>,
+    pub residual_after: Option<f64>,
+    /// Seam length of the map before and of the candidate, when measured (a residual test
+    /// failed with [`RepairOptions::residual_seam`]).
+    pub seam_before: Option<f64>,
+    pub seam_after: Option<f64>,
     /// Whether the candidate replaced the map.
     pub accepted: bool,
     /// Whether the anchored second candidate was made (see [`RepairOptions::anchor_weight`]),
@@ -239,6 +262,7 @@ pub fn repair(
     metric: &SampleMetric,
     mut dense: DenseMap,
     opts: &RepairOptions,
+    residual: Option<&(dyn Fn(&[usize]) -> f64 + Sync)>,
 ) -> Result<(DenseMap, Vec<RepairRound>, f64)> {
     let mut report = Vec::new();
     let (am, bm) = (solver.a.mesh, solver.b.mesh);
@@ -260,7 +284,7 @@ pub fn repair(
         let before = mean_distortion(&d);
         let o_before = dense.orientation_agreement;
         if outliers == 0 {
-            report.push(RepairRound { outliers, turned, distortion_before: before, distortion_after: before, orientation_before: o_before, orientation_after: o_before, accepted: false, anchored: None });
+            report.push(RepairRound { outliers, turned, distortion_before: before, distortion_after: before, orientation_before: o_before, orientation_after: o_before, residual_before: None, residual_after: None, seam_before: None, seam_after: None, accepted: false, anchored: None });
             break;
         }
         let ra: Vec<&[f64]> = (0..keep.len()).filter(|&i| keep[i]).map(|i| metric.rows[i].as_slice()).collect();
@@ -292,8 +316,22 @@ pub fn repair(
         let o_after = cand.orientation_agreement;
         // Better: less distortion over orientation agreement squared (a part turned over, or a
         // whole reflection, pays for it).
-        let accepted = score(after, o_after) < score(before, o_before);
-        report.push(RepairRound { outliers, turned, distortion_before: before, distortion_after: after, orientation_before: o_before, orientation_after: o_after, accepted, anchored });
+        let mut accepted = score(after, o_after) < score(before, o_before);
+        // ... and does not raise the descriptor residual much: a candidate that tears a part
+        // off (a stretched region of B matched by a jump) can lower the sample distortion.
+        let (mut r_before, mut r_after, mut s_before, mut s_after) = (None, None, None, None);
+        if let Some(res) = residual.filter(|_| accepted && opts.residual_ratio.is_finite()) {
+            let (rb, ra) = (res(&dense.map.images), res(&cand.map.images));
+            accepted = !(ra > opts.residual_ratio * rb);
+            (r_before, r_after) = (Some(rb), Some(ra));
+            if !accepted && opts.residual_seam {
+                let seam = |m: &[usize]| super::seam::seam_length(am, bm, m, super::seam::SEAM_STRETCH);
+                let (sb, sa) = (seam(&dense.map.images), seam(&cand.map.images));
+                accepted = sa <= sb;
+                (s_before, s_after) = (Some(sb), Some(sa));
+            }
+        }
+        report.push(RepairRound { outliers, turned, distortion_before: before, distortion_after: after, orientation_before: o_before, orientation_after: o_after, residual_before: r_before, residual_after: r_after, seam_before: s_before, seam_after: s_after, accepted, anchored });
         if !accepted {
             break;
         }
