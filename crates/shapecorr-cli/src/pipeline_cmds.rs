@@ -225,6 +225,11 @@ pub struct PipelineArgs {
     /// more than --retry-residual-ratio (inf: finished whenever one keeps the orientation).
     #[arg(long, default_value_t = CorrespondOptions::default().loose_screen_ratio)]
     pub loose_screen_ratio: f64,
+    /// Reverse check: when the kept map's WKS residual is above this, B is also matched to A
+    /// and that map, inverted, replaces the kept one if its WKS residual is lower (and its
+    /// orientation agreement at most 0.1 lower). inf: off.
+    #[arg(long, default_value_t = CorrespondOptions::default().reverse_residual)]
+    pub reverse_residual: f64,
     /// Skip ZoomOut (use the pointwise map of the fitted functional map).
     #[arg(long)]
     pub no_zoomout: bool,
@@ -342,6 +347,7 @@ impl PipelineArgs {
             ("--retry-screen-ratio", self.retry_screen_ratio, true),
             ("--loose-time", self.loose_time, true),
             ("--loose-screen-ratio", self.loose_screen_ratio, true),
+            ("--reverse-residual", self.reverse_residual, true),
             ("--transport-epsilon", self.transport_epsilon, true),
             ("--transport-relax", self.transport_relax, true),
             ("--repair-factor", self.repair_factor, true),
@@ -456,7 +462,7 @@ impl PipelineArgs {
             o => bail!("unknown --repair-start '{o}': embedding or fit"),
         };
         let repair = Some(shapecorr::dense::repair::RepairOptions { rounds: self.repair_rounds, outlier_factor: self.repair_factor, k_start: self.repair_k_start, start: repair_start, anchor_weight: self.repair_anchor_weight, anchor_until: self.repair_anchor_until, anchor_trigger: self.repair_anchor_trigger, residual_ratio: self.repair_residual_ratio, residual_seam: !self.repair_residual_any_seam, ..Default::default() });
-        Ok(CorrespondOptions { sparse, k_sparse: self.k_sparse, dense, start, landmark_ratio: self.landmark_ratio, repair, final_candidates: self.final_candidates, free_final: !self.no_free_final, choice, final_orientation_power: self.final_power, final_residual_power: self.final_residual_power, final_seam_power: self.final_seam_power, final_seam_floor: self.final_seam_floor, retry_seam: self.retry_seam, retry_turned: self.retry_turned, retry_residual_ratio: self.retry_residual_ratio, retry_orientation: self.retry_orientation, retry_margin: self.retry_margin, retry_starts: self.retry_starts, retry_screen_ratio: self.retry_screen_ratio, loose_starts: self.loose_starts, loose_time: self.loose_time, loose_screen_ratio: self.loose_screen_ratio, spectral_sparse: self.spectral_sparse, refined_sparse: !self.no_refined_sparse, polish: (self.transport_iterations > 0).then_some(PolishOptions { transport: TransportOptions { neighbours: self.transport_neighbours, epsilon: self.transport_epsilon, iterations: self.transport_iterations, relax: self.transport_relax }, from: self.polish_from, ..Default::default() }), ..Default::default() })
+        Ok(CorrespondOptions { sparse, k_sparse: self.k_sparse, dense, start, landmark_ratio: self.landmark_ratio, repair, final_candidates: self.final_candidates, free_final: !self.no_free_final, choice, final_orientation_power: self.final_power, final_residual_power: self.final_residual_power, final_seam_power: self.final_seam_power, final_seam_floor: self.final_seam_floor, retry_seam: self.retry_seam, retry_turned: self.retry_turned, retry_residual_ratio: self.retry_residual_ratio, retry_orientation: self.retry_orientation, retry_margin: self.retry_margin, retry_starts: self.retry_starts, retry_screen_ratio: self.retry_screen_ratio, loose_starts: self.loose_starts, loose_time: self.loose_time, loose_screen_ratio: self.loose_screen_ratio, reverse_residual: self.reverse_residual, spectral_sparse: self.spectral_sparse, refined_sparse: !self.no_refined_sparse, polish: (self.transport_iterations > 0).then_some(PolishOptions { transport: TransportOptions { neighbours: self.transport_neighbours, epsilon: self.transport_epsilon, iterations: self.transport_iterations, relax: self.transport_relax }, from: self.polish_from, ..Default::default() }), ..Default::default() })
     }
 
     fn fine(&self) -> usize {
@@ -481,7 +487,7 @@ impl PipelineArgs {
             "second_look_ratio": self.second_look_ratio(), "second_look_starts": self.second_look_starts, "second_look_oriented": self.second_look_oriented, "second_look_repair_rounds": self.second_look_repair_rounds,
             "second_look_loose": self.second_look_loose, "second_look_loose_time": self.second_look_loose_time, "second_look_loose_ratio": self.second_look_loose_ratio,
             "k_sparse": self.k_sparse, "k": self.k, "dense": !self.sparse, "k_fit": self.k_fit, "mu_lap": self.mu_lap, "mu_orient": self.mu_orient, "mu_dcomm": self.mu_dcomm, "repair_rounds": self.repair_rounds, "final_candidates": self.final_candidates, "free_final": !self.no_free_final, "repair_factor": self.repair_factor, "repair_k_start": self.repair_k_start, "repair_anchor_weight": self.repair_anchor_weight, "repair_anchor_until": self.repair_anchor_until, "repair_anchor_trigger": self.repair_anchor_trigger, "repair_residual_ratio": self.repair_residual_ratio, "repair_residual_any_seam": self.repair_residual_any_seam,
-            "wks": self.wks, "landmark_times": self.landmark_times, "landmark_weight": self.landmark_weight, "zoomout": !self.no_zoomout, "zoomout_step": self.zoomout_step, "start": self.start, "start_choice": self.start_choice, "final_power": self.final_power, "final_residual_power": self.final_residual_power, "final_seam_power": self.final_seam_power, "final_seam_floor": self.final_seam_floor, "retry_seam": self.retry_seam, "retry_turned": self.retry_turned, "retry_residual_ratio": self.retry_residual_ratio, "repair_start": self.repair_start, "retry_orientation": self.retry_orientation, "retry_margin": self.retry_margin, "retry_starts": self.retry_starts, "retry_screen_ratio": self.retry_screen_ratio, "loose_starts": self.loose_starts, "loose_time": self.loose_time, "loose_screen_ratio": self.loose_screen_ratio, "refined_sparse": !self.sparse && !self.no_refined_sparse, "landmark_ratio": self.landmark_ratio, "zoomout_subsample": self.zoomout_subsample, "transport_iterations": self.transport_iterations, "transport_neighbours": self.transport_neighbours, "transport_epsilon": self.transport_epsilon, "transport_relax": self.transport_relax, "polish_from": self.polish_from, "exact_nn_max": self.exact_nn_max,
+            "wks": self.wks, "landmark_times": self.landmark_times, "landmark_weight": self.landmark_weight, "zoomout": !self.no_zoomout, "zoomout_step": self.zoomout_step, "start": self.start, "start_choice": self.start_choice, "final_power": self.final_power, "final_residual_power": self.final_residual_power, "final_seam_power": self.final_seam_power, "final_seam_floor": self.final_seam_floor, "retry_seam": self.retry_seam, "retry_turned": self.retry_turned, "retry_residual_ratio": self.retry_residual_ratio, "repair_start": self.repair_start, "retry_orientation": self.retry_orientation, "retry_margin": self.retry_margin, "retry_starts": self.retry_starts, "retry_screen_ratio": self.retry_screen_ratio, "loose_starts": self.loose_starts, "loose_time": self.loose_time, "loose_screen_ratio": self.loose_screen_ratio, "reverse_residual": self.reverse_residual, "refined_sparse": !self.sparse && !self.no_refined_sparse, "landmark_ratio": self.landmark_ratio, "zoomout_subsample": self.zoomout_subsample, "transport_iterations": self.transport_iterations, "transport_neighbours": self.transport_neighbours, "transport_epsilon": self.transport_epsilon, "transport_relax": self.transport_relax, "polish_from": self.polish_from, "exact_nn_max": self.exact_nn_max,
         })
     }
 }
@@ -602,6 +608,14 @@ fn screening_json(c: &Correspondence) -> serde_json::Value {
 fn polish_json(c: &Correspondence) -> serde_json::Value {
     match &c.polish {
         Some(p) => json!({"accepted": p.accepted, "distortion_before": p.distortion_before, "distortion_after": p.distortion_after, "orientation_before": p.orientation_before, "orientation_after": p.orientation_after, "seam_before": p.seam_before, "seam_after": p.seam_after}),
+        None => serde_json::Value::Null,
+    }
+}
+
+/// The reverse check's report (null when it did not run).
+fn reverse_json(c: &Correspondence) -> serde_json::Value {
+    match &c.reverse {
+        Some(r) => json!({"accepted": r.accepted, "residual_kept": r.residual_kept, "residual_reversed": r.residual_reversed, "orientation_kept": r.orientation_kept, "orientation_reversed": r.orientation_reversed, "seconds": r.seconds}),
         None => serde_json::Value::Null,
     }
 }
@@ -766,6 +780,7 @@ pub fn run_match(x: &Prepared, y: &Prepared, names: (&str, &str), out: &Path, p:
             "finals": finals_json(&c),
             "repair": repair_json(&c),
             "polish": polish_json(&c),
+            "reverse": reverse_json(&c),
             "orientation_agreement": d.orientation_agreement,
             "zoomout_iterations": d.zoomout_iterations,
             "basis": [d.c_ab.nrows(), d.c_ab.ncols()],
@@ -1140,6 +1155,11 @@ fn bench_pair(ds: &Dataset, xa: &str, xb: &str, a: &Prepared, b: &Prepared, opts
             finals.push(row);
         }
     }
+    // The reverse check's inverted map is scored too, whether or not it was kept.
+    let mut reverse = reverse_json(&c);
+    if let Some(r) = &c.reverse {
+        reverse["direct_mean"] = json!(eval::evaluate_map(&b.fm, b.area(), &r.map, &gt)?.direct.mean);
+    }
     let json = json!({
         "a": xa, "b": xb, "seconds": secs, "spectra_seconds": spectra, "second_look": c.sparse.second_look,
         "end_to_end_seconds": secs + a.seconds + b.seconds,
@@ -1162,6 +1182,7 @@ fn bench_pair(ds: &Dataset, xa: &str, xb: &str, a: &Prepared, b: &Prepared, opts
         "screening": screening_json(&c),
         "repair": repair_json(&c),
         "polish": polish_json(&c),
+        "reverse": reverse,
         "finals": finals,
     });
     write_text(&pairs_dir.join(format!("{xa}-{xb}.json")), &serde_json::to_string_pretty(&json)?)?;

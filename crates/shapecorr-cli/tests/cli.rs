@@ -88,7 +88,7 @@ fn errors_exit_2_with_a_message_naming_the_file() {
     assert!(String::from_utf8_lossy(&out.stderr).contains("only 9 vertices"));
     assert!(!d.join("x.json").exists());
     // A number that is not one, or a negative weight, is refused before any work.
-    for (flag, value) in [("--retry-screen-ratio", "nan"), ("--alpha", "-1"), ("--mu-orient", "NaN"), ("--transport-relax", "nan"), ("--transport-epsilon", "-0.1"), ("--final-seam-power", "nan"), ("--final-seam-floor", "-0.5"), ("--retry-seam", "nan"), ("--retry-residual-ratio", "-1"), ("--repair-anchor-weight", "-30"), ("--repair-anchor-trigger", "nan"), ("--retry-turned", "nan"), ("--second-look-ratio", "nan"), ("--second-look-ratio", "-0.9"), ("--loose-screen-ratio", "-1"), ("--loose-time", "nan"), ("--repair-residual-ratio", "nan"), ("--repair-residual-ratio", "-1.25")] {
+    for (flag, value) in [("--retry-screen-ratio", "nan"), ("--alpha", "-1"), ("--mu-orient", "NaN"), ("--transport-relax", "nan"), ("--transport-epsilon", "-0.1"), ("--final-seam-power", "nan"), ("--final-seam-floor", "-0.5"), ("--retry-seam", "nan"), ("--retry-residual-ratio", "-1"), ("--repair-anchor-weight", "-30"), ("--repair-anchor-trigger", "nan"), ("--retry-turned", "nan"), ("--second-look-ratio", "nan"), ("--second-look-ratio", "-0.9"), ("--loose-screen-ratio", "-1"), ("--loose-time", "nan"), ("--repair-residual-ratio", "nan"), ("--repair-residual-ratio", "-1.25"), ("--reverse-residual", "nan")] {
         let out = bin().arg("match").arg(&mesh).arg(&mesh).args(["--out"]).arg(d.join("m")).arg(format!("{flag}={value}")).output().unwrap();
         assert_eq!(out.status.code(), Some(2), "{flag} {value}");
         let msg = String::from_utf8_lossy(&out.stderr);

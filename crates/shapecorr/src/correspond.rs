@@ -7,7 +7,7 @@
 
 use crate::dense::repair::{mean_distortion, oriented_distortion, repair, RepairOptions, RepairRound, SampleMetric};
 use crate::dense::transport::TransportOptions;
-use crate::dense::{orientation_agreement, DenseMap, DenseOptions, DenseShape, DenseSolver, ZoomOutOptions};
+use crate::dense::{orientation_agreement, DenseMap, DenseOptions, DenseShape, DenseSolver, VertexMap, ZoomOutOptions};
 use crate::sampling::{farthest_point_sampling, FpsOptions};
 use crate::error::{Error, Result};
 use crate::geodesic::{CachedRows, DistanceRows, FastMarching};
@@ -144,7 +144,39 @@ pub struct CorrespondOptions {
     /// lower than the maps finished before it and its WKS residual is at most
     /// `retry_residual_ratio` times theirs.
     pub loose_screen_ratio: f64,
+    /// Reverse check: when the kept map's WKS residual (after the transport polish) is above
+    /// this, the whole pipeline also matches B to A, and that map, inverted (each vertex of A
+    /// takes the vertex of B whose image is nearest in A's first [`REVERSE_BASIS`]
+    /// eigenfunctions), replaces the kept map when its WKS residual (A to B) is lower and its
+    /// orientation agreement at most 0.1 lower. `f64::INFINITY`: off. Skipped for meshes whose
+    /// vertex counts multiply to more than the dense stage's `exact_nn_max`. Default
+    /// [`REVERSE_RESIDUAL`], 0.5: it runs on 8 of the benchmarks' 474 pairs and mended 7 of
+    /// them (maps onto FAUST_r's arms-raised shape, cats and dogs); lower thresholds run it on
+    /// many more TOSCA_r pairs for no gain there (see the README). The sparse candidates stay
+    /// those of A to B; the refined candidate is taken from the kept map.
+    pub reverse_residual: f64,
 }
+
+/// What the reverse check did ([`CorrespondOptions::reverse_residual`]).
+#[derive(Clone, Debug)]
+pub struct ReverseReport {
+    /// WKS residual (A to B, see [`WksResidual`]) of the kept map and of the inverted map.
+    pub residual_kept: f64,
+    pub residual_reversed: f64,
+    /// Orientation agreement of the kept map and of the inverted map.
+    pub orientation_kept: f64,
+    pub orientation_reversed: f64,
+    /// Whether the inverted map replaced the kept one.
+    pub accepted: bool,
+    /// The inverted map (A to B), for diagnostics and benchmarks.
+    pub map: VertexMap,
+    /// Time of the reverse match and the inversion.
+    pub seconds: f64,
+}
+
+/// Eigenfunctions of A in which [`CorrespondOptions::reverse_residual`]'s inversion finds each
+/// vertex's nearest image.
+pub const REVERSE_BASIS: usize = 30;
 
 /// The transport polish of the kept dense map ([`CorrespondOptions::polish`]): its functional
 /// map cut to the first `from` functions (on each side) is taken again through ZoomOut to the
@@ -217,6 +249,8 @@ pub const RETRY_RESIDUAL_RATIO: f64 = 1.05;
 pub const LOOSE_STARTS: usize = 2;
 pub const LOOSE_TIME: f64 = 0.05;
 pub const LOOSE_SCREEN_RATIO: f64 = 1.0;
+/// Default of [`CorrespondOptions::reverse_residual`] (see the README for the measurements).
+pub const REVERSE_RESIDUAL: f64 = 0.5;
 /// Default of [`CorrespondOptions::retry_screen_ratio`].
 pub const RETRY_SCREEN_RATIO: f64 = 1.0;
 
@@ -235,7 +269,7 @@ pub enum Start {
 
 impl Default for CorrespondOptions {
     fn default() -> Self {
-        CorrespondOptions { sparse: MatchOptions { second_look: None, ..MatchOptions::default() }, k_sparse: 50, dense: Some(DenseOptions::default()), screen_candidates: 4, screen_samples: 32, start: Start::Auto, landmark_ratio: LANDMARK_RATIO, repair: Some(RepairOptions::default()), repair_samples: 64, final_candidates: 1, free_final: true, choice: StartChoice::Ranks, final_orientation_power: 4, final_residual_power: 3.0, final_seam_power: FINAL_SEAM_POWER, final_seam_floor: FINAL_SEAM_FLOOR, retry_orientation: RETRY_ORIENTATION, retry_margin: RETRY_MARGIN, retry_seam: RETRY_SEAM, retry_turned: RETRY_TURNED, retry_residual_ratio: RETRY_RESIDUAL_RATIO, retry_starts: RETRY_STARTS, retry_screen_ratio: RETRY_SCREEN_RATIO, spectral_sparse: false, refined_sparse: true, polish: Some(PolishOptions::default()), loose_starts: LOOSE_STARTS, loose_time: LOOSE_TIME, loose_screen_ratio: LOOSE_SCREEN_RATIO }
+        CorrespondOptions { sparse: MatchOptions { second_look: None, ..MatchOptions::default() }, k_sparse: 50, dense: Some(DenseOptions::default()), screen_candidates: 4, screen_samples: 32, start: Start::Auto, landmark_ratio: LANDMARK_RATIO, repair: Some(RepairOptions::default()), repair_samples: 64, final_candidates: 1, free_final: true, choice: StartChoice::Ranks, final_orientation_power: 4, final_residual_power: 3.0, final_seam_power: FINAL_SEAM_POWER, final_seam_floor: FINAL_SEAM_FLOOR, retry_orientation: RETRY_ORIENTATION, retry_margin: RETRY_MARGIN, retry_seam: RETRY_SEAM, retry_turned: RETRY_TURNED, retry_residual_ratio: RETRY_RESIDUAL_RATIO, retry_starts: RETRY_STARTS, retry_screen_ratio: RETRY_SCREEN_RATIO, spectral_sparse: false, refined_sparse: true, polish: Some(PolishOptions::default()), loose_starts: LOOSE_STARTS, loose_time: LOOSE_TIME, loose_screen_ratio: LOOSE_SCREEN_RATIO, reverse_residual: REVERSE_RESIDUAL }
     }
 }
 
@@ -288,6 +322,8 @@ pub struct Correspondence {
     pub finals: Vec<FinalMap>,
     /// What the transport polish did (None when off or without a dense map).
     pub polish: Option<PolishReport>,
+    /// What the reverse check did (None when it did not run).
+    pub reverse: Option<ReverseReport>,
     /// `(stage, seconds)`.
     pub timings: Vec<(String, f64)>,
 }
@@ -298,7 +334,7 @@ pub struct FinalMap {
     /// Index into [`Correspondence::screening`].
     pub start: usize,
     /// The map from A to B after ZoomOut and the repair.
-    pub map: crate::dense::VertexMap,
+    pub map: VertexMap,
     /// Mean sample distortion (units of sqrt(area)) and orientation agreement of that map.
     pub distortion: f64,
     pub orientation_agreement: f64,
@@ -341,6 +377,18 @@ impl<'a> WksResidual<'a> {
         let total: f64 = images.iter().enumerate().map(|(v, &w)| self.mass_a[v] * (0..wa.ncols()).map(|j| (wa[(v, j)] - wb[(w, j)]).powi(2)).sum::<f64>().sqrt()).sum();
         total / self.area_a
     }
+}
+
+/// The map from A to B that inverts `images_ba` (`images_ba[w]`: the vertex of A matched to
+/// vertex `w` of B; one per vertex of B): each vertex `v` of A takes the vertex `w` of B whose
+/// image is nearest to `v` in A's first `k` eigenfunctions (an intrinsic embedding, so parts
+/// that touch in space are not confused). Length: A's vertex count. Cost `O(nA nB k)`.
+pub fn invert_map(pairs_a: &Eigenpairs, images_ba: &[usize], k: usize) -> Vec<usize> {
+    let phi = &pairs_a.vectors;
+    let k = k.clamp(1, phi.ncols());
+    let points = Mat::from_fn(images_ba.len(), k, |w, j| phi[(images_ba[w], j)]);
+    let queries = phi.as_ref().subcols(0, k);
+    crate::dense::nn::nearest_rows(points.as_ref(), queries)
 }
 
 fn leading(p: &Eigenpairs, k: usize) -> Eigenpairs {
@@ -423,6 +471,7 @@ pub fn correspond(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progress
     let mut dense = None;
     let mut chosen = None;
     let mut polish = None;
+    let mut reverse = None;
     let mut repair_rounds = Vec::new();
     let mut finals: Vec<FinalMap> = Vec::new();
     if let Some(d) = &opts.dense {
@@ -665,6 +714,35 @@ pub fn correspond(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progress
                     }
                     timings.push(("transport_polish".to_string(), t.elapsed().as_secs_f64()));
                 }
+                let mut res = res;
+                let (na, nb) = (a.mesh.num_vertices(), b.mesh.num_vertices());
+                if let Some(w) = wks_residual.as_ref().filter(|_| opts.reverse_residual.is_finite() && na.saturating_mul(nb) <= d.exact_nn_max) {
+                    let kept_residual = w.of(&dm.map.images);
+                    if kept_residual > opts.reverse_residual {
+                        let t = Instant::now();
+                        progress(&format!("dense stage: WKS residual {kept_residual:.3}: matching B to A too"));
+                        let ropts = CorrespondOptions { reverse_residual: f64::INFINITY, refined_sparse: false, ..opts.clone() };
+                        let rc = correspond(b, a, &ropts, &mut |m: &str| progress(&format!("reverse (B to A): {m}")))?;
+                        if let Some(rd) = rc.dense {
+                            let images = invert_map(&a.pairs, &rd.map.images, REVERSE_BASIS);
+                            let (r, o) = (w.of(&images), orientation_agreement(&a.mesh, &b.mesh, &images));
+                            let accepted = r < kept_residual && o >= dm.orientation_agreement - 0.1;
+                            reverse = Some(ReverseReport { residual_kept: kept_residual, residual_reversed: r, orientation_kept: dm.orientation_agreement, orientation_reversed: o, accepted, map: VertexMap { images: images.clone() }, seconds: 0.0 });
+                            if accepted {
+                                // Its functional maps are the reverse map's, transposed: the
+                                // pull-back of A's functions onto B is `c_ab` here.
+                                dm = DenseMap { map: VertexMap { images }, c_ba: rd.c_ab, c_ab: rd.c_ba, orientation_agreement: o, zoomout_iterations: rd.zoomout_iterations, timings: rd.timings };
+                                distortion = mean_distortion(&repair_metric.distortion(rows_b, b.area(), &dm.map.images)?.1);
+                                res = r;
+                            }
+                        }
+                        let secs = t.elapsed().as_secs_f64();
+                        if let Some(r) = reverse.as_mut() {
+                            r.seconds = secs;
+                        }
+                        timings.push(("reverse".to_string(), secs));
+                    }
+                }
                 if opts.refined_sparse {
                     let t = Instant::now();
                     let cand = refined_candidate(a, b, &pa, &pb, &repair_metric.samples, &dm, distortion, opts.sparse.alpha, res, screening[ci].source.is_none())?;
@@ -679,7 +757,7 @@ pub fn correspond(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progress
             Ok(())
         })?;
     }
-    Ok(Correspondence { sparse, screening, dense, chosen, repair: repair_rounds, finals, polish, timings })
+    Ok(Correspondence { sparse, screening, dense, chosen, repair: repair_rounds, finals, polish, reverse, timings })
 }
 
 /// Distances kept per shape by [`correspond`]'s row caches.

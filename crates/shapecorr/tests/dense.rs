@@ -678,3 +678,53 @@ fn loose_starts_screen_reversing_candidates_again_as_direct_maps() {
     assert_eq!(never.finals.len(), plain.finals.len());
     assert_eq!(never.dense.expect("dense map").map.images, plain.dense.expect("dense map").map.images);
 }
+
+#[test]
+fn invert_map_of_a_permutation_is_its_inverse() {
+    use shapecorr::correspond::invert_map;
+    let (pa, pb) = permuted_sphere(3);
+    let n = pa.mesh.num_vertices();
+    // Vertex i of A is vertex perm[i] of B, so B to A sends perm[i] to i.
+    let perm = Rng::new(3).permutation(n);
+    let mut ba = vec![0; n];
+    for (i, &j) in perm.iter().enumerate() {
+        ba[j] = i;
+    }
+    assert_eq!(invert_map(&pa.pairs, &ba, 30), perm);
+    // A map from a coarser B (every other vertex of B's numbering dropped): one image per
+    // vertex of A, each a vertex of that B, and a vertex of A that is some image is sent to
+    // a vertex whose image it is.
+    let coarse: Vec<usize> = ba.iter().copied().step_by(2).collect();
+    let inv = invert_map(&pa.pairs, &coarse, 30);
+    assert_eq!(inv.len(), n);
+    assert!(inv.iter().all(|&w| w < coarse.len()));
+    assert!(coarse.iter().all(|&v| coarse[inv[v]] == v));
+    let _ = pb;
+}
+
+#[test]
+fn the_reverse_check_matches_b_to_a_and_keeps_the_better_map() {
+    let (pa, pb) = perturbed_sphere(8, 0.002);
+    let perm = Rng::new(8).permutation(pa.mesh.num_vertices());
+    // Off (inf), or at the default threshold with the small residual of a near copy: no report.
+    assert!(correspond(&pa, &pb, &CorrespondOptions { reverse_residual: f64::INFINITY, ..quick_options() }, &mut |_| {}).unwrap().reverse.is_none());
+    assert!(correspond(&pa, &pb, &quick_options(), &mut |_| {}).unwrap().reverse.is_none());
+    // Always run (a threshold of 0): B is matched to A and the inverted map is right too.
+    let o = CorrespondOptions { reverse_residual: 0.0, ..quick_options() };
+    let c = correspond(&pa, &pb, &o, &mut |_| {}).unwrap();
+    let r = c.reverse.as_ref().expect("reverse report");
+    let d = c.dense.as_ref().expect("dense map");
+    let e = errors(&pb.mesh, &r.map.images, &perm);
+    assert!(e.mean < 0.01, "inverted reverse map error {}", e.mean);
+    assert!(r.residual_kept.is_finite() && r.residual_reversed.is_finite());
+    assert_eq!(r.accepted, r.residual_reversed < r.residual_kept && r.orientation_reversed >= r.orientation_kept - 0.1, "{r:?}");
+    if r.accepted {
+        assert_eq!(d.map.images, r.map.images, "an accepted inverted map is the kept map");
+        assert!((d.orientation_agreement - r.orientation_reversed).abs() < 1e-12);
+    }
+    // Either way the functional maps go from A to B (k_B x k_A) and are each other's transpose.
+    assert_eq!(d.c_ab.transpose().to_owned(), d.c_ba);
+    assert!(errors(&pb.mesh, &d.map.images, &perm).mean < 0.01);
+    // The sparse candidates stay those of A to B.
+    assert!(c.sparse.candidates.iter().all(|k| k.pairs.iter().all(|&(i, j)| i < pa.mesh.num_vertices() && j < pb.mesh.num_vertices())));
+}
