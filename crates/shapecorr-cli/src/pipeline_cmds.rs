@@ -241,7 +241,7 @@ pub struct PipelineArgs {
     #[arg(long, default_value_t = shapecorr::dense::repair::RepairOptions::default().outlier_factor)]
     pub repair_factor: f64,
     /// Repair: a candidate replaces the map only when its WKS residual is at most this times
-    /// the map's (inf: not tested).
+    /// the map's, or its seam is no longer than the map's (inf: not tested).
     #[arg(long, default_value_t = shapecorr::dense::repair::RepairOptions::default().residual_ratio)]
     pub repair_residual_ratio: f64,
     /// Repair: the residual test rejects a candidate even when it shortens the seam (by

@@ -177,6 +177,9 @@ pub struct ReverseReport {
 /// Eigenfunctions of A in which [`CorrespondOptions::reverse_residual`]'s inversion finds each
 /// vertex's nearest image.
 pub const REVERSE_BASIS: usize = 30;
+/// How much lower than the kept map's the inverted map's orientation agreement may be (as the
+/// transport polish's [`PolishOptions::max_orientation_drop`]).
+pub const REVERSE_ORIENTATION_DROP: f64 = 0.1;
 
 /// The transport polish of the kept dense map ([`CorrespondOptions::polish`]): its functional
 /// map cut to the first `from` functions (on each side) is taken again through ZoomOut to the
@@ -726,7 +729,7 @@ pub fn correspond(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progress
                         if let Some(rd) = rc.dense {
                             let images = invert_map(&a.pairs, &rd.map.images, REVERSE_BASIS);
                             let (r, o) = (w.of(&images), orientation_agreement(&a.mesh, &b.mesh, &images));
-                            let accepted = r < kept_residual && o >= dm.orientation_agreement - 0.1;
+                            let accepted = r < kept_residual && o >= dm.orientation_agreement - REVERSE_ORIENTATION_DROP;
                             reverse = Some(ReverseReport { residual_kept: kept_residual, residual_reversed: r, orientation_kept: dm.orientation_agreement, orientation_reversed: o, accepted, map: VertexMap { images: images.clone() }, seconds: 0.0 });
                             if accepted {
                                 // Its functional maps are the reverse map's, transposed: the

@@ -255,6 +255,8 @@ pub fn landmark_distance_map(rows_a: &[&[f64]], rows_b: &[&[f64]], local: Option
 
 /// Repairs `dense` (A to B) in up to `opts.rounds` rounds (see the module docs); returns the
 /// map kept, what each round did and the kept map's mean distortion at the samples.
+/// `residual` gives a map's descriptor residual (`images[v]`: the vertex of B for vertex `v`
+/// of A; lower is better), for [`RepairOptions::residual_ratio`]; None: not tested.
 pub fn repair(
     solver: &DenseSolver<'_>,
     fm_b: &dyn DistanceRows,
