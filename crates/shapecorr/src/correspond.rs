@@ -718,8 +718,8 @@ pub fn correspond(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progress
                     timings.push(("transport_polish".to_string(), t.elapsed().as_secs_f64()));
                 }
                 let mut res = res;
-                let (na, nb) = (a.mesh.num_vertices(), b.mesh.num_vertices());
-                if let Some(w) = wks_residual.as_ref().filter(|_| opts.reverse_residual.is_finite() && na.saturating_mul(nb) <= d.exact_nn_max) {
+                // (Not for meshes that need the neighbourhood search: the inversion is exact.)
+                if let Some(w) = wks_residual.as_ref().filter(|_| opts.reverse_residual.is_finite() && solver.local_search().is_none()) {
                     let kept_residual = w.of(&dm.map.images);
                     if kept_residual > opts.reverse_residual {
                         let t = Instant::now();
@@ -727,23 +727,20 @@ pub fn correspond(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progress
                         let ropts = CorrespondOptions { reverse_residual: f64::INFINITY, refined_sparse: false, ..opts.clone() };
                         let rc = correspond(b, a, &ropts, &mut |m: &str| progress(&format!("reverse (B to A): {m}")))?;
                         if let Some(rd) = rc.dense {
-                            let images = invert_map(&a.pairs, &rd.map.images, REVERSE_BASIS);
-                            let (r, o) = (w.of(&images), orientation_agreement(&a.mesh, &b.mesh, &images));
-                            let accepted = r < kept_residual && o >= dm.orientation_agreement - REVERSE_ORIENTATION_DROP;
-                            reverse = Some(ReverseReport { residual_kept: kept_residual, residual_reversed: r, orientation_kept: dm.orientation_agreement, orientation_reversed: o, accepted, map: VertexMap { images: images.clone() }, seconds: 0.0 });
+                            let map = VertexMap { images: invert_map(&a.pairs, &rd.map.images, REVERSE_BASIS) };
+                            let (r, o) = (w.of(&map.images), orientation_agreement(&a.mesh, &b.mesh, &map.images));
+                            let orientation_kept = dm.orientation_agreement;
+                            let accepted = r < kept_residual && o >= orientation_kept - REVERSE_ORIENTATION_DROP;
                             if accepted {
                                 // Its functional maps are the reverse map's, transposed: the
                                 // pull-back of A's functions onto B is `c_ab` here.
-                                dm = DenseMap { map: VertexMap { images }, c_ba: rd.c_ab, c_ab: rd.c_ba, orientation_agreement: o, zoomout_iterations: rd.zoomout_iterations, timings: rd.timings };
+                                dm = DenseMap { map: map.clone(), c_ba: rd.c_ab, c_ab: rd.c_ba, orientation_agreement: o, zoomout_iterations: rd.zoomout_iterations, timings: rd.timings };
                                 distortion = mean_distortion(&repair_metric.distortion(rows_b, b.area(), &dm.map.images)?.1);
                                 res = r;
                             }
+                            reverse = Some(ReverseReport { residual_kept: kept_residual, residual_reversed: r, orientation_kept, orientation_reversed: o, accepted, map, seconds: t.elapsed().as_secs_f64() });
                         }
-                        let secs = t.elapsed().as_secs_f64();
-                        if let Some(r) = reverse.as_mut() {
-                            r.seconds = secs;
-                        }
-                        timings.push(("reverse".to_string(), secs));
+                        timings.push(("reverse".to_string(), t.elapsed().as_secs_f64()));
                     }
                 }
                 if opts.refined_sparse {
@@ -848,7 +845,7 @@ fn finish_start(solver: &DenseSolver<'_>, b: &Prepared, rows: &dyn DistanceRows,
     let mut distortion = 0.0;
     if let Some(metric) = metric {
         let res = wks.map(|w| move |images: &[usize]| w.of(images));
-        (dm, rounds, distortion) = repair(solver, rows, b.area(), metric, dm, repair_opts, res.as_ref().map(|f| f as &(dyn Fn(&[usize]) -> f64 + Sync)))?;
+        (dm, rounds, distortion) = repair(solver, rows, b.area(), metric, dm, repair_opts, res.as_ref().map(|f| f as &dyn Fn(&[usize]) -> f64))?;
     }
     let seconds = t.elapsed().as_secs_f64();
     // Less distortion wins; a map that turns faces over pays for it.

@@ -264,7 +264,7 @@ pub fn repair(
     metric: &SampleMetric,
     mut dense: DenseMap,
     opts: &RepairOptions,
-    residual: Option<&(dyn Fn(&[usize]) -> f64 + Sync)>,
+    residual: Option<&dyn Fn(&[usize]) -> f64>,
 ) -> Result<(DenseMap, Vec<RepairRound>, f64)> {
     let mut report = Vec::new();
     let (am, bm) = (solver.a.mesh, solver.b.mesh);
