@@ -118,6 +118,21 @@ pub struct CorrespondOptions {
     /// screened score of the kept map's start (`f64::INFINITY`: no such test). A start whose
     /// quick map was more distorted or less direct than the kept one's seldom ends better.
     pub retry_screen_ratio: f64,
+    /// Last resort for a torn map: when the map kept after the retry has a seam (see
+    /// [`FinalMap::seam`]) longer than this and an orientation agreement below
+    /// `finish_all_orientation`, every distinct screened start not finished yet (among those
+    /// the runners-up are drawn from) is finished too, in parallel; of those that score lower
+    /// than the kept map, the one with the shortest seam replaces it (`f64::INFINITY`: never).
+    /// A limb sent to its twin by a translation (a left leg onto the right one, front onto
+    /// front) keeps the orientation and the geodesics about as well as the right map, but its
+    /// map tears where the limb joins the body; the right map is often among the screened
+    /// starts. Default [`FINISH_ALL_SEAM`].
+    pub finish_all_seam: f64,
+    /// See [`CorrespondOptions::finish_all_seam`] (a share of the area, like the agreement).
+    /// Default [`FINISH_ALL_ORIENTATION`]: without it, on FAUST_r, maps with the upper body
+    /// turned half round (which keep more than 0.92 of the orientation there) replaced right
+    /// maps whose seams were long.
+    pub finish_all_orientation: f64,
     /// Let the sparse stage use its spectral start, spectral polish, repair and residual
     /// ranking (`sparse` as given); otherwise its candidates are the seed's (metric polish).
     pub spectral_sparse: bool,
@@ -256,6 +271,9 @@ pub const LOOSE_SCREEN_RATIO: f64 = 1.0;
 pub const REVERSE_RESIDUAL: f64 = 0.5;
 /// Default of [`CorrespondOptions::retry_screen_ratio`].
 pub const RETRY_SCREEN_RATIO: f64 = 1.0;
+/// Default of [`CorrespondOptions::finish_all_seam`] (see the README for the measurements).
+pub const FINISH_ALL_SEAM: f64 = 0.5;
+pub const FINISH_ALL_ORIENTATION: f64 = 0.92;
 
 /// The start of the dense map.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
@@ -272,7 +290,7 @@ pub enum Start {
 
 impl Default for CorrespondOptions {
     fn default() -> Self {
-        CorrespondOptions { sparse: MatchOptions { second_look: None, ..MatchOptions::default() }, k_sparse: 50, dense: Some(DenseOptions::default()), screen_candidates: 4, screen_samples: 32, start: Start::Auto, landmark_ratio: LANDMARK_RATIO, repair: Some(RepairOptions::default()), repair_samples: 64, final_candidates: 1, free_final: true, choice: StartChoice::Ranks, final_orientation_power: 4, final_residual_power: 3.0, final_seam_power: FINAL_SEAM_POWER, final_seam_floor: FINAL_SEAM_FLOOR, retry_orientation: RETRY_ORIENTATION, retry_margin: RETRY_MARGIN, retry_seam: RETRY_SEAM, retry_turned: RETRY_TURNED, retry_residual_ratio: RETRY_RESIDUAL_RATIO, retry_starts: RETRY_STARTS, retry_screen_ratio: RETRY_SCREEN_RATIO, spectral_sparse: false, refined_sparse: true, polish: Some(PolishOptions::default()), loose_starts: LOOSE_STARTS, loose_time: LOOSE_TIME, loose_screen_ratio: LOOSE_SCREEN_RATIO, reverse_residual: REVERSE_RESIDUAL }
+        CorrespondOptions { sparse: MatchOptions { second_look: None, ..MatchOptions::default() }, k_sparse: 50, dense: Some(DenseOptions::default()), screen_candidates: 4, screen_samples: 32, start: Start::Auto, landmark_ratio: LANDMARK_RATIO, repair: Some(RepairOptions::default()), repair_samples: 64, final_candidates: 1, free_final: true, choice: StartChoice::Ranks, final_orientation_power: 4, final_residual_power: 3.0, final_seam_power: FINAL_SEAM_POWER, final_seam_floor: FINAL_SEAM_FLOOR, retry_orientation: RETRY_ORIENTATION, retry_margin: RETRY_MARGIN, retry_seam: RETRY_SEAM, retry_turned: RETRY_TURNED, retry_residual_ratio: RETRY_RESIDUAL_RATIO, retry_starts: RETRY_STARTS, retry_screen_ratio: RETRY_SCREEN_RATIO, finish_all_seam: FINISH_ALL_SEAM, finish_all_orientation: FINISH_ALL_ORIENTATION, spectral_sparse: false, refined_sparse: true, polish: Some(PolishOptions::default()), loose_starts: LOOSE_STARTS, loose_time: LOOSE_TIME, loose_screen_ratio: LOOSE_SCREEN_RATIO, reverse_residual: REVERSE_RESIDUAL }
     }
 }
 
@@ -316,7 +334,8 @@ pub struct Correspondence {
     /// `retry_turned`), up to `retry_starts` of the remaining screened starts are
     /// finished too (those screened below `retry_screen_ratio` times its start), and one
     /// replaces it if it is more direct by more than `retry_margin`, has a WKS residual at
-    /// most `retry_residual_ratio` times its own and scores lower.
+    /// most `retry_residual_ratio` times its own and scores lower. Last, a kept map that is
+    /// still torn is compared with every remaining start (`finish_all_seam`).
     pub chosen: Option<usize>,
     /// What each round of the repair did (empty when off).
     pub repair: Vec<RepairRound>,
@@ -687,6 +706,35 @@ pub fn correspond(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progress
                     }
                 }
             }
+            // A kept map that is still torn (a long seam) and turns some of the area over:
+            // every distinct screened start not finished yet is finished too; of those that
+            // score lower, the least torn replaces it.
+            if let Some(kept_score) = best.as_ref().filter(|(_, b)| b.seam > opts.finish_all_seam && b.dm.orientation_agreement < opts.finish_all_orientation).map(|(_, b)| b.score) {
+                let mut taken: Vec<usize> = finals.iter().map(|f| f.start).collect();
+                let mut rest: Vec<usize> = pool.clone();
+                let mut more = Vec::new();
+                loop {
+                    rest.retain(|&i| taken.iter().all(|&s| i != s && dis[i][s] >= 0.02));
+                    let Some(ci) = next(&rest) else { break };
+                    taken.push(ci);
+                    more.push(ci);
+                }
+                if !more.is_empty() {
+                    progress(&format!("dense stage: the kept map has a long seam; full maps from {} more starts", more.len()));
+                }
+                let done: Vec<Result<Finished>> = more.par_iter().map(|&ci| finish_start(solver, b, rows_b, metric, repair_opts, wks_residual.as_ref(), opts, quick_maps[ci].clone())).collect();
+                let n0 = finals.len();
+                let mut done = more.iter().copied().zip(done).enumerate().map(|(n, (ci, f))| {
+                    let f = f?;
+                    timings.push((format!("dense_final_{}", n0 + n + 1), f.seconds));
+                    finals.push(f.final_map(ci));
+                    Ok((ci, f))
+                }).collect::<Result<Vec<_>>>()?;
+                let scored: Vec<(f64, f64)> = done.iter().map(|(_, f)| (f.score, f.seam)).collect();
+                if let Some(i) = least_torn_below(kept_score, &scored) {
+                    best = Some(done.swap_remove(i));
+                }
+            }
             if let Some((ci, Finished { mut dm, rounds, residual: res, distortion: measured, seam: kept_seam, .. })) = best {
                 for f in finals.iter_mut() {
                     f.kept = f.start == ci;
@@ -758,6 +806,29 @@ pub fn correspond(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progress
         })?;
     }
     Ok(Correspondence { sparse, screening, dense, chosen, repair: repair_rounds, finals, polish, reverse, timings })
+}
+
+/// Of the maps `(score, seam)`, the one with the shortest seam among those that score below
+/// `kept_score` (ties: the first); None when none does. The choice of
+/// [`CorrespondOptions::finish_all_seam`].
+fn least_torn_below(kept_score: f64, maps: &[(f64, f64)]) -> Option<usize> {
+    (0..maps.len()).filter(|&i| maps[i].0 < kept_score).min_by(|&x, &y| maps[x].1.total_cmp(&maps[y].1).then(x.cmp(&y)))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::least_torn_below;
+
+    #[test]
+    fn the_least_torn_of_the_maps_that_score_lower_is_chosen() {
+        // (score, seam): the shortest seam overall (index 3) scores higher than the kept map.
+        let maps = [(0.5, 0.9), (0.2, 0.6), (0.9, 0.1), (1.5, 0.05), (0.7, 0.6)];
+        assert_eq!(least_torn_below(1.0, &maps), Some(2));
+        assert_eq!(least_torn_below(0.8, &maps), Some(1), "ties on the seam go to the first");
+        assert_eq!(least_torn_below(0.3, &maps), Some(1));
+        assert_eq!(least_torn_below(0.2, &maps), None, "strictly lower scores only");
+        assert_eq!(least_torn_below(1.0, &[]), None);
+    }
 }
 
 /// Distances kept per shape by [`correspond`]'s row caches.

@@ -203,6 +203,46 @@ fn the_retry_finishes_only_starts_screened_below_the_kept_one() {
     assert_eq!(correspond(&pa, &pb, &o, &mut |_| {}).unwrap().finals.len(), 1);
 }
 
+/// `finish_all_seam`: when the kept map's seam is longer than it (and its orientation
+/// agreement below `finish_all_orientation`), every distinct screened start is finished, and
+/// of those that score lower than the kept map the one with the shortest seam replaces it.
+#[test]
+fn a_torn_map_finishes_every_start_and_keeps_the_least_torn_lower_score() {
+    let (pa, pb) = perturbed_sphere(7, 0.01);
+    let mut o = quick_options();
+    o.free_final = false;
+    o.retry_orientation = 0.0;
+    o.retry_seam = f64::INFINITY;
+    o.retry_turned = f64::INFINITY;
+    o.finish_all_seam = f64::INFINITY;
+    let plain = correspond(&pa, &pb, &o, &mut |_| {}).unwrap();
+    assert_eq!(plain.finals.len(), 1);
+    // Always (every seam is above -1, every agreement below 2).
+    o.finish_all_seam = -1.0;
+    o.finish_all_orientation = 2.0;
+    let c = correspond(&pa, &pb, &o, &mut |_| {}).unwrap();
+    assert!(c.finals.len() >= 3, "the test needs at least two more starts, has {}", c.finals.len() - 1);
+    assert_eq!((c.finals[0].start, &c.finals[0].map.images), (plain.finals[0].start, &plain.finals[0].map.images));
+    let mut s: Vec<usize> = c.finals.iter().map(|f| f.start).collect();
+    s.sort_unstable();
+    s.dedup();
+    assert_eq!(s.len(), c.finals.len(), "each start is finished once");
+    assert_eq!(c.finals.iter().filter(|f| f.kept).count(), 1);
+    let kept = c.finals.iter().find(|f| f.kept).unwrap();
+    assert_eq!(c.dense.as_ref().unwrap().map.images, kept.map.images);
+    let lower: Vec<_> = c.finals[1..].iter().filter(|f| f.score < c.finals[0].score).collect();
+    match lower.iter().map(|f| f.seam).min_by(f64::total_cmp) {
+        None => assert_eq!(kept.start, c.finals[0].start),
+        Some(least) => assert!(kept.start != c.finals[0].start && kept.score < c.finals[0].score && kept.seam == least),
+    }
+    // Not for a seam at the threshold (strictly longer only), nor for an agreement at it.
+    o.finish_all_seam = plain.finals[0].seam;
+    assert_eq!(correspond(&pa, &pb, &o, &mut |_| {}).unwrap().finals.len(), 1);
+    o.finish_all_seam = -1.0;
+    o.finish_all_orientation = plain.finals[0].orientation_agreement;
+    assert_eq!(correspond(&pa, &pb, &o, &mut |_| {}).unwrap().finals.len(), 1);
+}
+
 /// `retry_turned`: the retry runs for a kept map whose repair rejected a candidate whose
 /// orientation agreement fell by more than it, and only then (orientation and seam rules off).
 #[test]
@@ -728,3 +768,4 @@ fn the_reverse_check_matches_b_to_a_and_keeps_the_better_map() {
     // The sparse candidates stay those of A to B.
     assert!(c.sparse.candidates.iter().all(|k| k.pairs.iter().all(|&(i, j)| i < pa.mesh.num_vertices() && j < pb.mesh.num_vertices())));
 }
+
