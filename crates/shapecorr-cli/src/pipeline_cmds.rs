@@ -217,6 +217,7 @@ pub struct PipelineArgs {
     /// shortest seam replaces it (inf: never).
     #[arg(long, default_value_t = CorrespondOptions::default().finish_all_seam)]
     pub finish_all_seam: f64,
+    /// See --finish-all-seam (a share of the area; 2: any agreement).
     #[arg(long, default_value_t = CorrespondOptions::default().finish_all_orientation)]
     pub finish_all_orientation: f64,
     /// Dense stage: the cheapest sparse candidates labelled reversing that are screened again

@@ -271,7 +271,8 @@ pub const LOOSE_SCREEN_RATIO: f64 = 1.0;
 pub const REVERSE_RESIDUAL: f64 = 0.5;
 /// Default of [`CorrespondOptions::retry_screen_ratio`].
 pub const RETRY_SCREEN_RATIO: f64 = 1.0;
-/// Default of [`CorrespondOptions::finish_all_seam`] (see the README for the measurements).
+/// Defaults of [`CorrespondOptions::finish_all_seam`] and
+/// [`CorrespondOptions::finish_all_orientation`] (see the README for the measurements).
 pub const FINISH_ALL_SEAM: f64 = 0.5;
 pub const FINISH_ALL_ORIENTATION: f64 = 0.92;
 
@@ -667,10 +668,9 @@ pub fn correspond(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progress
             // `retry_residual_ratio` times the kept one's and scores lower.
             // (So is a map whose repair turned a part over, with `retry_turned`.)
             let unmended = |b: &Finished| b.rounds.iter().any(|r| r.outliers > 0 && !r.accepted && r.orientation_before - r.orientation_after > opts.retry_turned);
-            if let Some((kept_o, kept_r)) = best.as_ref().filter(|(_, b)| b.dm.orientation_agreement < opts.retry_orientation || b.seam > opts.retry_seam || unmended(b)).map(|(_, b)| (b.dm.orientation_agreement, b.residual)) {
-                // The starts to try follow from the screening alone, so they are finished in
-                // parallel, then judged in order.
-                let mut taken = starts.clone();
+            // The distinct screened starts of the pool that are not in `taken` and did not land
+            // where one of those did, in the order of the start choice.
+            let untaken = |mut taken: Vec<usize>| -> Vec<usize> {
                 let mut rest: Vec<usize> = pool.clone();
                 let mut more = Vec::new();
                 loop {
@@ -679,6 +679,12 @@ pub fn correspond(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progress
                     taken.push(ci);
                     more.push(ci);
                 }
+                more
+            };
+            if let Some((kept_o, kept_r)) = best.as_ref().filter(|(_, b)| b.dm.orientation_agreement < opts.retry_orientation || b.seam > opts.retry_seam || unmended(b)).map(|(_, b)| (b.dm.orientation_agreement, b.residual)) {
+                // The starts to try follow from the screening alone, so they are finished in
+                // parallel, then judged in order.
+                let mut more = untaken(starts.clone());
                 // The first `retry_starts` of them by their screened score: distortion over
                 // orientation agreement to the final score's power (stable: ties keep the
                 // order of the start choice).
@@ -710,15 +716,7 @@ pub fn correspond(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progress
             // every distinct screened start not finished yet is finished too; of those that
             // score lower, the least torn replaces it.
             if let Some(kept_score) = best.as_ref().filter(|(_, b)| b.seam > opts.finish_all_seam && b.dm.orientation_agreement < opts.finish_all_orientation).map(|(_, b)| b.score) {
-                let mut taken: Vec<usize> = finals.iter().map(|f| f.start).collect();
-                let mut rest: Vec<usize> = pool.clone();
-                let mut more = Vec::new();
-                loop {
-                    rest.retain(|&i| taken.iter().all(|&s| i != s && dis[i][s] >= 0.02));
-                    let Some(ci) = next(&rest) else { break };
-                    taken.push(ci);
-                    more.push(ci);
-                }
+                let more = untaken(finals.iter().map(|f| f.start).collect());
                 if !more.is_empty() {
                     progress(&format!("dense stage: the kept map has a long seam; full maps from {} more starts", more.len()));
                 }

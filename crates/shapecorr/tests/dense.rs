@@ -768,4 +768,3 @@ fn the_reverse_check_matches_b_to_a_and_keeps_the_better_map() {
     // The sparse candidates stay those of A to B.
     assert!(c.sparse.candidates.iter().all(|k| k.pairs.iter().all(|&(i, j)| i < pa.mesh.num_vertices() && j < pb.mesh.num_vertices())));
 }
-
