@@ -121,8 +121,9 @@ pub struct CorrespondOptions {
     /// Last resort for a torn map: when the map kept after the retry has a seam (see
     /// [`FinalMap::seam`]) longer than this and an orientation agreement below
     /// `finish_all_orientation`, every distinct screened start not finished yet (among those
-    /// the runners-up are drawn from) is finished too, in parallel; of those that score lower
-    /// than the kept map, the one with the shortest seam replaces it (`f64::INFINITY`: never).
+    /// the runners-up are drawn from) is finished too, in parallel; of those that score below
+    /// `finish_all_slack` times the kept map's score, the one with the shortest seam replaces
+    /// it (`f64::INFINITY`: never).
     /// A limb sent to its twin by a translation (a left leg onto the right one, front onto
     /// front) keeps the orientation and the geodesics about as well as the right map, but its
     /// map tears where the limb joins the body; the right map is often among the screened
@@ -133,6 +134,10 @@ pub struct CorrespondOptions {
     /// turned half round (which keep more than 0.92 of the orientation there) replaced right
     /// maps whose seams were long.
     pub finish_all_orientation: f64,
+    /// See [`CorrespondOptions::finish_all_seam`] (1: only maps that score lower). Default
+    /// [`FINISH_ALL_SLACK`], 1.05: near ties go to the less torn map (michael16 -> michael8:
+    /// its right map, seam 0.055 against 0.61, scored 1.04 times the kept one; see the README).
+    pub finish_all_slack: f64,
     /// Let the sparse stage use its spectral start, spectral polish, repair and residual
     /// ranking (`sparse` as given); otherwise its candidates are the seed's (metric polish).
     pub spectral_sparse: bool,
@@ -271,10 +276,11 @@ pub const LOOSE_SCREEN_RATIO: f64 = 1.0;
 pub const REVERSE_RESIDUAL: f64 = 0.5;
 /// Default of [`CorrespondOptions::retry_screen_ratio`].
 pub const RETRY_SCREEN_RATIO: f64 = 1.0;
-/// Defaults of [`CorrespondOptions::finish_all_seam`] and
-/// [`CorrespondOptions::finish_all_orientation`] (see the README for the measurements).
+/// Defaults of [`CorrespondOptions::finish_all_seam`], [`CorrespondOptions::finish_all_orientation`]
+/// and [`CorrespondOptions::finish_all_slack`] (see the README for the measurements).
 pub const FINISH_ALL_SEAM: f64 = 0.5;
 pub const FINISH_ALL_ORIENTATION: f64 = 0.92;
+pub const FINISH_ALL_SLACK: f64 = 1.05;
 
 /// The start of the dense map.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
@@ -291,7 +297,7 @@ pub enum Start {
 
 impl Default for CorrespondOptions {
     fn default() -> Self {
-        CorrespondOptions { sparse: MatchOptions { second_look: None, ..MatchOptions::default() }, k_sparse: 50, dense: Some(DenseOptions::default()), screen_candidates: 4, screen_samples: 32, start: Start::Auto, landmark_ratio: LANDMARK_RATIO, repair: Some(RepairOptions::default()), repair_samples: 64, final_candidates: 1, free_final: true, choice: StartChoice::Ranks, final_orientation_power: 4, final_residual_power: 3.0, final_seam_power: FINAL_SEAM_POWER, final_seam_floor: FINAL_SEAM_FLOOR, retry_orientation: RETRY_ORIENTATION, retry_margin: RETRY_MARGIN, retry_seam: RETRY_SEAM, retry_turned: RETRY_TURNED, retry_residual_ratio: RETRY_RESIDUAL_RATIO, retry_starts: RETRY_STARTS, retry_screen_ratio: RETRY_SCREEN_RATIO, finish_all_seam: FINISH_ALL_SEAM, finish_all_orientation: FINISH_ALL_ORIENTATION, spectral_sparse: false, refined_sparse: true, polish: Some(PolishOptions::default()), loose_starts: LOOSE_STARTS, loose_time: LOOSE_TIME, loose_screen_ratio: LOOSE_SCREEN_RATIO, reverse_residual: REVERSE_RESIDUAL }
+        CorrespondOptions { sparse: MatchOptions { second_look: None, ..MatchOptions::default() }, k_sparse: 50, dense: Some(DenseOptions::default()), screen_candidates: 4, screen_samples: 32, start: Start::Auto, landmark_ratio: LANDMARK_RATIO, repair: Some(RepairOptions::default()), repair_samples: 64, final_candidates: 1, free_final: true, choice: StartChoice::Ranks, final_orientation_power: 4, final_residual_power: 3.0, final_seam_power: FINAL_SEAM_POWER, final_seam_floor: FINAL_SEAM_FLOOR, retry_orientation: RETRY_ORIENTATION, retry_margin: RETRY_MARGIN, retry_seam: RETRY_SEAM, retry_turned: RETRY_TURNED, retry_residual_ratio: RETRY_RESIDUAL_RATIO, retry_starts: RETRY_STARTS, retry_screen_ratio: RETRY_SCREEN_RATIO, finish_all_seam: FINISH_ALL_SEAM, finish_all_orientation: FINISH_ALL_ORIENTATION, finish_all_slack: FINISH_ALL_SLACK, spectral_sparse: false, refined_sparse: true, polish: Some(PolishOptions::default()), loose_starts: LOOSE_STARTS, loose_time: LOOSE_TIME, loose_screen_ratio: LOOSE_SCREEN_RATIO, reverse_residual: REVERSE_RESIDUAL }
     }
 }
 
@@ -714,7 +720,7 @@ pub fn correspond(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progress
             }
             // A kept map that is still torn (a long seam) and turns some of the area over:
             // every distinct screened start not finished yet is finished too; of those that
-            // score lower, the least torn replaces it.
+            // score lower (within the slack), the least torn replaces it.
             if let Some(kept_score) = best.as_ref().filter(|(_, b)| b.seam > opts.finish_all_seam && b.dm.orientation_agreement < opts.finish_all_orientation).map(|(_, b)| b.score) {
                 let more = untaken(finals.iter().map(|f| f.start).collect());
                 if !more.is_empty() {
@@ -729,7 +735,7 @@ pub fn correspond(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progress
                     Ok((ci, f))
                 }).collect::<Result<Vec<_>>>()?;
                 let scored: Vec<(f64, f64)> = done.iter().map(|(_, f)| (f.score, f.seam)).collect();
-                if let Some(i) = least_torn_below(kept_score, &scored) {
+                if let Some(i) = least_torn_below(opts.finish_all_slack * kept_score, &scored) {
                     best = Some(done.swap_remove(i));
                 }
             }
@@ -807,10 +813,10 @@ pub fn correspond(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progress
 }
 
 /// Of the maps `(score, seam)`, the one with the shortest seam among those that score below
-/// `kept_score` (ties: the first); None when none does. The choice of
+/// `bound` (ties: the first); None when none does. The choice of
 /// [`CorrespondOptions::finish_all_seam`].
-fn least_torn_below(kept_score: f64, maps: &[(f64, f64)]) -> Option<usize> {
-    (0..maps.len()).filter(|&i| maps[i].0 < kept_score).min_by(|&x, &y| maps[x].1.total_cmp(&maps[y].1).then(x.cmp(&y)))
+fn least_torn_below(bound: f64, maps: &[(f64, f64)]) -> Option<usize> {
+    (0..maps.len()).filter(|&i| maps[i].0 < bound).min_by(|&x, &y| maps[x].1.total_cmp(&maps[y].1).then(x.cmp(&y)))
 }
 
 #[cfg(test)]
@@ -819,7 +825,7 @@ mod tests {
 
     #[test]
     fn the_least_torn_of_the_maps_that_score_lower_is_chosen() {
-        // (score, seam): the shortest seam overall (index 3) scores higher than the kept map.
+        // (score, seam): the shortest seam overall (index 3) scores above the bound.
         let maps = [(0.5, 0.9), (0.2, 0.6), (0.9, 0.1), (1.5, 0.05), (0.7, 0.6)];
         assert_eq!(least_torn_below(1.0, &maps), Some(2));
         assert_eq!(least_torn_below(0.8, &maps), Some(1), "ties on the seam go to the first");

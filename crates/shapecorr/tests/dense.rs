@@ -205,7 +205,8 @@ fn the_retry_finishes_only_starts_screened_below_the_kept_one() {
 
 /// `finish_all_seam`: when the kept map's seam is longer than it (and its orientation
 /// agreement below `finish_all_orientation`), every distinct screened start is finished, and
-/// of those that score lower than the kept map the one with the shortest seam replaces it.
+/// of those that score below `finish_all_slack` times the kept map's score the one with the
+/// shortest seam replaces it.
 #[test]
 fn a_torn_map_finishes_every_start_and_keeps_the_least_torn_lower_score() {
     let (pa, pb) = perturbed_sphere(7, 0.01);
@@ -230,10 +231,11 @@ fn a_torn_map_finishes_every_start_and_keeps_the_least_torn_lower_score() {
     assert_eq!(c.finals.iter().filter(|f| f.kept).count(), 1);
     let kept = c.finals.iter().find(|f| f.kept).unwrap();
     assert_eq!(c.dense.as_ref().unwrap().map.images, kept.map.images);
-    let lower: Vec<_> = c.finals[1..].iter().filter(|f| f.score < c.finals[0].score).collect();
+    let bound = o.finish_all_slack * c.finals[0].score;
+    let lower: Vec<_> = c.finals[1..].iter().filter(|f| f.score < bound).collect();
     match lower.iter().map(|f| f.seam).min_by(f64::total_cmp) {
         None => assert_eq!(kept.start, c.finals[0].start),
-        Some(least) => assert!(kept.start != c.finals[0].start && kept.score < c.finals[0].score && kept.seam == least),
+        Some(least) => assert!(kept.start != c.finals[0].start && kept.score < bound && kept.seam == least),
     }
     // Not for a seam at the threshold (strictly longer only), nor for an agreement at it.
     o.finish_all_seam = plain.finals[0].seam;
