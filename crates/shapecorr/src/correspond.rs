@@ -687,6 +687,17 @@ pub fn correspond(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progress
                 }
                 more
             };
+            // Finishes the starts `more` in parallel; their timings and final maps are recorded
+            // in order.
+            let finish_more = |more: &[usize], timings: &mut Vec<(String, f64)>, finals: &mut Vec<FinalMap>| -> Result<Vec<(usize, Finished)>> {
+                let done: Vec<Result<Finished>> = more.par_iter().map(|&ci| finish_start(solver, b, rows_b, metric, repair_opts, wks_residual.as_ref(), opts, quick_maps[ci].clone())).collect();
+                more.iter().copied().zip(done).map(|(ci, f)| {
+                    let f = f?;
+                    timings.push((format!("dense_final_{}", finals.len() + 1), f.seconds));
+                    finals.push(f.final_map(ci));
+                    Ok((ci, f))
+                }).collect()
+            };
             if let Some((kept_o, kept_r)) = best.as_ref().filter(|(_, b)| b.dm.orientation_agreement < opts.retry_orientation || b.seam > opts.retry_seam || unmended(b)).map(|(_, b)| (b.dm.orientation_agreement, b.residual)) {
                 // The starts to try follow from the screening alone, so they are finished in
                 // parallel, then judged in order.
@@ -705,11 +716,7 @@ pub fn correspond(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progress
                     progress(&format!("dense stage: retry (the kept map turns {:.0}% of the area over, or has a long seam or a part its repair turned over); full maps from {} more starts", 100.0 * (1.0 - kept_o), more.len()));
                 }
                 // (A landmark-free start finished in its own thread is among `starts`, so not here.)
-                let done: Vec<Result<Finished>> = more.par_iter().map(|&ci| finish_start(solver, b, rows_b, metric, repair_opts, wks_residual.as_ref(), opts, quick_maps[ci].clone())).collect();
-                for (n, (&ci, f)) in more.iter().zip(done).enumerate() {
-                    let f = f?;
-                    timings.push((format!("dense_final_{}", starts.len() + n + 1), f.seconds));
-                    finals.push(f.final_map(ci));
+                for (ci, f) in finish_more(&more, &mut timings, &mut finals)? {
                     // A half turn of a body can be more direct than a partly flipped map and less
                     // distorted; its WKS residual gives it away.
                     let residual_ok = !(f.residual > opts.retry_residual_ratio * kept_r);
@@ -726,20 +733,13 @@ pub fn correspond(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progress
                 if !more.is_empty() {
                     progress(&format!("dense stage: the kept map has a long seam; full maps from {} more starts", more.len()));
                 }
-                let done: Vec<Result<Finished>> = more.par_iter().map(|&ci| finish_start(solver, b, rows_b, metric, repair_opts, wks_residual.as_ref(), opts, quick_maps[ci].clone())).collect();
-                let n0 = finals.len();
-                let mut done = more.iter().copied().zip(done).enumerate().map(|(n, (ci, f))| {
-                    let f = f?;
-                    timings.push((format!("dense_final_{}", n0 + n + 1), f.seconds));
-                    finals.push(f.final_map(ci));
-                    Ok((ci, f))
-                }).collect::<Result<Vec<_>>>()?;
+                let mut done = finish_more(&more, &mut timings, &mut finals)?;
                 let scored: Vec<(f64, f64)> = done.iter().map(|(_, f)| (f.score, f.seam)).collect();
                 if let Some(i) = least_torn_below(opts.finish_all_slack * kept_score, &scored) {
                     best = Some(done.swap_remove(i));
                 }
             }
-            if let Some((ci, Finished { mut dm, rounds, residual: res, distortion: measured, seam: kept_seam, .. })) = best {
+            if let Some((ci, Finished { mut dm, rounds, residual: mut res, distortion: measured, seam: kept_seam, .. })) = best {
                 for f in finals.iter_mut() {
                     f.kept = f.start == ci;
                 }
@@ -769,7 +769,6 @@ pub fn correspond(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progress
                     }
                     timings.push(("transport_polish".to_string(), t.elapsed().as_secs_f64()));
                 }
-                let mut res = res;
                 // (Not for meshes that need the neighbourhood search: the inversion is exact.)
                 if let Some(w) = wks_residual.as_ref().filter(|_| opts.reverse_residual.is_finite() && solver.local_search().is_none()) {
                     let kept_residual = w.of(&dm.map.images);

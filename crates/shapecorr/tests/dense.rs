@@ -724,9 +724,11 @@ fn loose_starts_screen_reversing_candidates_again_as_direct_maps() {
 #[test]
 fn invert_map_of_a_permutation_is_its_inverse() {
     use shapecorr::correspond::invert_map;
-    let (pa, pb) = permuted_sphere(3);
+    // A of `permuted_sphere(3)`; its copy B needs no spectrum here.
+    let pa = Prepared::new(shapes::bumpy_sphere(3, 0.25), 60).unwrap();
     let n = pa.mesh.num_vertices();
-    // Vertex i of A is vertex perm[i] of B, so B to A sends perm[i] to i.
+    // Vertex i of A is vertex perm[i] of B (as in `permuted_sphere`), so B to A sends perm[i]
+    // to i.
     let perm = Rng::new(3).permutation(n);
     let mut ba = vec![0; n];
     for (i, &j) in perm.iter().enumerate() {
@@ -741,7 +743,6 @@ fn invert_map_of_a_permutation_is_its_inverse() {
     assert_eq!(inv.len(), n);
     assert!(inv.iter().all(|&w| w < coarse.len()));
     assert!(coarse.iter().all(|&v| coarse[inv[v]] == v));
-    let _ = pb;
 }
 
 #[test]
