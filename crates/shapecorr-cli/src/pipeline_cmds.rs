@@ -243,6 +243,11 @@ pub struct PipelineArgs {
     /// orientation agreement at most 0.1 lower). inf: off.
     #[arg(long, default_value_t = CorrespondOptions::default().reverse_residual)]
     pub reverse_residual: f64,
+    /// Reverse check for torn maps: when the kept map's seam is longer than this, B is matched
+    /// to A too, and the inverted map replaces the kept one when its final score is lower
+    /// (`inf`: off).
+    #[arg(long, default_value_t = CorrespondOptions::default().reverse_seam)]
+    pub reverse_seam: f64,
     /// Skip ZoomOut (use the pointwise map of the fitted functional map).
     #[arg(long)]
     pub no_zoomout: bool,
@@ -364,6 +369,7 @@ impl PipelineArgs {
             ("--loose-time", self.loose_time, true),
             ("--loose-screen-ratio", self.loose_screen_ratio, true),
             ("--reverse-residual", self.reverse_residual, true),
+            ("--reverse-seam", self.reverse_seam, true),
             ("--transport-epsilon", self.transport_epsilon, true),
             ("--transport-relax", self.transport_relax, true),
             ("--repair-factor", self.repair_factor, true),
@@ -478,7 +484,7 @@ impl PipelineArgs {
             o => bail!("unknown --repair-start '{o}': embedding or fit"),
         };
         let repair = Some(shapecorr::dense::repair::RepairOptions { rounds: self.repair_rounds, outlier_factor: self.repair_factor, k_start: self.repair_k_start, start: repair_start, anchor_weight: self.repair_anchor_weight, anchor_until: self.repair_anchor_until, anchor_trigger: self.repair_anchor_trigger, residual_ratio: self.repair_residual_ratio, residual_seam: !self.repair_residual_any_seam, ..Default::default() });
-        Ok(CorrespondOptions { sparse, k_sparse: self.k_sparse, dense, start, landmark_ratio: self.landmark_ratio, repair, final_candidates: self.final_candidates, free_final: !self.no_free_final, choice, final_orientation_power: self.final_power, final_residual_power: self.final_residual_power, final_seam_power: self.final_seam_power, final_seam_floor: self.final_seam_floor, retry_seam: self.retry_seam, retry_turned: self.retry_turned, retry_residual_ratio: self.retry_residual_ratio, retry_orientation: self.retry_orientation, retry_margin: self.retry_margin, retry_starts: self.retry_starts, retry_screen_ratio: self.retry_screen_ratio, finish_all_seam: self.finish_all_seam, finish_all_orientation: self.finish_all_orientation, finish_all_slack: self.finish_all_slack, loose_starts: self.loose_starts, loose_time: self.loose_time, loose_screen_ratio: self.loose_screen_ratio, reverse_residual: self.reverse_residual, spectral_sparse: self.spectral_sparse, refined_sparse: !self.no_refined_sparse, polish: (self.transport_iterations > 0).then_some(PolishOptions { transport: TransportOptions { neighbours: self.transport_neighbours, epsilon: self.transport_epsilon, iterations: self.transport_iterations, relax: self.transport_relax }, from: self.polish_from, ..Default::default() }), ..Default::default() })
+        Ok(CorrespondOptions { sparse, k_sparse: self.k_sparse, dense, start, landmark_ratio: self.landmark_ratio, repair, final_candidates: self.final_candidates, free_final: !self.no_free_final, choice, final_orientation_power: self.final_power, final_residual_power: self.final_residual_power, final_seam_power: self.final_seam_power, final_seam_floor: self.final_seam_floor, retry_seam: self.retry_seam, retry_turned: self.retry_turned, retry_residual_ratio: self.retry_residual_ratio, retry_orientation: self.retry_orientation, retry_margin: self.retry_margin, retry_starts: self.retry_starts, retry_screen_ratio: self.retry_screen_ratio, finish_all_seam: self.finish_all_seam, finish_all_orientation: self.finish_all_orientation, finish_all_slack: self.finish_all_slack, loose_starts: self.loose_starts, loose_time: self.loose_time, loose_screen_ratio: self.loose_screen_ratio, reverse_residual: self.reverse_residual, reverse_seam: self.reverse_seam, spectral_sparse: self.spectral_sparse, refined_sparse: !self.no_refined_sparse, polish: (self.transport_iterations > 0).then_some(PolishOptions { transport: TransportOptions { neighbours: self.transport_neighbours, epsilon: self.transport_epsilon, iterations: self.transport_iterations, relax: self.transport_relax }, from: self.polish_from, ..Default::default() }), ..Default::default() })
     }
 
     fn fine(&self) -> usize {
@@ -503,7 +509,7 @@ impl PipelineArgs {
             "second_look_ratio": self.second_look_ratio(), "second_look_starts": self.second_look_starts, "second_look_oriented": self.second_look_oriented, "second_look_repair_rounds": self.second_look_repair_rounds,
             "second_look_loose": self.second_look_loose, "second_look_loose_time": self.second_look_loose_time, "second_look_loose_ratio": self.second_look_loose_ratio,
             "k_sparse": self.k_sparse, "k": self.k, "dense": !self.sparse, "k_fit": self.k_fit, "mu_lap": self.mu_lap, "mu_orient": self.mu_orient, "mu_dcomm": self.mu_dcomm, "repair_rounds": self.repair_rounds, "final_candidates": self.final_candidates, "free_final": !self.no_free_final, "repair_factor": self.repair_factor, "repair_k_start": self.repair_k_start, "repair_anchor_weight": self.repair_anchor_weight, "repair_anchor_until": self.repair_anchor_until, "repair_anchor_trigger": self.repair_anchor_trigger, "repair_residual_ratio": self.repair_residual_ratio, "repair_residual_any_seam": self.repair_residual_any_seam,
-            "wks": self.wks, "landmark_times": self.landmark_times, "landmark_weight": self.landmark_weight, "zoomout": !self.no_zoomout, "zoomout_step": self.zoomout_step, "start": self.start, "start_choice": self.start_choice, "final_power": self.final_power, "final_residual_power": self.final_residual_power, "final_seam_power": self.final_seam_power, "final_seam_floor": self.final_seam_floor, "retry_seam": self.retry_seam, "retry_turned": self.retry_turned, "retry_residual_ratio": self.retry_residual_ratio, "repair_start": self.repair_start, "retry_orientation": self.retry_orientation, "retry_margin": self.retry_margin, "retry_starts": self.retry_starts, "retry_screen_ratio": self.retry_screen_ratio, "finish_all_seam": self.finish_all_seam, "finish_all_orientation": self.finish_all_orientation, "finish_all_slack": self.finish_all_slack, "loose_starts": self.loose_starts, "loose_time": self.loose_time, "loose_screen_ratio": self.loose_screen_ratio, "reverse_residual": self.reverse_residual, "refined_sparse": !self.sparse && !self.no_refined_sparse, "landmark_ratio": self.landmark_ratio, "zoomout_subsample": self.zoomout_subsample, "transport_iterations": self.transport_iterations, "transport_neighbours": self.transport_neighbours, "transport_epsilon": self.transport_epsilon, "transport_relax": self.transport_relax, "polish_from": self.polish_from, "exact_nn_max": self.exact_nn_max,
+            "wks": self.wks, "landmark_times": self.landmark_times, "landmark_weight": self.landmark_weight, "zoomout": !self.no_zoomout, "zoomout_step": self.zoomout_step, "start": self.start, "start_choice": self.start_choice, "final_power": self.final_power, "final_residual_power": self.final_residual_power, "final_seam_power": self.final_seam_power, "final_seam_floor": self.final_seam_floor, "retry_seam": self.retry_seam, "retry_turned": self.retry_turned, "retry_residual_ratio": self.retry_residual_ratio, "repair_start": self.repair_start, "retry_orientation": self.retry_orientation, "retry_margin": self.retry_margin, "retry_starts": self.retry_starts, "retry_screen_ratio": self.retry_screen_ratio, "finish_all_seam": self.finish_all_seam, "finish_all_orientation": self.finish_all_orientation, "finish_all_slack": self.finish_all_slack, "loose_starts": self.loose_starts, "loose_time": self.loose_time, "loose_screen_ratio": self.loose_screen_ratio, "reverse_residual": self.reverse_residual, "reverse_seam": self.reverse_seam, "refined_sparse": !self.sparse && !self.no_refined_sparse, "landmark_ratio": self.landmark_ratio, "zoomout_subsample": self.zoomout_subsample, "transport_iterations": self.transport_iterations, "transport_neighbours": self.transport_neighbours, "transport_epsilon": self.transport_epsilon, "transport_relax": self.transport_relax, "polish_from": self.polish_from, "exact_nn_max": self.exact_nn_max,
         })
     }
 }
@@ -631,7 +637,7 @@ fn polish_json(c: &Correspondence) -> serde_json::Value {
 /// The reverse check's report (null when it did not run).
 fn reverse_json(c: &Correspondence) -> serde_json::Value {
     match &c.reverse {
-        Some(r) => json!({"accepted": r.accepted, "residual_kept": r.residual_kept, "residual_reversed": r.residual_reversed, "orientation_kept": r.orientation_kept, "orientation_reversed": r.orientation_reversed, "seconds": r.seconds}),
+        Some(r) => json!({"accepted": r.accepted, "residual_kept": r.residual_kept, "residual_reversed": r.residual_reversed, "orientation_kept": r.orientation_kept, "orientation_reversed": r.orientation_reversed, "distortion_kept": r.distortion_kept, "distortion_reversed": r.distortion_reversed, "seam_kept": r.seam_kept, "seam_reversed": r.seam_reversed, "by_residual": r.by_residual, "by_seam": r.by_seam, "score_kept": r.score_kept, "score_reversed": r.score_reversed, "seconds": r.seconds}),
         None => serde_json::Value::Null,
     }
 }

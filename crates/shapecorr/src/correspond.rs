@@ -175,6 +175,16 @@ pub struct CorrespondOptions {
     /// many more TOSCA_r pairs for no gain there (see the README). The sparse candidates stay
     /// those of A to B; the refined candidate is taken from the kept map.
     pub reverse_residual: f64,
+    /// Reverse check for torn maps: when the kept map's seam ([`crate::dense::seam::seam_length`],
+    /// after the transport polish) is longer than this, B is matched to A too, and the inverted
+    /// map replaces the kept one when its final score (the score of [`CorrespondOptions::final_orientation_power`]:
+    /// distortion at the repair samples, orientation agreement, WKS residual and seam, all A to
+    /// B) is lower. `f64::INFINITY`: off. Either trigger runs the check once; the inverted map
+    /// is taken when the rule of its trigger accepts it. Default [`REVERSE_SEAM`], 0.5: replayed
+    /// on runs that matched every pair with a seam above 0.3 both ways, it ran on 31 of the 284
+    /// TOSCA_r pairs and 26 of the 190 FAUST_r pairs and lowered their means by 0.065 and 0.037
+    /// (see the README).
+    pub reverse_seam: f64,
 }
 
 /// What the reverse check did ([`CorrespondOptions::reverse_residual`]).
@@ -186,6 +196,20 @@ pub struct ReverseReport {
     /// Orientation agreement of the kept map and of the inverted map.
     pub orientation_kept: f64,
     pub orientation_reversed: f64,
+    /// Mean geodesic distortion at the repair's samples (units of sqrt(area)) of the kept map
+    /// and of the inverted map.
+    pub distortion_kept: f64,
+    pub distortion_reversed: f64,
+    /// Seam ([`crate::dense::seam::seam_length`]) of the kept map and of the inverted map.
+    pub seam_kept: f64,
+    pub seam_reversed: f64,
+    /// Which triggers ran the check: the kept map's residual, its seam.
+    pub by_residual: bool,
+    pub by_seam: bool,
+    /// Final scores (see [`CorrespondOptions::reverse_seam`]) of the kept map and of the
+    /// inverted map.
+    pub score_kept: f64,
+    pub score_reversed: f64,
     /// Whether the inverted map replaced the kept one.
     pub accepted: bool,
     /// The inverted map (A to B), for diagnostics and benchmarks.
@@ -274,6 +298,8 @@ pub const LOOSE_TIME: f64 = 0.05;
 pub const LOOSE_SCREEN_RATIO: f64 = 1.0;
 /// Default of [`CorrespondOptions::reverse_residual`] (see the README for the measurements).
 pub const REVERSE_RESIDUAL: f64 = 0.5;
+/// Default of [`CorrespondOptions::reverse_seam`] (see the README for the measurements).
+pub const REVERSE_SEAM: f64 = 0.5;
 /// Default of [`CorrespondOptions::retry_screen_ratio`].
 pub const RETRY_SCREEN_RATIO: f64 = 1.0;
 /// Defaults of [`CorrespondOptions::finish_all_seam`], [`CorrespondOptions::finish_all_orientation`]
@@ -297,7 +323,7 @@ pub enum Start {
 
 impl Default for CorrespondOptions {
     fn default() -> Self {
-        CorrespondOptions { sparse: MatchOptions { second_look: None, ..MatchOptions::default() }, k_sparse: 50, dense: Some(DenseOptions::default()), screen_candidates: 4, screen_samples: 32, start: Start::Auto, landmark_ratio: LANDMARK_RATIO, repair: Some(RepairOptions::default()), repair_samples: 64, final_candidates: 1, free_final: true, choice: StartChoice::Ranks, final_orientation_power: 4, final_residual_power: 3.0, final_seam_power: FINAL_SEAM_POWER, final_seam_floor: FINAL_SEAM_FLOOR, retry_orientation: RETRY_ORIENTATION, retry_margin: RETRY_MARGIN, retry_seam: RETRY_SEAM, retry_turned: RETRY_TURNED, retry_residual_ratio: RETRY_RESIDUAL_RATIO, retry_starts: RETRY_STARTS, retry_screen_ratio: RETRY_SCREEN_RATIO, finish_all_seam: FINISH_ALL_SEAM, finish_all_orientation: FINISH_ALL_ORIENTATION, finish_all_slack: FINISH_ALL_SLACK, spectral_sparse: false, refined_sparse: true, polish: Some(PolishOptions::default()), loose_starts: LOOSE_STARTS, loose_time: LOOSE_TIME, loose_screen_ratio: LOOSE_SCREEN_RATIO, reverse_residual: REVERSE_RESIDUAL }
+        CorrespondOptions { sparse: MatchOptions { second_look: None, ..MatchOptions::default() }, k_sparse: 50, dense: Some(DenseOptions::default()), screen_candidates: 4, screen_samples: 32, start: Start::Auto, landmark_ratio: LANDMARK_RATIO, repair: Some(RepairOptions::default()), repair_samples: 64, final_candidates: 1, free_final: true, choice: StartChoice::Ranks, final_orientation_power: 4, final_residual_power: 3.0, final_seam_power: FINAL_SEAM_POWER, final_seam_floor: FINAL_SEAM_FLOOR, retry_orientation: RETRY_ORIENTATION, retry_margin: RETRY_MARGIN, retry_seam: RETRY_SEAM, retry_turned: RETRY_TURNED, retry_residual_ratio: RETRY_RESIDUAL_RATIO, retry_starts: RETRY_STARTS, retry_screen_ratio: RETRY_SCREEN_RATIO, finish_all_seam: FINISH_ALL_SEAM, finish_all_orientation: FINISH_ALL_ORIENTATION, finish_all_slack: FINISH_ALL_SLACK, spectral_sparse: false, refined_sparse: true, polish: Some(PolishOptions::default()), loose_starts: LOOSE_STARTS, loose_time: LOOSE_TIME, loose_screen_ratio: LOOSE_SCREEN_RATIO, reverse_residual: REVERSE_RESIDUAL, reverse_seam: REVERSE_SEAM }
     }
 }
 
@@ -435,6 +461,16 @@ fn best_by_ranks(pool: &[usize], screening: &[Screening]) -> Option<usize> {
 
 /// Sparse candidates from A to B, then (with `opts.dense`) a dense map from the best one.
 pub fn correspond(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progress: &mut dyn FnMut(&str)) -> Result<Correspondence> {
+    // Each source vertex is marched from once for all stages (rows of up to 2^24 distances
+    // per shape are kept: 128 MB, about 670 rows of a 25k-vertex mesh).
+    let (rows_a, rows_b) = (CachedRows::new(&a.fm, ROW_CACHE_LIMIT), CachedRows::new(&b.fm, ROW_CACHE_LIMIT));
+    correspond_with(a, b, opts, progress, &rows_a, &rows_b)
+}
+
+/// [`correspond`] with the distance rows of A and B kept in `rows_a` and `rows_b` (caches of
+/// `a.fm` and `b.fm`), which may hold rows already: the reverse check matches B to A with the
+/// same caches swapped, so no vertex is marched from twice.
+fn correspond_with(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progress: &mut dyn FnMut(&str), rows_a: &CachedRows<'_>, rows_b: &CachedRows<'_>) -> Result<Correspondence> {
     if opts.k_sparse < 2 {
         return Err(Error::InvalidArgument("k_sparse must be at least 2".into()));
     }
@@ -462,12 +498,9 @@ pub fn correspond(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progress
     // The dense solver and the screening's samples of A are set up while the sparse stage runs;
     // then the landmark-free start, which needs no sparse candidate, is screened there too.
     let repair_opts = opts.repair.clone().unwrap_or(RepairOptions { rounds: 0, ..Default::default() });
-    // Each source vertex is marched from once for all stages (rows of up to 2^24 distances
-    // per shape are kept: 128 MB, about 670 rows of a 25k-vertex mesh).
-    let (rows_a, rows_b) = (CachedRows::new(&a.fm, ROW_CACHE_LIMIT), CachedRows::new(&b.fm, ROW_CACHE_LIMIT));
     let (sparse, dense_setup) = std::thread::scope(|scope| {
         let setup = opts.dense.as_ref().map(|d| {
-            let (da, db, rows_a, rows_b) = (&da, &db, &rows_a, &rows_b);
+            let (da, db, rows_a, rows_b) = (&da, &db, rows_a, rows_b);
             scope.spawn(move || -> Result<Setup> {
                 let t = Instant::now();
                 let solver = DenseSolver::new(da, db, d)?;
@@ -486,8 +519,8 @@ pub fn correspond(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progress
             })
         });
         let sparse = match_shapes(
-            &MatchShape { mesh: &a.mesh, fm: &a.fm, rows: Some(&rows_a), lb: &a.lb, pairs: &pa },
-            &MatchShape { mesh: &b.mesh, fm: &b.fm, rows: Some(&rows_b), lb: &b.lb, pairs: &pb },
+            &MatchShape { mesh: &a.mesh, fm: &a.fm, rows: Some(rows_a), lb: &a.lb, pairs: &pa },
+            &MatchShape { mesh: &b.mesh, fm: &b.fm, rows: Some(rows_b), lb: &b.lb, pairs: &pb },
             &sopts,
             progress,
         );
@@ -514,7 +547,7 @@ pub fn correspond(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progress
         // The repair's samples: the first `nr` of `all`.
         let repair_metric = SampleMetric { samples: all.samples[..nr].to_vec(), rows: all.rows[..nr].to_vec() };
         std::thread::scope(|scope| -> Result<()> {
-            let (solver, wks_residual, repair_opts, rows_b, repair_metric) = (&solver, &wks_residual, &repair_opts, &rows_b, &repair_metric);
+            let (solver, wks_residual, repair_opts, rows_b, repair_metric) = (&solver, &wks_residual, &repair_opts, rows_b, &repair_metric);
             let mut finished = free_c0.map(|c0| scope.spawn(move || finish_start(solver, b, rows_b, Some(repair_metric), repair_opts, wks_residual.as_ref(), opts, c0)));
             let t = Instant::now();
             let sb = 1.0 / b.area().sqrt();
@@ -770,26 +803,36 @@ pub fn correspond(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progress
                     timings.push(("transport_polish".to_string(), t.elapsed().as_secs_f64()));
                 }
                 // (Not for meshes that need the neighbourhood search: the inversion is exact.)
-                if let Some(w) = wks_residual.as_ref().filter(|_| opts.reverse_residual.is_finite() && solver.local_search().is_none()) {
+                if let Some(w) = wks_residual.as_ref().filter(|_| (opts.reverse_residual.is_finite() || opts.reverse_seam.is_finite()) && solver.local_search().is_none()) {
                     let kept_residual = w.of(&dm.map.images);
-                    if kept_residual > opts.reverse_residual {
+                    let seam = |images: &[usize]| crate::dense::seam::seam_length(&a.mesh, &b.mesh, images, crate::dense::seam::SEAM_STRETCH);
+                    let seam_kept = seam(&dm.map.images);
+                    let (by_residual, by_seam) = (kept_residual > opts.reverse_residual, seam_kept > opts.reverse_seam);
+                    if by_residual || by_seam {
                         let t = Instant::now();
-                        progress(&format!("dense stage: WKS residual {kept_residual:.3}: matching B to A too"));
-                        let ropts = CorrespondOptions { reverse_residual: f64::INFINITY, refined_sparse: false, ..opts.clone() };
-                        let rc = correspond(b, a, &ropts, &mut |m: &str| progress(&format!("reverse (B to A): {m}")))?;
+                        progress(&format!("dense stage: WKS residual {kept_residual:.3}, seam {seam_kept:.2}: matching B to A too"));
+                        let ropts = CorrespondOptions { reverse_residual: f64::INFINITY, reverse_seam: f64::INFINITY, refined_sparse: false, ..opts.clone() };
+                        let rc = correspond_with(b, a, &ropts, &mut |m: &str| progress(&format!("reverse (B to A): {m}")), rows_b, rows_a)?;
                         if let Some(rd) = rc.dense {
                             let map = VertexMap { images: invert_map(&a.pairs, &rd.map.images, REVERSE_BASIS) };
                             let (r, o) = (w.of(&map.images), orientation_agreement(&a.mesh, &b.mesh, &map.images));
                             let orientation_kept = dm.orientation_agreement;
-                            let accepted = r < kept_residual && o >= orientation_kept - REVERSE_ORIENTATION_DROP;
+                            let seam_reversed = seam(&map.images);
+                            let distortion_kept = distortion;
+                            let distortion_reversed = mean_distortion(&repair_metric.distortion(rows_b, b.area(), &map.images)?.1);
+                            let score_kept = final_score(opts, distortion_kept, orientation_kept, kept_residual, seam_kept);
+                            let score_reversed = final_score(opts, distortion_reversed, o, r, seam_reversed);
+                            // By the residual: a lower residual without losing much orientation;
+                            // by the seam: a lower final score.
+                            let accepted = (by_residual && r < kept_residual && o >= orientation_kept - REVERSE_ORIENTATION_DROP) || (by_seam && score_reversed < score_kept);
                             if accepted {
                                 // Its functional maps are the reverse map's, transposed: the
                                 // pull-back of A's functions onto B is `c_ab` here.
                                 dm = DenseMap { map: map.clone(), c_ba: rd.c_ab, c_ab: rd.c_ba, orientation_agreement: o, zoomout_iterations: rd.zoomout_iterations, timings: rd.timings };
-                                distortion = mean_distortion(&repair_metric.distortion(rows_b, b.area(), &dm.map.images)?.1);
+                                distortion = distortion_reversed;
                                 res = r;
                             }
-                            reverse = Some(ReverseReport { residual_kept: kept_residual, residual_reversed: r, orientation_kept, orientation_reversed: o, accepted, map, seconds: t.elapsed().as_secs_f64() });
+                            reverse = Some(ReverseReport { residual_kept: kept_residual, residual_reversed: r, orientation_kept, orientation_reversed: o, distortion_kept, distortion_reversed, seam_kept, seam_reversed, by_residual, by_seam, score_kept, score_reversed, accepted, map, seconds: t.elapsed().as_secs_f64() });
                         }
                         timings.push(("reverse".to_string(), t.elapsed().as_secs_f64()));
                     }
@@ -924,15 +967,24 @@ fn finish_start(solver: &DenseSolver<'_>, b: &Prepared, rows: &dyn DistanceRows,
     let seconds = t.elapsed().as_secs_f64();
     // Less distortion wins; a map that turns faces over pays for it.
     let residual = wks.map_or(f64::NAN, |w| w.of(&dm.map.images));
-    let mut score = oriented_distortion(distortion, dm.orientation_agreement, opts.final_orientation_power);
+    let seam = crate::dense::seam::seam_length(solver.shapes().0.mesh, &b.mesh, &dm.map.images, crate::dense::seam::SEAM_STRETCH);
+    let score = final_score(opts, distortion, dm.orientation_agreement, residual, seam);
+    Ok(Finished { score, seam, residual, distortion, dm, rounds, seconds })
+}
+
+/// The final score of a finished map (lower is better): its mean `distortion` at the repair
+/// samples over its orientation agreement to [`CorrespondOptions::final_orientation_power`],
+/// times its WKS `residual` (when finite) to `final_residual_power`, times its `seam`
+/// (at least `final_seam_floor`) to `final_seam_power`.
+fn final_score(opts: &CorrespondOptions, distortion: f64, orientation_agreement: f64, residual: f64, seam: f64) -> f64 {
+    let mut score = oriented_distortion(distortion, orientation_agreement, opts.final_orientation_power);
     if residual.is_finite() {
         score *= residual.max(1e-300).powf(opts.final_residual_power);
     }
-    let seam = crate::dense::seam::seam_length(solver.shapes().0.mesh, &b.mesh, &dm.map.images, crate::dense::seam::SEAM_STRETCH);
     if opts.final_seam_power != 0.0 {
         score *= seam.max(opts.final_seam_floor).max(1e-300).powf(opts.final_seam_power);
     }
-    Ok(Finished { score, seam, residual, distortion, dm, rounds, seconds })
+    score
 }
 
 /// The dense map `dm` (A to B) as a sparse candidate at `samples` (vertices of A): pairs

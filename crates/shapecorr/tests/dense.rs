@@ -749,17 +749,20 @@ fn invert_map_of_a_permutation_is_its_inverse() {
 fn the_reverse_check_matches_b_to_a_and_keeps_the_better_map() {
     let (pa, pb) = perturbed_sphere(8, 0.002);
     let perm = Rng::new(8).permutation(pa.mesh.num_vertices());
+    // (The seam trigger is off here: see the next test.)
+    let quick = CorrespondOptions { reverse_seam: f64::INFINITY, ..quick_options() };
     // Off (inf), or at the default threshold with the small residual of a near copy: no report.
-    assert!(correspond(&pa, &pb, &CorrespondOptions { reverse_residual: f64::INFINITY, ..quick_options() }, &mut |_| {}).unwrap().reverse.is_none());
-    assert!(correspond(&pa, &pb, &quick_options(), &mut |_| {}).unwrap().reverse.is_none());
+    assert!(correspond(&pa, &pb, &CorrespondOptions { reverse_residual: f64::INFINITY, ..quick.clone() }, &mut |_| {}).unwrap().reverse.is_none());
+    assert!(correspond(&pa, &pb, &quick, &mut |_| {}).unwrap().reverse.is_none());
     // Always run (a threshold of 0): B is matched to A and the inverted map is right too.
-    let o = CorrespondOptions { reverse_residual: 0.0, ..quick_options() };
+    let o = CorrespondOptions { reverse_residual: 0.0, ..quick };
     let c = correspond(&pa, &pb, &o, &mut |_| {}).unwrap();
     let r = c.reverse.as_ref().expect("reverse report");
     let d = c.dense.as_ref().expect("dense map");
     let e = errors(&pb.mesh, &r.map.images, &perm);
     assert!(e.mean < 0.01, "inverted reverse map error {}", e.mean);
     assert!(r.residual_kept.is_finite() && r.residual_reversed.is_finite());
+    assert!(r.by_residual && !r.by_seam);
     assert_eq!(r.accepted, r.residual_reversed < r.residual_kept && r.orientation_reversed >= r.orientation_kept - 0.1, "{r:?}");
     if r.accepted {
         assert_eq!(d.map.images, r.map.images, "an accepted inverted map is the kept map");
@@ -770,4 +773,37 @@ fn the_reverse_check_matches_b_to_a_and_keeps_the_better_map() {
     assert!(errors(&pb.mesh, &d.map.images, &perm).mean < 0.01);
     // The sparse candidates stay those of A to B.
     assert!(c.sparse.candidates.iter().all(|k| k.pairs.iter().all(|&(i, j)| i < pa.mesh.num_vertices() && j < pb.mesh.num_vertices())));
+}
+
+/// `reverse_seam`: a kept map whose seam is longer than it runs the reverse check (strictly
+/// longer only), and the inverted map replaces it exactly when its final score is lower; the
+/// reported terms are those of the two maps and the scores are the final score of those terms.
+#[test]
+fn the_reverse_check_for_torn_maps_keeps_the_lower_final_score() {
+    let (pa, pb) = perturbed_sphere(8, 0.002);
+    let perm = Rng::new(8).permutation(pa.mesh.num_vertices());
+    let base = CorrespondOptions { reverse_residual: f64::INFINITY, ..quick_options() };
+    let plain = correspond(&pa, &pb, &CorrespondOptions { reverse_seam: f64::INFINITY, ..base.clone() }, &mut |_| {}).unwrap();
+    assert!(plain.reverse.is_none());
+    let plain_map = plain.dense.as_ref().expect("dense map").map.images.clone();
+    // Every seam is longer than -1.
+    let o = CorrespondOptions { reverse_seam: -1.0, ..base.clone() };
+    let c = correspond(&pa, &pb, &o, &mut |_| {}).unwrap();
+    let r = c.reverse.as_ref().expect("reverse report");
+    assert!(r.by_seam && !r.by_residual);
+    let seam = |images: &[usize]| shapecorr::dense::seam::seam_length(&pa.mesh, &pb.mesh, images, shapecorr::dense::seam::SEAM_STRETCH);
+    assert_eq!(r.seam_kept, seam(&plain_map));
+    assert_eq!(r.seam_reversed, seam(&r.map.images));
+    assert!((r.orientation_kept - orientation_agreement(&pa.mesh, &pb.mesh, &plain_map)).abs() < 1e-12);
+    let score = |d: f64, a: f64, res: f64, s: f64| d / a.max(1e-3).powi(o.final_orientation_power) * res.powf(o.final_residual_power) * s.max(o.final_seam_floor).powf(o.final_seam_power);
+    for (got, want) in [(r.score_kept, score(r.distortion_kept, r.orientation_kept, r.residual_kept, r.seam_kept)), (r.score_reversed, score(r.distortion_reversed, r.orientation_reversed, r.residual_reversed, r.seam_reversed))] {
+        assert!(got.is_finite() && got > 0.0 && (got - want).abs() <= 1e-12 * want, "{got} against {want}");
+    }
+    assert_eq!(r.accepted, r.score_reversed < r.score_kept, "{r:?}");
+    let kept = &c.dense.as_ref().unwrap().map.images;
+    assert_eq!(kept, if r.accepted { &r.map.images } else { &plain_map });
+    assert!(errors(&pb.mesh, &r.map.images, &perm).mean < 0.01);
+    // A threshold equal to the kept map's seam: no check.
+    let at = CorrespondOptions { reverse_seam: r.seam_kept, ..base };
+    assert!(correspond(&pa, &pb, &at, &mut |_| {}).unwrap().reverse.is_none());
 }
