@@ -180,14 +180,15 @@ pub struct CorrespondOptions {
     /// map replaces the kept one when its final score (the score of [`CorrespondOptions::final_orientation_power`]:
     /// distortion at the repair samples, orientation agreement, WKS residual and seam, all A to
     /// B) is lower. `f64::INFINITY`: off. Either trigger runs the check once; the inverted map
-    /// is taken when the rule of its trigger accepts it. Default [`REVERSE_SEAM`], 0.5: replayed
-    /// on runs that matched every pair with a seam above 0.3 both ways, it ran on 31 of the 284
-    /// TOSCA_r pairs and 26 of the 190 FAUST_r pairs and lowered their means by 0.065 and 0.037
-    /// (see the README).
+    /// is taken when the rule of its trigger accepts it. Default [`REVERSE_SEAM`], 0.5: on the
+    /// full benchmarks it ran on 31 of the 284 TOSCA_r pairs and 26 of the 190 FAUST_r pairs
+    /// and lowered the means by 0.064 and 0.037 (TOSCA_r pairs above 5: 17 -> 14), as replayed
+    /// on runs that matched every pair with a seam above 0.3 both ways (see the README).
     pub reverse_seam: f64,
 }
 
-/// What the reverse check did ([`CorrespondOptions::reverse_residual`]).
+/// What the reverse check did ([`CorrespondOptions::reverse_residual`],
+/// [`CorrespondOptions::reverse_seam`]).
 #[derive(Clone, Debug)]
 pub struct ReverseReport {
     /// WKS residual (A to B, see [`WksResidual`]) of the kept map and of the inverted map.
@@ -818,7 +819,9 @@ fn correspond_with(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progres
                             let (r, o) = (w.of(&map.images), orientation_agreement(&a.mesh, &b.mesh, &map.images));
                             let orientation_kept = dm.orientation_agreement;
                             let seam_reversed = seam(&map.images);
-                            let distortion_kept = distortion;
+                            // (Not measured when neither the polish nor the refined candidate
+                            // needed it.)
+                            let distortion_kept = if distortion.is_finite() { distortion } else { mean_distortion(&repair_metric.distortion(rows_b, b.area(), &dm.map.images)?.1) };
                             let distortion_reversed = mean_distortion(&repair_metric.distortion(rows_b, b.area(), &map.images)?.1);
                             let score_kept = final_score(opts, distortion_kept, orientation_kept, kept_residual, seam_kept);
                             let score_reversed = final_score(opts, distortion_reversed, o, r, seam_reversed);

@@ -804,6 +804,11 @@ fn the_reverse_check_for_torn_maps_keeps_the_lower_final_score() {
     assert_eq!(kept, if r.accepted { &r.map.images } else { &plain_map });
     assert!(errors(&pb.mesh, &r.map.images, &perm).mean < 0.01);
     // A threshold equal to the kept map's seam: no check.
-    let at = CorrespondOptions { reverse_seam: r.seam_kept, ..base };
+    let at = CorrespondOptions { reverse_seam: r.seam_kept, ..base.clone() };
     assert!(correspond(&pa, &pb, &at, &mut |_| {}).unwrap().reverse.is_none());
+    // Without the repair, the polish and the refined candidate nothing else measures the kept
+    // map's distortion: the check does, so both scores are finite.
+    let bare = CorrespondOptions { reverse_seam: -1.0, repair: None, polish: None, refined_sparse: false, free_final: false, ..base };
+    let r = correspond(&pa, &pb, &bare, &mut |_| {}).unwrap().reverse.expect("reverse report");
+    assert!(r.distortion_kept.is_finite() && r.score_kept.is_finite() && r.score_reversed.is_finite(), "{r:?}");
 }
