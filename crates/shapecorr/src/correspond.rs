@@ -773,13 +773,14 @@ fn correspond_with(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progres
                     best = Some(done.swap_remove(i));
                 }
             }
-            if let Some((ci, Finished { mut dm, rounds, residual: mut res, distortion: measured, seam: kept_seam, .. })) = best {
+            if let Some((ci, Finished { mut dm, rounds, residual: mut res, distortion: measured, seam: mut kept_seam, .. })) = best {
                 for f in finals.iter_mut() {
                     f.kept = f.start == ci;
                 }
                 // The kept map's distortion at the repair samples (unless it was measured, or
-                // neither the polish nor the refined candidate needs it).
-                let needed = opts.refined_sparse || (opts.polish.is_some() && d.zoomout.is_some());
+                // neither the polish, the refined candidate nor the reverse check's seam rule
+                // needs it).
+                let needed = opts.refined_sparse || (opts.polish.is_some() && d.zoomout.is_some()) || (opts.reverse_seam.is_finite() && wks_residual.is_some());
                 let mut distortion = if metric.is_some() {
                     measured
                 } else if needed {
@@ -795,35 +796,32 @@ fn correspond_with(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progres
                     let pm = solver.dense_map_from_with(c0, &ZoomOutOptions { transport: Some(p.transport), ..z.clone() });
                     let pd = mean_distortion(&repair_metric.distortion(rows_b, b.area(), &pm.map.images)?.1);
                     let accepted = pd <= p.max_distortion_ratio * distortion && pm.orientation_agreement >= dm.orientation_agreement - p.max_orientation_drop;
-                    let seam_after = crate::dense::seam::seam_length(&a.mesh, &b.mesh, &pm.map.images, crate::dense::seam::SEAM_STRETCH);
+                    let seam_after = map_seam(&a.mesh, &b.mesh, &pm.map.images);
                     polish = Some(PolishReport { accepted, distortion_before: distortion, distortion_after: pd, orientation_before: dm.orientation_agreement, orientation_after: pm.orientation_agreement, seam_before: kept_seam, seam_after });
                     if accepted {
                         dm = pm;
                         distortion = pd;
+                        kept_seam = seam_after;
                     }
                     timings.push(("transport_polish".to_string(), t.elapsed().as_secs_f64()));
                 }
                 // (Not for meshes that need the neighbourhood search: the inversion is exact.)
                 if let Some(w) = wks_residual.as_ref().filter(|_| (opts.reverse_residual.is_finite() || opts.reverse_seam.is_finite()) && solver.local_search().is_none()) {
                     let kept_residual = w.of(&dm.map.images);
-                    let seam = |images: &[usize]| crate::dense::seam::seam_length(&a.mesh, &b.mesh, images, crate::dense::seam::SEAM_STRETCH);
-                    let seam_kept = seam(&dm.map.images);
-                    let (by_residual, by_seam) = (kept_residual > opts.reverse_residual, seam_kept > opts.reverse_seam);
+                    let (by_residual, by_seam) = (kept_residual > opts.reverse_residual, kept_seam > opts.reverse_seam);
                     if by_residual || by_seam {
                         let t = Instant::now();
-                        progress(&format!("dense stage: WKS residual {kept_residual:.3}, seam {seam_kept:.2}: matching B to A too"));
+                        progress(&format!("dense stage: WKS residual {kept_residual:.3}, seam {kept_seam:.2}: matching B to A too"));
                         let ropts = CorrespondOptions { reverse_residual: f64::INFINITY, reverse_seam: f64::INFINITY, refined_sparse: false, ..opts.clone() };
                         let rc = correspond_with(b, a, &ropts, &mut |m: &str| progress(&format!("reverse (B to A): {m}")), rows_b, rows_a)?;
                         if let Some(rd) = rc.dense {
                             let map = VertexMap { images: invert_map(&a.pairs, &rd.map.images, REVERSE_BASIS) };
                             let (r, o) = (w.of(&map.images), orientation_agreement(&a.mesh, &b.mesh, &map.images));
                             let orientation_kept = dm.orientation_agreement;
-                            let seam_reversed = seam(&map.images);
-                            // (Not measured when neither the polish nor the refined candidate
-                            // needed it.)
-                            let distortion_kept = if distortion.is_finite() { distortion } else { mean_distortion(&repair_metric.distortion(rows_b, b.area(), &dm.map.images)?.1) };
+                            let seam_reversed = map_seam(&a.mesh, &b.mesh, &map.images);
+                            let distortion_kept = distortion;
                             let distortion_reversed = mean_distortion(&repair_metric.distortion(rows_b, b.area(), &map.images)?.1);
-                            let score_kept = final_score(opts, distortion_kept, orientation_kept, kept_residual, seam_kept);
+                            let score_kept = final_score(opts, distortion_kept, orientation_kept, kept_residual, kept_seam);
                             let score_reversed = final_score(opts, distortion_reversed, o, r, seam_reversed);
                             // By the residual: a lower residual without losing much orientation;
                             // by the seam: a lower final score.
@@ -835,7 +833,7 @@ fn correspond_with(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progres
                                 distortion = distortion_reversed;
                                 res = r;
                             }
-                            reverse = Some(ReverseReport { residual_kept: kept_residual, residual_reversed: r, orientation_kept, orientation_reversed: o, distortion_kept, distortion_reversed, seam_kept, seam_reversed, by_residual, by_seam, score_kept, score_reversed, accepted, map, seconds: t.elapsed().as_secs_f64() });
+                            reverse = Some(ReverseReport { residual_kept: kept_residual, residual_reversed: r, orientation_kept, orientation_reversed: o, distortion_kept, distortion_reversed, seam_kept: kept_seam, seam_reversed, by_residual, by_seam, score_kept, score_reversed, accepted, map, seconds: t.elapsed().as_secs_f64() });
                         }
                         timings.push(("reverse".to_string(), t.elapsed().as_secs_f64()));
                     }
@@ -970,9 +968,15 @@ fn finish_start(solver: &DenseSolver<'_>, b: &Prepared, rows: &dyn DistanceRows,
     let seconds = t.elapsed().as_secs_f64();
     // Less distortion wins; a map that turns faces over pays for it.
     let residual = wks.map_or(f64::NAN, |w| w.of(&dm.map.images));
-    let seam = crate::dense::seam::seam_length(solver.shapes().0.mesh, &b.mesh, &dm.map.images, crate::dense::seam::SEAM_STRETCH);
+    let seam = map_seam(solver.shapes().0.mesh, &b.mesh, &dm.map.images);
     let score = final_score(opts, distortion, dm.orientation_agreement, residual, seam);
     Ok(Finished { score, seam, residual, distortion, dm, rounds, seconds })
+}
+
+/// The seam of the map `images` from `a` to `b` ([`crate::dense::seam::seam_length`] with
+/// [`crate::dense::seam::SEAM_STRETCH`]), as every step of [`correspond`] measures it.
+fn map_seam(a: &Mesh, b: &Mesh, images: &[usize]) -> f64 {
+    crate::dense::seam::seam_length(a, b, images, crate::dense::seam::SEAM_STRETCH)
 }
 
 /// The final score of a finished map (lower is better): its mean `distortion` at the repair
