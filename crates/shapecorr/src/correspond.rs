@@ -54,7 +54,8 @@ pub struct CorrespondOptions {
     /// the dense stage it keeps the seed's candidates (metric polish), where the look does not
     /// apply, and `spectral_sparse` was measured without it.
     pub sparse: MatchOptions,
-    /// Eigenpairs the sparse stage uses (its descriptors); the dense stage uses all.
+    /// Eigenpairs the sparse stage uses (its descriptors); the dense stage uses those of its
+    /// fit and final ZoomOut (see [`CorrespondOptions::extension`] for the rest).
     pub k_sparse: usize,
     /// The dense stage (None: sparse matching only).
     pub dense: Option<DenseOptions>,
@@ -148,6 +149,9 @@ pub struct CorrespondOptions {
     /// The last step: ZoomOut again from the kept map with entropic-transport pointwise maps
     /// (see [`PolishOptions`]); None: off.
     pub polish: Option<PolishOptions>,
+    /// After the polish, ZoomOut on to a larger basis ([`ExtensionOptions`]); None (the
+    /// default): off. It needs the final ZoomOut ([`DenseOptions::zoomout`]).
+    pub extension: Option<ExtensionOptions>,
     /// Loose starts: the `loose_starts` cheapest sparse candidates labelled reversing are also
     /// screened with their matches as landmarks only through heat kernel maps at
     /// `loose_time` (units of area; the fit's orientation term then decides front from back).
@@ -248,6 +252,28 @@ impl Default for PolishOptions {
     }
 }
 
+/// The extension ([`CorrespondOptions::extension`]): after the transport polish, ZoomOut goes
+/// on from the kept map with nearest-neighbour pointwise maps up to `to` eigenfunctions on
+/// each side (at most the eigenpairs of the [`Prepared`] shapes; at or below the kept map's
+/// basis it does nothing), `step` more per iteration, each intermediate functional map
+/// estimated from `subsample` farthest vertices of A (0: every vertex, the mass-weighted
+/// projection). The rest of the dense stage uses only the eigenpairs of its fit and final
+/// ZoomOut ([`DenseOptions::k_fit`], `k_end`), so shapes prepared with more eigenpairs for
+/// the extension get the same maps up to it. Conventions as [`crate::dense::zoomout`]: the
+/// kept `c_ba` (`k x k`) grows to `to x to`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ExtensionOptions {
+    pub to: usize,
+    pub step: usize,
+    pub subsample: usize,
+}
+
+impl Default for ExtensionOptions {
+    fn default() -> Self {
+        ExtensionOptions { to: 200, step: 10, subsample: 0 }
+    }
+}
+
 /// What the transport polish did ([`Correspondence::polish`]).
 #[derive(Clone, Copy, Debug)]
 pub struct PolishReport {
@@ -324,7 +350,7 @@ pub enum Start {
 
 impl Default for CorrespondOptions {
     fn default() -> Self {
-        CorrespondOptions { sparse: MatchOptions { second_look: None, ..MatchOptions::default() }, k_sparse: 50, dense: Some(DenseOptions::default()), screen_candidates: 4, screen_samples: 32, start: Start::Auto, landmark_ratio: LANDMARK_RATIO, repair: Some(RepairOptions::default()), repair_samples: 64, final_candidates: 1, free_final: true, choice: StartChoice::Ranks, final_orientation_power: 4, final_residual_power: 3.0, final_seam_power: FINAL_SEAM_POWER, final_seam_floor: FINAL_SEAM_FLOOR, retry_orientation: RETRY_ORIENTATION, retry_margin: RETRY_MARGIN, retry_seam: RETRY_SEAM, retry_turned: RETRY_TURNED, retry_residual_ratio: RETRY_RESIDUAL_RATIO, retry_starts: RETRY_STARTS, retry_screen_ratio: RETRY_SCREEN_RATIO, finish_all_seam: FINISH_ALL_SEAM, finish_all_orientation: FINISH_ALL_ORIENTATION, finish_all_slack: FINISH_ALL_SLACK, spectral_sparse: false, refined_sparse: true, polish: Some(PolishOptions::default()), loose_starts: LOOSE_STARTS, loose_time: LOOSE_TIME, loose_screen_ratio: LOOSE_SCREEN_RATIO, reverse_residual: REVERSE_RESIDUAL, reverse_seam: REVERSE_SEAM }
+        CorrespondOptions { sparse: MatchOptions { second_look: None, ..MatchOptions::default() }, k_sparse: 50, dense: Some(DenseOptions::default()), screen_candidates: 4, screen_samples: 32, start: Start::Auto, landmark_ratio: LANDMARK_RATIO, repair: Some(RepairOptions::default()), repair_samples: 64, final_candidates: 1, free_final: true, choice: StartChoice::Ranks, final_orientation_power: 4, final_residual_power: 3.0, final_seam_power: FINAL_SEAM_POWER, final_seam_floor: FINAL_SEAM_FLOOR, retry_orientation: RETRY_ORIENTATION, retry_margin: RETRY_MARGIN, retry_seam: RETRY_SEAM, retry_turned: RETRY_TURNED, retry_residual_ratio: RETRY_RESIDUAL_RATIO, retry_starts: RETRY_STARTS, retry_screen_ratio: RETRY_SCREEN_RATIO, finish_all_seam: FINISH_ALL_SEAM, finish_all_orientation: FINISH_ALL_ORIENTATION, finish_all_slack: FINISH_ALL_SLACK, spectral_sparse: false, refined_sparse: true, polish: Some(PolishOptions::default()), extension: None, loose_starts: LOOSE_STARTS, loose_time: LOOSE_TIME, loose_screen_ratio: LOOSE_SCREEN_RATIO, reverse_residual: REVERSE_RESIDUAL, reverse_seam: REVERSE_SEAM }
     }
 }
 
@@ -420,8 +446,9 @@ pub struct WksResidual<'a> {
 }
 
 impl<'a> WksResidual<'a> {
-    pub fn new(a: &'a Prepared, b: &Prepared) -> Result<WksResidual<'a>> {
-        let (ea, eb) = (a.pairs.area_normalized(a.area()), b.pairs.area_normalized(b.area()));
+    /// With `pairs_a` and `pairs_b` the eigenpairs of `a` and `b` it uses (their leading ones).
+    pub fn new(a: &'a Prepared, pairs_a: &Eigenpairs, b: &Prepared, pairs_b: &Eigenpairs) -> Result<WksResidual<'a>> {
+        let (ea, eb) = (pairs_a.area_normalized(a.area()), pairs_b.area_normalized(b.area()));
         let (en, sigma) = crate::descriptors::default_wks_energies(&ea.values, 32)?;
         Ok(WksResidual { mass_a: &a.lb.mass, area_a: a.area(), wa: crate::descriptors::wks(&ea, &en, sigma, true)?, wb: crate::descriptors::wks(&eb, &en, sigma, true)? })
     }
@@ -490,9 +517,18 @@ fn correspond_with(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progres
             sopts.residual_switch = 0.0;
         }
     }
+    // The dense stage's eigenpairs: those of its fit and its final ZoomOut (the extension
+    // alone goes further).
+    let k_dense = opts.dense.as_ref().map_or(0, |d| d.k_fit.max(d.zoomout.as_ref().map_or(0, |z| z.k_end))).max(opts.k_sparse);
+    let (ka_all, kb_all) = (a.pairs.values.len(), b.pairs.values.len());
+    let (qa, qb) = (
+        (ka_all > k_dense).then(|| leading(&a.pairs, k_dense)),
+        (kb_all > k_dense).then(|| leading(&b.pairs, k_dense)),
+    );
+    let (pairs_a, pairs_b) = (qa.as_ref().unwrap_or(&a.pairs), qb.as_ref().unwrap_or(&b.pairs));
     let (da, db) = (
-        DenseShape { mesh: &a.mesh, mass: &a.lb.mass, pairs: &a.pairs },
-        DenseShape { mesh: &b.mesh, mass: &b.lb.mass, pairs: &b.pairs },
+        DenseShape { mesh: &a.mesh, mass: &a.lb.mass, pairs: pairs_a },
+        DenseShape { mesh: &b.mesh, mass: &b.lb.mass, pairs: pairs_b },
     );
     let nv = a.mesh.num_vertices();
     let (ns, nr) = (opts.screen_samples.clamp(2, nv), opts.repair_samples.clamp(2, nv));
@@ -510,7 +546,7 @@ fn correspond_with(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progres
                 // prefix.
                 let all = SampleMetric::new(rows_a, a.area(), farthest_point_sampling(&a.fm, ns.max(nr), &FpsOptions::default())?.samples)?;
                 let seconds = t.elapsed().as_secs_f64();
-                let wks = if opts.final_residual_power != 0.0 { Some(WksResidual::new(a, b)?) } else { None };
+                let wks = if opts.final_residual_power != 0.0 { Some(WksResidual::new(a, pairs_a, b, pairs_b)?) } else { None };
                 let quick = solver.quick_zoomout();
                 let free = match opts.start {
                     Start::Auto | Start::LandmarkFree => Some(screen_start(&solver, a, b, rows_b, &all, ns, &quick, &[], None, None)?),
@@ -804,6 +840,20 @@ fn correspond_with(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progres
                         kept_seam = seam_after;
                     }
                     timings.push(("transport_polish".to_string(), t.elapsed().as_secs_f64()));
+                }
+                // The extension: ZoomOut on to a larger basis.
+                if let (Some(x), Some(_)) = (&opts.extension, &d.zoomout) {
+                    let k_to = x.to.min(ka_all).min(kb_all);
+                    if k_to > dm.c_ba.nrows().min(dm.c_ba.ncols()) {
+                        let t = Instant::now();
+                        progress(&format!("dense stage: ZoomOut on to {k_to} eigenfunctions"));
+                        dm = solver.extended(&dm.c_ba, &a.pairs, &b.pairs, &ZoomOutOptions { k_end: k_to, step: x.step, subsample: x.subsample, transport: None });
+                        kept_seam = map_seam(&a.mesh, &b.mesh, &dm.map.images);
+                        if distortion.is_finite() {
+                            distortion = mean_distortion(&repair_metric.distortion(rows_b, b.area(), &dm.map.images)?.1);
+                        }
+                        timings.push(("extension".to_string(), t.elapsed().as_secs_f64()));
+                    }
                 }
                 // (Not for meshes that need the neighbourhood search: the inversion is exact.)
                 if let Some(w) = wks_residual.as_ref().filter(|_| (opts.reverse_residual.is_finite() || opts.reverse_seam.is_finite()) && solver.local_search().is_none()) {

@@ -1,7 +1,7 @@
 //! The dense stage (functional maps, ZoomOut), the whole pipeline and the evaluation protocol on
 //! generated shapes.
 
-use shapecorr::correspond::{correspond, CorrespondOptions, Prepared, StartChoice, WksResidual};
+use shapecorr::correspond::{correspond, CorrespondOptions, ExtensionOptions, Prepared, StartChoice, WksResidual};
 use shapecorr::dense::nn::nearest_rows;
 use shapecorr::dense::{dense_map, orientation_agreement, DenseMap, DenseOptions, DenseShape, VertexMap};
 use shapecorr::eval::{self, ErrorStats, GroundTruth, MapFile};
@@ -102,11 +102,61 @@ fn pipeline_recovers_a_vertex_permuted_copy() {
     assert!(c.finals.iter().all(|f| f.score >= kept[0].score));
     // The WKS residual of the true map is zero (the copy has the same spectrum); a map that
     // sends each vertex to the image of another is not.
-    let w = WksResidual::new(&pa, &pb).unwrap();
+    let w = WksResidual::new(&pa, &pa.pairs, &pb, &pb.pairs).unwrap();
     assert!(w.of(&truth) < 1e-6, "residual of the true map {}", w.of(&truth));
     let n = truth.len();
     let shifted: Vec<usize> = (0..n).map(|v| truth[(v + n / 2) % n]).collect();
     assert!(w.of(&shifted) > 100.0 * w.of(&truth).max(1e-9), "residual of a wrong map {}", w.of(&shifted));
+}
+
+/// The polish's extension: ZoomOut goes on from the polished map to more eigenfunctions than
+/// the rest of the stage uses, which sees only its own eigenpairs (the same finished maps as
+/// without the extension), and the permuted copy is still recovered.
+#[test]
+fn the_extension_goes_on_to_more_eigenfunctions_after_the_rest_of_the_stage() {
+    let a = shapes::bumpy_sphere(4, 0.25);
+    let perm = Rng::new(11).permutation(a.num_vertices());
+    let b = a.permuted(&perm);
+    let (pa, pb) = (Prepared::new(a, 90).unwrap(), Prepared::new(b.clone(), 90).unwrap());
+    let with = |extend_to: usize| {
+        let mut o = quick_options();
+        o.dense.as_mut().unwrap().zoomout.as_mut().unwrap().k_end = 60;
+        o.extension = Some(ExtensionOptions { to: extend_to, ..Default::default() });
+        correspond(&pa, &pb, &o, &mut |_| {}).unwrap()
+    };
+    let (off, on, beyond) = (with(60), with(90), with(500));
+    let extension = |c: &shapecorr::correspond::Correspondence| c.timings.iter().any(|(s, _)| s == "extension");
+    // At the stage's own basis size nothing runs; above it, up to the eigenpairs there are.
+    assert!(!extension(&off) && extension(&on) && extension(&beyond));
+    let size = |c: &shapecorr::correspond::Correspondence| c.dense.as_ref().map(|d| (d.c_ba.nrows(), d.c_ba.ncols()));
+    assert_eq!(size(&off), Some((60, 60)));
+    assert_eq!(size(&on), Some((90, 90)));
+    assert_eq!(size(&beyond), Some((90, 90)));
+    // Everything before it is the same: the 60 eigenpairs the stage uses without it.
+    assert_eq!(off.finals.len(), on.finals.len());
+    for (x, y) in off.finals.iter().zip(&on.finals) {
+        assert_eq!(x.map.images, y.map.images);
+        assert_eq!(x.score.to_bits(), y.score.to_bits());
+    }
+    // ... and the same as with shapes prepared with those 60 eigenpairs only.
+    let leading = |p: &Prepared| Prepared {
+        mesh: p.mesh.clone(),
+        lb: p.lb.clone(),
+        pairs: shapecorr::spectral::Eigenpairs { values: p.pairs.values[..60].to_vec(), vectors: p.pairs.vectors.subcols(0, 60).to_owned() },
+        eigen_info: p.eigen_info.clone(),
+        fm: p.fm.clone(),
+        seconds: p.seconds,
+    };
+    let mut o = quick_options();
+    o.dense.as_mut().unwrap().zoomout.as_mut().unwrap().k_end = 60;
+    let short = correspond(&leading(&pa), &leading(&pb), &o, &mut |_| {}).unwrap();
+    assert_eq!(short.dense.as_ref().unwrap().map.images, off.dense.as_ref().unwrap().map.images);
+    assert_eq!(short.finals.len(), off.finals.len());
+    for (x, y) in short.finals.iter().zip(&off.finals) {
+        assert_eq!(x.score.to_bits(), y.score.to_bits());
+    }
+    let e = errors(&b, &on.dense.as_ref().unwrap().map.images, &perm);
+    assert!(e.mean < 0.01 && e.within_005 > 0.99, "mean {} within 0.05 {}", e.mean, e.within_005);
 }
 
 /// A bumpy sphere and its copy with vertices permuted by `seed`, prepared with 60 eigenpairs.

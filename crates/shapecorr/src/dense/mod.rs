@@ -429,6 +429,22 @@ impl<'a> DenseSolver<'a> {
         self.dense_map_from_zoomout(c0, self.opts.zoomout.as_ref(), None)
     }
 
+    /// ZoomOut from `c0` (`k0 x k0`, B to A coefficients) with `z`, in the bases of `pairs_a`
+    /// and `pairs_b` (eigenpairs of A and B whose leading ones are the solver's, so that `c0`
+    /// means the same there; typically more of them, area-normalised here as the solver's):
+    /// intermediate maps on the solver's farthest-point subsample of `z.subsample` vertices,
+    /// the final one with its neighbourhood search when it has one. Returns the map of every
+    /// vertex of A and `c_ba` of `z.k_end x z.k_end` (at most the eigenpairs given).
+    pub fn extended(&self, c0: &Mat<f64>, pairs_a: &Eigenpairs, pairs_b: &Eigenpairs, z: &ZoomOutOptions) -> DenseMap {
+        let t = Instant::now();
+        let (ea, eb) = (pairs_a.area_normalized(self.a.mass.iter().sum()), pairs_b.area_normalized(self.b.mass.iter().sum()));
+        let sample = self.cached_subsample(z.subsample);
+        let r = zoomout::zoomout_with(ea.vectors.as_ref(), &self.ma, eb.vectors.as_ref(), c0, z, sample.as_ref().map(|s| s.as_slice()), self.local_search(), None);
+        let orientation_agreement = orientation_agreement(self.a.mesh, self.b.mesh, &r.images);
+        let c_ab = r.c_ba.transpose().to_owned();
+        DenseMap { map: VertexMap { images: r.images }, c_ba: r.c_ba, c_ab, orientation_agreement, zoomout_iterations: r.iterations, timings: vec![("zoomout".to_string(), t.elapsed().as_secs_f64())] }
+    }
+
     /// [`DenseSolver::dense_map_from`] with the ZoomOut options `z` instead of the solver's.
     pub fn dense_map_from_with(&self, c0: Mat<f64>, z: &ZoomOutOptions) -> DenseMap {
         self.dense_map_from_zoomout(c0, Some(z), None)
