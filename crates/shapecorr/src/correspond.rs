@@ -257,7 +257,8 @@ impl Default for PolishOptions {
 /// each side (at most the eigenpairs of the [`Prepared`] shapes; at or below the kept map's
 /// basis it does nothing), `step` more per iteration, each intermediate functional map
 /// estimated from `subsample` farthest vertices of A (0: every vertex, the mass-weighted
-/// projection). The rest of the dense stage uses only the eigenpairs of its fit and final
+/// projection; for pairs searched in mesh neighbourhoods, see
+/// [`DenseOptions::exact_nn_max`], the final ZoomOut's subsample instead). The rest of the dense stage uses only the eigenpairs of its fit and final
 /// ZoomOut ([`DenseOptions::k_fit`], `k_end`), so shapes prepared with more eigenpairs for
 /// the extension get the same maps up to it. Conventions as [`crate::dense::zoomout`]: the
 /// kept `c_ba` (`k x k`) grows to `to x to`.
@@ -842,12 +843,16 @@ fn correspond_with(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progres
                     timings.push(("transport_polish".to_string(), t.elapsed().as_secs_f64()));
                 }
                 // The extension: ZoomOut on to a larger basis.
-                if let (Some(x), Some(_)) = (&opts.extension, &d.zoomout) {
+                if let (Some(x), Some(z)) = (&opts.extension, &d.zoomout) {
                     let k_to = x.to.min(ka_all).min(kb_all);
+                    // Pairs searched in mesh neighbourhoods estimate each step from the final
+                    // ZoomOut's subsample: the exact search of every vertex would cost
+                    // `O(nA nB k)` a step.
+                    let subsample = if x.subsample == 0 && solver.local_search().is_some() { z.subsample } else { x.subsample };
                     if k_to > dm.c_ba.nrows().min(dm.c_ba.ncols()) {
                         let t = Instant::now();
                         progress(&format!("dense stage: ZoomOut on to {k_to} eigenfunctions"));
-                        dm = solver.extended(&dm.c_ba, &a.pairs, &b.pairs, &ZoomOutOptions { k_end: k_to, step: x.step, subsample: x.subsample, transport: None });
+                        dm = solver.extended(&dm.c_ba, &a.pairs, &b.pairs, &ZoomOutOptions { k_end: k_to, step: x.step, subsample, transport: None });
                         kept_seam = map_seam(&a.mesh, &b.mesh, &dm.map.images);
                         if distortion.is_finite() {
                             distortion = mean_distortion(&repair_metric.distortion(rows_b, b.area(), &dm.map.images)?.1);

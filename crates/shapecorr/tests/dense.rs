@@ -157,6 +157,17 @@ fn the_extension_goes_on_to_more_eigenfunctions_after_the_rest_of_the_stage() {
     }
     let e = errors(&b, &on.dense.as_ref().unwrap().map.images, &perm);
     assert!(e.mean < 0.01 && e.within_005 > 0.99, "mean {} within 0.05 {}", e.mean, e.within_005);
+    // With the search in mesh neighbourhoods (as for 100k+ vertices), whose steps use the
+    // final ZoomOut's subsample.
+    let mut o = quick_options();
+    o.dense.as_mut().unwrap().zoomout.as_mut().unwrap().k_end = 60;
+    o.dense.as_mut().unwrap().exact_nn_max = 0;
+    o.extension = Some(ExtensionOptions { to: 90, ..Default::default() });
+    let local = correspond(&pa, &pb, &o, &mut |_| {}).unwrap();
+    assert!(extension(&local));
+    assert_eq!(size(&local), Some((90, 90)));
+    let e = errors(&b, &local.dense.as_ref().unwrap().map.images, &perm);
+    assert!(e.mean < 0.02, "mean {} with the neighbourhood search", e.mean);
 }
 
 /// A bumpy sphere and its copy with vertices permuted by `seed`, prepared with 60 eigenpairs.
