@@ -149,8 +149,8 @@ pub struct CorrespondOptions {
     /// The last step: ZoomOut again from the kept map with entropic-transport pointwise maps
     /// (see [`PolishOptions`]); None: off.
     pub polish: Option<PolishOptions>,
-    /// After the polish, ZoomOut on to a larger basis ([`ExtensionOptions`]); None (the
-    /// default): off. It needs the final ZoomOut ([`DenseOptions::zoomout`]).
+    /// After the reverse check, ZoomOut on to a larger basis ([`ExtensionOptions`]); None
+    /// (the default): off. It needs the final ZoomOut ([`DenseOptions::zoomout`]).
     pub extension: Option<ExtensionOptions>,
     /// Loose starts: the `loose_starts` cheapest sparse candidates labelled reversing are also
     /// screened with their matches as landmarks only through heat kernel maps at
@@ -252,8 +252,9 @@ impl Default for PolishOptions {
     }
 }
 
-/// The extension ([`CorrespondOptions::extension`]): after the transport polish, ZoomOut goes
-/// on from the kept map with nearest-neighbour pointwise maps up to `to` eigenfunctions on
+/// The extension ([`CorrespondOptions::extension`]): after the reverse check (which compares
+/// the maps without it, and matches B to A without it), ZoomOut goes on from the kept map's
+/// functional map with nearest-neighbour pointwise maps up to `to` eigenfunctions on
 /// each side (at most the eigenpairs of the [`Prepared`] shapes; at or below the kept map's
 /// basis it does nothing), `step` more per iteration, each intermediate functional map
 /// estimated from `subsample` farthest vertices of A (0: every vertex, the mass-weighted
@@ -842,24 +843,6 @@ fn correspond_with(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progres
                     }
                     timings.push(("transport_polish".to_string(), t.elapsed().as_secs_f64()));
                 }
-                // The extension: ZoomOut on to a larger basis.
-                if let (Some(x), Some(z)) = (&opts.extension, &d.zoomout) {
-                    let k_to = x.to.min(ka_all).min(kb_all);
-                    // Pairs searched in mesh neighbourhoods estimate each step from the final
-                    // ZoomOut's subsample: the exact search of every vertex would cost
-                    // `O(nA nB k)` a step.
-                    let subsample = if x.subsample == 0 && solver.local_search().is_some() { z.subsample } else { x.subsample };
-                    if k_to > dm.c_ba.nrows().min(dm.c_ba.ncols()) {
-                        let t = Instant::now();
-                        progress(&format!("dense stage: ZoomOut on to {k_to} eigenfunctions"));
-                        dm = solver.extended(&dm.c_ba, &a.pairs, &b.pairs, &ZoomOutOptions { k_end: k_to, step: x.step, subsample, transport: None });
-                        kept_seam = map_seam(&a.mesh, &b.mesh, &dm.map.images);
-                        if distortion.is_finite() {
-                            distortion = mean_distortion(&repair_metric.distortion(rows_b, b.area(), &dm.map.images)?.1);
-                        }
-                        timings.push(("extension".to_string(), t.elapsed().as_secs_f64()));
-                    }
-                }
                 // (Not for meshes that need the neighbourhood search: the inversion is exact.)
                 if let Some(w) = wks_residual.as_ref().filter(|_| (opts.reverse_residual.is_finite() || opts.reverse_seam.is_finite()) && solver.local_search().is_none()) {
                     let kept_residual = w.of(&dm.map.images);
@@ -867,7 +850,7 @@ fn correspond_with(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progres
                     if by_residual || by_seam {
                         let t = Instant::now();
                         progress(&format!("dense stage: WKS residual {kept_residual:.3}, seam {kept_seam:.2}: matching B to A too"));
-                        let ropts = CorrespondOptions { reverse_residual: f64::INFINITY, reverse_seam: f64::INFINITY, refined_sparse: false, ..opts.clone() };
+                        let ropts = CorrespondOptions { reverse_residual: f64::INFINITY, reverse_seam: f64::INFINITY, refined_sparse: false, extension: None, ..opts.clone() };
                         let rc = correspond_with(b, a, &ropts, &mut |m: &str| progress(&format!("reverse (B to A): {m}")), rows_b, rows_a)?;
                         if let Some(rd) = rc.dense {
                             let map = VertexMap { images: invert_map(&a.pairs, &rd.map.images, REVERSE_BASIS) };
@@ -891,6 +874,24 @@ fn correspond_with(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progres
                             reverse = Some(ReverseReport { residual_kept: kept_residual, residual_reversed: r, orientation_kept, orientation_reversed: o, distortion_kept, distortion_reversed, seam_kept: kept_seam, seam_reversed, by_residual, by_seam, score_kept, score_reversed, accepted, map, seconds: t.elapsed().as_secs_f64() });
                         }
                         timings.push(("reverse".to_string(), t.elapsed().as_secs_f64()));
+                    }
+                }
+                // The extension: ZoomOut on to a larger basis, from the kept map (after the
+                // reverse check, which compares the maps without it and matches without it).
+                if let (Some(x), Some(z)) = (&opts.extension, &d.zoomout) {
+                    let k_to = x.to.min(ka_all).min(kb_all);
+                    // Pairs searched in mesh neighbourhoods estimate each step from the final
+                    // ZoomOut's subsample: the exact search of every vertex would cost
+                    // `O(nA nB k)` a step.
+                    let subsample = if x.subsample == 0 && solver.local_search().is_some() { z.subsample } else { x.subsample };
+                    if k_to > dm.c_ba.nrows().min(dm.c_ba.ncols()) {
+                        let t = Instant::now();
+                        progress(&format!("dense stage: ZoomOut on to {k_to} eigenfunctions"));
+                        dm = solver.extended(&dm.c_ba, &a.pairs, &b.pairs, &ZoomOutOptions { k_end: k_to, step: x.step, subsample, transport: None });
+                        if distortion.is_finite() {
+                            distortion = mean_distortion(&repair_metric.distortion(rows_b, b.area(), &dm.map.images)?.1);
+                        }
+                        timings.push(("extension".to_string(), t.elapsed().as_secs_f64()));
                     }
                 }
                 if opts.refined_sparse {
