@@ -258,10 +258,11 @@ impl Default for PolishOptions {
 /// each side (at most the eigenpairs of the [`Prepared`] shapes; at or below the kept map's
 /// basis it does nothing), `step` more per iteration, each intermediate functional map
 /// estimated from `subsample` farthest vertices of A (0: every vertex, the mass-weighted
-/// projection; for pairs searched in mesh neighbourhoods, see
-/// [`DenseOptions::exact_nn_max`], the final ZoomOut's subsample instead). The rest of the dense stage uses only the eigenpairs of its fit and final
-/// ZoomOut ([`DenseOptions::k_fit`], `k_end`), so shapes prepared with more eigenpairs for
-/// the extension get the same maps up to it. Conventions as [`crate::dense::zoomout`]: the
+/// projection; for pairs searched in mesh neighbourhoods, see [`DenseOptions::exact_nn_max`],
+/// the final ZoomOut's subsample instead). The rest of the dense stage uses only the
+/// eigenpairs of its fit and final ZoomOut ([`DenseOptions::k_fit`], `k_end`), so shapes
+/// prepared with more eigenpairs for the extension get the same maps up to it (given the same
+/// leading eigenpairs: an eigensolve for more of them finds those only to its tolerance). Conventions as [`crate::dense::zoomout`]: the
 /// kept `c_ba` (`k x k`) grows to `to x to`.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ExtensionOptions {
