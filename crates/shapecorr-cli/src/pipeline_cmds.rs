@@ -321,7 +321,8 @@ pub struct PipelineArgs {
     pub polish_from: usize,
     /// The extension: after the reverse check, ZoomOut goes on from the kept map
     /// (nearest-neighbour maps) up to this many eigenfunctions, which are then computed for
-    /// each shape; 0 (the default) or at most -k: off. See "Extension" in the README for its measured gain and cost.
+    /// each shape; 0 (the default) or at most -k: off. See "Extension" in the README for its
+    /// measured gain and cost.
     #[arg(long, default_value_t = 0)]
     pub extend_to: usize,
     /// The extension's basis growth per iteration.

@@ -262,8 +262,8 @@ impl Default for PolishOptions {
 /// the final ZoomOut's subsample instead). The rest of the dense stage uses only the
 /// eigenpairs of its fit and final ZoomOut ([`DenseOptions::k_fit`], `k_end`), so shapes
 /// prepared with more eigenpairs for the extension get the same maps up to it (given the same
-/// leading eigenpairs: an eigensolve for more of them finds those only to its tolerance). Conventions as [`crate::dense::zoomout`]: the
-/// kept `c_ba` (`k x k`) grows to `to x to`.
+/// leading eigenpairs: an eigensolve for more of them finds those only to its tolerance).
+/// Conventions as [`crate::dense::zoomout`]: the kept `c_ba` (`k x k`) grows to `to x to`.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ExtensionOptions {
     pub to: usize,
@@ -889,7 +889,8 @@ fn correspond_with(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progres
                         let t = Instant::now();
                         progress(&format!("dense stage: ZoomOut on to {k_to} eigenfunctions"));
                         dm = solver.extended(&dm.c_ba, &a.pairs, &b.pairs, &ZoomOutOptions { k_end: k_to, step: x.step, subsample, transport: None });
-                        if distortion.is_finite() {
+                        // (Only the refined candidate still needs the distortion.)
+                        if opts.refined_sparse && distortion.is_finite() {
                             distortion = mean_distortion(&repair_metric.distortion(rows_b, b.area(), &dm.map.images)?.1);
                         }
                         timings.push(("extension".to_string(), t.elapsed().as_secs_f64()));

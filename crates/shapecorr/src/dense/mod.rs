@@ -440,9 +440,7 @@ impl<'a> DenseSolver<'a> {
         let (ea, eb) = (pairs_a.area_normalized(self.a.mass.iter().sum()), pairs_b.area_normalized(self.b.mass.iter().sum()));
         let sample = self.cached_subsample(z.subsample);
         let r = zoomout::zoomout_with(ea.vectors.as_ref(), &self.ma, eb.vectors.as_ref(), c0, z, sample.as_ref().map(|s| s.as_slice()), self.local_search(), None);
-        let orientation_agreement = orientation_agreement(self.a.mesh, self.b.mesh, &r.images);
-        let c_ab = r.c_ba.transpose().to_owned();
-        DenseMap { map: VertexMap { images: r.images }, c_ba: r.c_ba, c_ab, orientation_agreement, zoomout_iterations: r.iterations, timings: vec![("zoomout".to_string(), t.elapsed().as_secs_f64())] }
+        self.dense_map_of(r.c_ba, r.images, r.iterations, t.elapsed().as_secs_f64())
     }
 
     /// [`DenseSolver::dense_map_from`] with the ZoomOut options `z` instead of the solver's.
@@ -453,7 +451,6 @@ impl<'a> DenseSolver<'a> {
     /// ZoomOut (with `anchors`, when given) or the pointwise map of `c0` (without ZoomOut),
     /// its orientation agreement and timing.
     fn dense_map_from_zoomout(&self, c0: Mat<f64>, zoomout: Option<&ZoomOutOptions>, anchors: Option<zoomout::Anchors<'_>>) -> DenseMap {
-        let mut timings = Vec::new();
         let t = Instant::now();
         let (c_ba, images, iterations) = match zoomout {
             Some(z) => {
@@ -465,10 +462,15 @@ impl<'a> DenseSolver<'a> {
                 (c0, images, 0)
             }
         };
-        timings.push(("zoomout".to_string(), t.elapsed().as_secs_f64()));
+        self.dense_map_of(c_ba, images, iterations, t.elapsed().as_secs_f64())
+    }
+
+    /// The dense map of `images` (A to B) and `c_ba` after `iterations` ZoomOut steps that
+    /// took `seconds`: with its orientation agreement and `c_ab = c_ba^T`.
+    fn dense_map_of(&self, c_ba: Mat<f64>, images: Vec<usize>, iterations: usize, seconds: f64) -> DenseMap {
         let orientation_agreement = orientation_agreement(self.a.mesh, self.b.mesh, &images);
         let c_ab = c_ba.transpose().to_owned();
-        DenseMap { map: VertexMap { images }, c_ba, c_ab, orientation_agreement, zoomout_iterations: iterations, timings }
+        DenseMap { map: VertexMap { images }, c_ba, c_ab, orientation_agreement, zoomout_iterations: iterations, timings: vec![("zoomout".to_string(), seconds)] }
     }
 }
 
