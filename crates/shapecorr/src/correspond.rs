@@ -254,12 +254,15 @@ impl Default for PolishOptions {
 
 /// The extension ([`CorrespondOptions::extension`]): after the reverse check (which compares
 /// the maps without it, and matches B to A without it), ZoomOut goes on from the kept map's
-/// functional map with nearest-neighbour pointwise maps up to `to` eigenfunctions on
-/// each side (at most the eigenpairs of the [`Prepared`] shapes; at or below the kept map's
-/// basis it does nothing), `step` more per iteration, each intermediate functional map
-/// estimated from `subsample` farthest vertices of A (0: every vertex, the mass-weighted
-/// projection; for pairs searched in mesh neighbourhoods, see [`DenseOptions::exact_nn_max`],
-/// the final ZoomOut's subsample instead). The rest of the dense stage uses only the
+/// functional map and its map with nearest-neighbour pointwise maps up to `to`
+/// eigenfunctions on each side (at most the eigenpairs of the [`Prepared`] shapes; at or below
+/// the kept map's basis it does nothing), `step` more per iteration. By default each map of
+/// every vertex is sought near its image of the step before and its cell seed's exact image
+/// (`exact`), each intermediate functional map the mass-weighted projection of the map of
+/// every vertex. With `exact`, the exact nearest neighbours, each intermediate functional map
+/// estimated from `subsample` farthest vertices of A (0: every vertex). Pairs searched in mesh
+/// neighbourhoods (see [`DenseOptions::exact_nn_max`]) take exact steps on the final
+/// ZoomOut's subsample. The rest of the dense stage uses only the
 /// eigenpairs of its fit and final ZoomOut ([`DenseOptions::k_fit`], `k_end`), so shapes
 /// prepared with more eigenpairs for the extension get the same maps up to it (given the same
 /// leading eigenpairs: an eigensolve for more of them finds those only to its tolerance).
@@ -269,11 +272,19 @@ pub struct ExtensionOptions {
     pub to: usize,
     pub step: usize,
     pub subsample: usize,
+    /// false (the default): every pointwise map of the extension (each step's and the last,
+    /// for every vertex of A; `subsample` is then unused) is sought near the vertex's image of
+    /// the step before and near the exact image of its cell's seed
+    /// ([`crate::dense::DenseSolver::extended_local`]). true: the exact nearest neighbour among
+    /// all of B, the steps estimated from `subsample` vertices of A (0: every vertex). Pairs
+    /// searched in mesh neighbourhoods (above `DenseOptions::exact_nn_max`) always take exact
+    /// steps on the final ZoomOut's subsample.
+    pub exact: bool,
 }
 
 impl Default for ExtensionOptions {
     fn default() -> Self {
-        ExtensionOptions { to: 200, step: 10, subsample: 0 }
+        ExtensionOptions { to: 200, step: 10, subsample: 0, exact: false }
     }
 }
 
@@ -888,7 +899,11 @@ fn correspond_with(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progres
                     if k_to > dm.c_ba.nrows().min(dm.c_ba.ncols()) {
                         let t = Instant::now();
                         progress(&format!("dense stage: ZoomOut on to {k_to} eigenfunctions"));
-                        dm = solver.extended(&dm.c_ba, &a.pairs, &b.pairs, &ZoomOutOptions { k_end: k_to, step: x.step, subsample, transport: None });
+                        dm = if !x.exact && solver.local_search().is_none() {
+                            solver.extended_local(&dm.c_ba, &dm.map.images, &a.pairs, &b.pairs, k_to, x.step)
+                        } else {
+                            solver.extended(&dm.c_ba, &a.pairs, &b.pairs, &ZoomOutOptions { k_end: k_to, step: x.step, subsample, transport: None })
+                        };
                         // (Only the refined candidate still needs the distortion.)
                         if opts.refined_sparse && distortion.is_finite() {
                             distortion = mean_distortion(&repair_metric.distortion(rows_b, b.area(), &dm.map.images)?.1);

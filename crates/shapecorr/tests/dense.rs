@@ -168,6 +168,19 @@ fn the_extension_goes_on_to_more_eigenfunctions_after_the_rest_of_the_stage() {
     assert_eq!(size(&local), Some((90, 90)));
     let e = errors(&b, &local.dense.as_ref().unwrap().map.images, &perm);
     assert!(e.mean < 0.02, "mean {} with the neighbourhood search", e.mean);
+    // With the exact search over all of B (`exact`) instead of the tracked one: the same
+    // finished maps before it, the same basis, and the copy is recovered as well.
+    let mut o = quick_options();
+    o.dense.as_mut().unwrap().zoomout.as_mut().unwrap().k_end = 60;
+    o.extension = Some(ExtensionOptions { to: 90, exact: true, ..Default::default() });
+    let exact = correspond(&pa, &pb, &o, &mut |_| {}).unwrap();
+    assert!(extension(&exact));
+    assert_eq!(size(&exact), Some((90, 90)));
+    for (x, y) in off.finals.iter().zip(&exact.finals) {
+        assert_eq!(x.map.images, y.map.images);
+    }
+    let e = errors(&b, &exact.dense.as_ref().unwrap().map.images, &perm);
+    assert!(e.mean < 0.01 && e.within_005 > 0.99, "mean {} within 0.05 {} with the exact search", e.mean, e.within_005);
 }
 
 /// A bumpy sphere and its copy with vertices permuted by `seed`, prepared with 60 eigenpairs.
@@ -433,6 +446,42 @@ fn coarse_to_fine_map(exact_nn_max: usize) -> (Mesh, Mesh, DenseMap, Vec<usize>)
     .unwrap();
     let truth: Vec<usize> = a.positions.iter().map(|&p| near(p)).collect();
     (a, b, d, truth)
+}
+
+/// The extension's tracked search (each map sought near the images of the step before and
+/// of its cell's seed) follows the exact ZoomOut: from a coarse map between two shapes that
+/// are not isometric (12 functions, no ZoomOut) to 80 functions, the exact steps move many
+/// images, and the tracked ones land where they do on nearly every vertex, as close to the
+/// truth.
+#[test]
+fn the_tracked_extension_follows_the_exact_one() {
+    use shapecorr::dense::{DenseSolver, ZoomOutOptions};
+    // Not an isometry: the same sphere with bumps of another height (the truth: the same vertex).
+    let a = shapes::bumpy_sphere(4, 0.15);
+    let b = shapes::bumpy_sphere(4, 0.45);
+    let landmarks: Vec<(usize, usize)> = (0..30).map(|i| i * a.num_vertices() / 30).map(|v| (v, v)).collect();
+    let (pa, pb) = (Prepared::new(a.clone(), 80).unwrap(), Prepared::new(b.clone(), 80).unwrap());
+    let (da, db) = (
+        DenseShape { mesh: &pa.mesh, mass: &pa.lb.mass, pairs: &pa.pairs },
+        DenseShape { mesh: &pb.mesh, mass: &pb.lb.mass, pairs: &pb.pairs },
+    );
+    // The start: the landmark fit at 12 functions, without ZoomOut (a coarse map).
+    let opts = DenseOptions { k_fit: 12, zoomout: None, ..Default::default() };
+    let solver = DenseSolver::new(&da, &db, &opts).unwrap();
+    let start = solver.dense_map(&landmarks).unwrap();
+    let exact = solver.extended(&start.c_ba, &pa.pairs, &pb.pairs, &ZoomOutOptions { k_end: 80, step: 10, subsample: 0, transport: None });
+    let tracked = solver.extended_local(&start.c_ba, &start.map.images, &pa.pairs, &pb.pairs, 80, 10);
+    assert_eq!((tracked.c_ba.nrows(), tracked.c_ba.ncols()), (80, 80));
+    assert_eq!(tracked.zoomout_iterations, exact.zoomout_iterations);
+    let differ = |x: &[usize], y: &[usize]| x.iter().zip(y).filter(|(p, q)| p != q).count();
+    let n = a.num_vertices();
+    let moved = differ(&start.map.images, &exact.map.images);
+    assert!(moved > n / 10, "the exact extension moved {moved} of {n} images");
+    let apart = differ(&tracked.map.images, &exact.map.images);
+    assert!(apart * 50 < n, "the tracked extension differs from the exact one on {apart} of {n} vertices");
+    let truth: Vec<usize> = (0..n).collect();
+    let (ex, et) = (errors(&b, &exact.map.images, &truth).mean, errors(&b, &tracked.map.images, &truth).mean);
+    assert!(et <= 1.05 * ex + 1e-4, "errors: exact {ex}, tracked {et}");
 }
 
 #[test]

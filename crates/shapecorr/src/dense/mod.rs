@@ -84,6 +84,9 @@ pub struct DenseOptions {
     pub exact_nn_max: usize,
 }
 
+/// Edges of the balls on B of [`DenseSolver::extended_local`].
+const TRACKED_HOPS: usize = 3;
+
 /// Edges of the cells of A in [`local_nn::LocalSearch`].
 const LOCAL_CELL_EDGES: usize = 3;
 
@@ -155,6 +158,9 @@ pub struct DenseSolver<'a> {
     /// The neighbourhood search for pairs above `DenseOptions::exact_nn_max` (built on
     /// first use).
     local: std::sync::OnceLock<Option<local_nn::LocalSearch>>,
+    /// The balls on B and the cells of A (each vertex's cell, the seeds) of
+    /// [`DenseSolver::extended_local`] (built on first use).
+    rings: std::sync::OnceLock<(local_nn::Rings, Vec<usize>, Vec<usize>)>,
     /// Seconds spent in `new`.
     pub setup_seconds: f64,
 }
@@ -254,7 +260,7 @@ impl<'a> DenseSolver<'a> {
         let (h_orient, h_dcomm) = rayon::join(|| hess(true), || hess(false));
         let (h_orient, h_dcomm) = (h_orient?, h_dcomm?);
         let orient_ops = ops.into_iter().filter(|o| o.0).map(|o| (o.1, o.2)).collect();
-        Ok(DenseSolver { a, b, opts: opts.clone(), k, la, lb, pa, pb, ma, wks, subsample_cache: Default::default(), h_orient, h_dcomm, orient_ops, local: Default::default(), setup_seconds: t.elapsed().as_secs_f64() })
+        Ok(DenseSolver { a, b, opts: opts.clone(), k, la, lb, pa, pb, ma, wks, subsample_cache: Default::default(), h_orient, h_dcomm, orient_ops, local: Default::default(), rings: Default::default(), setup_seconds: t.elapsed().as_secs_f64() })
     }
 
     /// The initial functional map (`k_fit x k_fit`, B to A coefficients) from `landmarks`
@@ -440,6 +446,30 @@ impl<'a> DenseSolver<'a> {
         let (ea, eb) = (pairs_a.area_normalized(self.a.mass.iter().sum()), pairs_b.area_normalized(self.b.mass.iter().sum()));
         let sample = self.cached_subsample(z.subsample);
         let r = zoomout::zoomout_with(ea.vectors.as_ref(), &self.ma, eb.vectors.as_ref(), c0, z, sample.as_ref().map(|s| s.as_slice()), self.local_search(), None);
+        self.dense_map_of(r.c_ba, r.images, r.iterations, t.elapsed().as_secs_f64())
+    }
+
+    /// As [`DenseSolver::extended`] for every vertex of A (no subsample), from `c0` and its
+    /// map `images` (A to B) up to `k_end` in steps of `step`, with every pointwise map sought
+    /// near the images of the step before and near the exact images of the seeds of A's cells
+    /// ([`zoomout::zoomout_tracked`]: balls of [`TRACKED_HOPS`] edges on B, cells of
+    /// [`LOCAL_CELL_EDGES`] edges on A) instead of among all of B.
+    #[allow(clippy::too_many_arguments)]
+    pub fn extended_local(&self, c0: &Mat<f64>, images: &[usize], pairs_a: &Eigenpairs, pairs_b: &Eigenpairs, k_end: usize, step: usize) -> DenseMap {
+        let t = Instant::now();
+        let (ea, eb) = (pairs_a.area_normalized(self.a.mass.iter().sum()), pairs_b.area_normalized(self.b.mass.iter().sum()));
+        let (rings, cell_of, seeds) = self.rings.get_or_init(|| {
+            let (seeds, cells) = local_nn::cells_of(self.a.mesh, LOCAL_CELL_EDGES);
+            let mut cell_of = vec![0; self.a.mesh.num_vertices()];
+            for (c, cell) in cells.iter().enumerate() {
+                for &v in cell {
+                    cell_of[v] = c;
+                }
+            }
+            (local_nn::Rings::new(self.b.mesh, TRACKED_HOPS), cell_of, seeds)
+        });
+        let tracker = zoomout::Tracker { rings, cells: Some((cell_of.as_slice(), seeds.as_slice())) };
+        let r = zoomout::zoomout_tracked(ea.vectors.as_ref(), &self.ma, eb.vectors.as_ref(), c0, images, k_end, step, &tracker);
         self.dense_map_of(r.c_ba, r.images, r.iterations, t.elapsed().as_secs_f64())
     }
 

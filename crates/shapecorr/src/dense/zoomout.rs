@@ -5,7 +5,7 @@
 //! coefficients on A: the pull-back of functions by a map from A to B. A map from A to B is a
 //! vector `images` of length `nA` with `images[i]` the vertex of B matched to vertex `i` of A.
 
-use super::local_nn::LocalSearch;
+use super::local_nn::{LocalSearch, Rings};
 use super::nn::nearest_rows;
 use super::transport::{transport_map, TransportOptions};
 use faer::linalg::matmul::matmul;
@@ -65,12 +65,30 @@ fn pointwise_joined(phi_a: MatRef<'_, f64>, extra_a: MatRef<'_, f64>, phi_b: Mat
 /// The functional map (`ka x kb`, B to A coefficients) of the pull-back by `images` (A to B):
 /// `C = phi_a[:, :ka]^T M_a phi_b[images, :kb]`.
 pub fn fmap_from_pointwise(phi_a: MatRef<'_, f64>, mass_a: &[f64], phi_b: MatRef<'_, f64>, images: &[usize], ka: usize, kb: usize) -> Mat<f64> {
+    fmap_from_pointwise_par(phi_a, mass_a, phi_b, images, ka, kb, false)
+}
+
+/// [`fmap_from_pointwise`], its product split over two threads when `split`.
+fn fmap_from_pointwise_par(phi_a: MatRef<'_, f64>, mass_a: &[f64], phi_b: MatRef<'_, f64>, images: &[usize], ka: usize, kb: usize, split: bool) -> Mat<f64> {
     let n = phi_a.nrows();
     let wa = Mat::from_fn(n, ka, |v, i| phi_a[(v, i)] * mass_a[v]);
     let pb = Mat::from_fn(n, kb, |v, j| phi_b[(images[v], j)]);
     let mut c = Mat::<f64>::zeros(ka, kb);
-    matmul(c.as_mut(), Accum::Replace, wa.transpose(), pb.as_ref(), 1.0, Par::Seq);
+    if split {
+        matmul_split_rows(c.as_mut(), wa.transpose(), pb.as_ref());
+    } else {
+        matmul(c.as_mut(), Accum::Replace, wa.transpose(), pb.as_ref(), 1.0, Par::Seq);
+    }
     c
+}
+
+/// `dst = lhs rhs`, the rows of `dst` in two halves computed on two threads (each half
+/// sequentially, so the result does not depend on the thread count).
+fn matmul_split_rows(dst: faer::MatMut<'_, f64>, lhs: MatRef<'_, f64>, rhs: MatRef<'_, f64>) {
+    let mid = dst.nrows() / 2;
+    let (top, bottom) = dst.split_at_row_mut(mid);
+    let (lt, lb) = lhs.split_at_row(mid);
+    rayon::join(|| matmul(top, Accum::Replace, lt, rhs, 1.0, Par::Seq), || matmul(bottom, Accum::Replace, lb, rhs, 1.0, Par::Seq));
 }
 
 /// Options of [`zoomout`].
@@ -124,6 +142,74 @@ pub fn zoomout_with(phi_a: MatRef<'_, f64>, mass_a: &[f64], phi_b: MatRef<'_, f6
     let images = pointwise_from_fmap_with(phi_a, phi_b, &c, local, opts.transport.as_ref());
     ZoomOut { c_ba: c, images, iterations }
 }
+
+/// ZoomOut of every vertex of A from `c0` (`k0 x k0`, B to A coefficients) and its map
+/// `images` (A to B, length `nA`), up to `k_end` in steps of `step`, each pointwise map
+/// (intermediate and final) by the search of [`Tracker`]: each vertex's image is sought in
+/// the balls of [`Rings`] around its image of the step before and, with cells, around the
+/// exact image of its cell's seed (no subsample, no transport). About `O(nA ball k + seeds nB
+/// k)` a step instead of the exact search's `O(nA nB k)`. Meant for steps from a map that is
+/// already right almost everywhere, which move most images only locally (the extension of
+/// `correspond`); not the exact nearest neighbours. Returns `c_ba` of `k_end x k_end` (at most
+/// the columns of `phi_a` and `phi_b`).
+#[allow(clippy::too_many_arguments)]
+pub fn zoomout_tracked(phi_a: MatRef<'_, f64>, mass_a: &[f64], phi_b: MatRef<'_, f64>, c0: &Mat<f64>, images: &[usize], k_end: usize, step: usize, tracker: &Tracker<'_>) -> ZoomOut {
+    let k_end = k_end.min(phi_a.ncols()).min(phi_b.ncols());
+    let mut c = c0.clone();
+    let mut k = c.nrows().min(c.ncols());
+    // A's embedding row-major (the first k_end functions of each vertex), for the queries.
+    let qa: Vec<f64> = (0..phi_a.nrows()).flat_map(|v| (0..k_end).map(move |j| phi_a[(v, j)])).collect();
+    let mut images = tracked_pointwise(phi_a, &qa, k_end, phi_b, &c, images, tracker);
+    let mut iterations = 0;
+    while k < k_end {
+        let knext = (k + step.max(1)).min(k_end);
+        c = fmap_from_pointwise_par(phi_a, mass_a, phi_b, &images, knext, knext, true);
+        images = tracked_pointwise(phi_a, &qa, k_end, phi_b, &c, &images, tracker);
+        k = knext;
+        iterations += 1;
+    }
+    ZoomOut { c_ba: c, images, iterations }
+}
+
+/// What [`zoomout_tracked`] searches with: the balls on B, and optionally cells of A (each
+/// vertex's cell index and the cells' seeds), whose seeds' images are found exactly among all
+/// of B at each step so that every vertex is also sought near its seed's image (a cell can
+/// then move as a whole to where the exact search sends its seed).
+pub struct Tracker<'a> {
+    pub rings: &'a Rings,
+    pub cells: Option<(&'a [usize], &'a [usize])>,
+}
+
+/// The pointwise map of `c_ba` (`ka x kb`, as [`pointwise_from_fmap`]) by the search of
+/// [`Tracker`] from `start`; `qa` holds A's embedding row-major, `stride` functions a vertex.
+fn tracked_pointwise(phi_a: MatRef<'_, f64>, qa: &[f64], stride: usize, phi_b: MatRef<'_, f64>, c_ba: &Mat<f64>, start: &[usize], tracker: &Tracker<'_>) -> Vec<usize> {
+    let (ka, kb) = (c_ba.nrows(), c_ba.ncols());
+    // `phi_b C^T` transposed (`ka x nB`): column j is the point of vertex j, contiguous.
+    let mut pt = Mat::<f64>::zeros(ka, phi_b.nrows());
+    matmul_split_cols(pt.as_mut(), c_ba.as_ref(), phi_b.subcols(0, kb).transpose());
+    let mut points = Vec::with_capacity(ka * phi_b.nrows());
+    for j in 0..phi_b.nrows() {
+        points.extend_from_slice(pt.col(j).try_as_col_major().expect("a column of an owned matrix is contiguous").as_slice());
+    }
+    let also = tracker.cells.map(|(cell_of, seeds)| {
+        let rows = Mat::from_fn(seeds.len(), ka, |i, c| phi_a[(seeds[i], c)]);
+        let seed_images = nearest_rows(pt.transpose(), rows.as_ref());
+        cell_of.iter().map(|&c| seed_images[c]).collect::<Vec<_>>()
+    });
+    tracker.rings.nearest_rows_from(&points, ka, qa, stride, start, also.as_deref(), TRACKED_MOVES)
+}
+
+/// `dst = lhs rhs`, the columns of `dst` in two halves computed on two threads (each half
+/// sequentially, so the result does not depend on the thread count).
+fn matmul_split_cols(dst: faer::MatMut<'_, f64>, lhs: MatRef<'_, f64>, rhs: MatRef<'_, f64>) {
+    let mid = dst.ncols() / 2;
+    let (left, right) = dst.split_at_col_mut(mid);
+    let (rl, rr) = rhs.split_at_col(mid);
+    rayon::join(|| matmul(left, Accum::Replace, lhs, rl, 1.0, Par::Seq), || matmul(right, Accum::Replace, lhs, rr, 1.0, Par::Seq));
+}
+
+/// Moves of the search of [`tracked_pointwise`] per query.
+const TRACKED_MOVES: usize = 8;
 
 /// As [`zoomout`], but the final pointwise map only for the vertices `rows` of A: returns the
 /// final functional map and `images[r]` = the vertex of B matched to `rows[r]`.
