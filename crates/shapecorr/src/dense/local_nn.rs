@@ -184,6 +184,7 @@ impl Rings {
                 |seen, v| {
                     let mut ball = vec![v as u32];
                     seen[v] = 0;
+                    // The interior: the vertex alone for balls of one edge.
                     let (mut start, mut interior) = (0, 1u32);
                     for h in 1..=hops {
                         let end = ball.len();
@@ -199,9 +200,6 @@ impl Rings {
                         if h + 1 == hops {
                             interior = ball.len() as u32;
                         }
-                    }
-                    if hops == 1 {
-                        interior = 1;
                     }
                     for &w in &ball {
                         seen[w as usize] = u32::MAX;
