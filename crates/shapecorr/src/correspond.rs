@@ -892,16 +892,17 @@ fn correspond_with(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progres
                 // reverse check, which compares the maps without it and matches without it).
                 if let (Some(x), Some(z)) = (&opts.extension, &d.zoomout) {
                     let k_to = x.to.min(ka_all).min(kb_all);
-                    // Pairs searched in mesh neighbourhoods estimate each step from the final
-                    // ZoomOut's subsample: the exact search of every vertex would cost
-                    // `O(nA nB k)` a step.
-                    let subsample = if x.subsample == 0 && solver.local_search().is_some() { z.subsample } else { x.subsample };
                     if k_to > dm.c_ba.nrows().min(dm.c_ba.ncols()) {
                         let t = Instant::now();
                         progress(&format!("dense stage: ZoomOut on to {k_to} eigenfunctions"));
-                        dm = if !x.exact && solver.local_search().is_none() {
+                        let searched_locally = solver.local_search().is_some();
+                        dm = if !x.exact && !searched_locally {
                             solver.extended_local(&dm.c_ba, &dm.map.images, &a.pairs, &b.pairs, k_to, x.step)
                         } else {
+                            // Pairs searched in mesh neighbourhoods estimate each step from the
+                            // final ZoomOut's subsample: the exact search of every vertex would
+                            // cost `O(nA nB k)` a step.
+                            let subsample = if x.subsample == 0 && searched_locally { z.subsample } else { x.subsample };
                             solver.extended(&dm.c_ba, &a.pairs, &b.pairs, &ZoomOutOptions { k_end: k_to, step: x.step, subsample, transport: None })
                         };
                         // (Only the refined candidate still needs the distortion.)

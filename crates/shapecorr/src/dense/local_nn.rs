@@ -15,6 +15,10 @@
 //! Conventions: rows are vertices; queries are the vertices of A (`nA x d`), points those of B
 //! (`nB x d`); the result has length `nA`, entry `i` the row of B nearest to row `i` of A.
 //! Memory `O((nA + nB) d)` plus the adjacency of both meshes.
+//!
+//! [`Rings`] is the search of the extension's steps (`zoomout::zoomout_tracked`), for meshes of
+//! any size: each query is sought in balls on B around given starts (its image of the step
+//! before, its cell seed's image), moving while the best lies on a ball's outer ring.
 
 use super::nn::nearest_rows;
 use crate::geodesic::vertex_neighbors;

@@ -468,7 +468,7 @@ impl<'a> DenseSolver<'a> {
             }
             (local_nn::Rings::new(self.b.mesh, TRACKED_HOPS), cell_of, seeds)
         });
-        let tracker = zoomout::Tracker { rings, cells: Some((cell_of.as_slice(), seeds.as_slice())) };
+        let tracker = zoomout::Tracker { rings, cell_of, seeds };
         let r = zoomout::zoomout_tracked(ea.vectors.as_ref(), &self.ma, eb.vectors.as_ref(), c0, images, k_end, step, &tracker);
         self.dense_map_of(r.c_ba, r.images, r.iterations, t.elapsed().as_secs_f64())
     }

@@ -75,20 +75,28 @@ fn fmap_from_pointwise_par(phi_a: MatRef<'_, f64>, mass_a: &[f64], phi_b: MatRef
     let pb = Mat::from_fn(n, kb, |v, j| phi_b[(images[v], j)]);
     let mut c = Mat::<f64>::zeros(ka, kb);
     if split {
-        matmul_split_rows(c.as_mut(), wa.transpose(), pb.as_ref());
+        matmul_halves(c.as_mut(), wa.transpose(), pb.as_ref(), true);
     } else {
         matmul(c.as_mut(), Accum::Replace, wa.transpose(), pb.as_ref(), 1.0, Par::Seq);
     }
     c
 }
 
-/// `dst = lhs rhs`, the rows of `dst` in two halves computed on two threads (each half
-/// sequentially, so the result does not depend on the thread count).
-fn matmul_split_rows(dst: faer::MatMut<'_, f64>, lhs: MatRef<'_, f64>, rhs: MatRef<'_, f64>) {
-    let mid = dst.nrows() / 2;
-    let (top, bottom) = dst.split_at_row_mut(mid);
-    let (lt, lb) = lhs.split_at_row(mid);
-    rayon::join(|| matmul(top, Accum::Replace, lt, rhs, 1.0, Par::Seq), || matmul(bottom, Accum::Replace, lb, rhs, 1.0, Par::Seq));
+/// `dst = lhs rhs` on two threads: `dst` in two halves, of its rows (`by_rows`) or of its
+/// columns, each half computed sequentially (so the result does not depend on the thread
+/// count).
+fn matmul_halves(dst: faer::MatMut<'_, f64>, lhs: MatRef<'_, f64>, rhs: MatRef<'_, f64>, by_rows: bool) {
+    if by_rows {
+        let mid = dst.nrows() / 2;
+        let (top, bottom) = dst.split_at_row_mut(mid);
+        let (lt, lb) = lhs.split_at_row(mid);
+        rayon::join(|| matmul(top, Accum::Replace, lt, rhs, 1.0, Par::Seq), || matmul(bottom, Accum::Replace, lb, rhs, 1.0, Par::Seq));
+    } else {
+        let mid = dst.ncols() / 2;
+        let (left, right) = dst.split_at_col_mut(mid);
+        let (rl, rr) = rhs.split_at_col(mid);
+        rayon::join(|| matmul(left, Accum::Replace, lhs, rl, 1.0, Par::Seq), || matmul(right, Accum::Replace, lhs, rr, 1.0, Par::Seq));
+    }
 }
 
 /// Options of [`zoomout`].
@@ -171,13 +179,14 @@ pub fn zoomout_tracked(phi_a: MatRef<'_, f64>, mass_a: &[f64], phi_b: MatRef<'_,
     ZoomOut { c_ba: c, images, iterations }
 }
 
-/// What [`zoomout_tracked`] searches with: the balls on B, and optionally cells of A (each
-/// vertex's cell index and the cells' seeds), whose seeds' images are found exactly among all
-/// of B at each step so that every vertex is also sought near its seed's image (a cell can
-/// then move as a whole to where the exact search sends its seed).
+/// What [`zoomout_tracked`] searches with: the balls on B, and cells of A (`cell_of[v]`: the
+/// cell of vertex `v`; `seeds[c]`: the seed of cell `c`), whose seeds' images are found
+/// exactly among all of B at each step so that every vertex is also sought near its seed's
+/// image (a cell can then move as a whole to where the exact search sends its seed).
 pub struct Tracker<'a> {
     pub rings: &'a Rings,
-    pub cells: Option<(&'a [usize], &'a [usize])>,
+    pub cell_of: &'a [usize],
+    pub seeds: &'a [usize],
 }
 
 /// The pointwise map of `c_ba` (`ka x kb`, as [`pointwise_from_fmap`]) by the search of
@@ -186,26 +195,15 @@ fn tracked_pointwise(phi_a: MatRef<'_, f64>, qa: &[f64], stride: usize, phi_b: M
     let (ka, kb) = (c_ba.nrows(), c_ba.ncols());
     // `phi_b C^T` transposed (`ka x nB`): column j is the point of vertex j, contiguous.
     let mut pt = Mat::<f64>::zeros(ka, phi_b.nrows());
-    matmul_split_cols(pt.as_mut(), c_ba.as_ref(), phi_b.subcols(0, kb).transpose());
+    matmul_halves(pt.as_mut(), c_ba.as_ref(), phi_b.subcols(0, kb).transpose(), false);
     let mut points = Vec::with_capacity(ka * phi_b.nrows());
     for j in 0..phi_b.nrows() {
         points.extend_from_slice(pt.col(j).try_as_col_major().expect("a column of an owned matrix is contiguous").as_slice());
     }
-    let also = tracker.cells.map(|(cell_of, seeds)| {
-        let rows = Mat::from_fn(seeds.len(), ka, |i, c| phi_a[(seeds[i], c)]);
-        let seed_images = nearest_rows(pt.transpose(), rows.as_ref());
-        cell_of.iter().map(|&c| seed_images[c]).collect::<Vec<_>>()
-    });
-    tracker.rings.nearest_rows_from(&points, ka, qa, stride, start, also.as_deref(), TRACKED_MOVES)
-}
-
-/// `dst = lhs rhs`, the columns of `dst` in two halves computed on two threads (each half
-/// sequentially, so the result does not depend on the thread count).
-fn matmul_split_cols(dst: faer::MatMut<'_, f64>, lhs: MatRef<'_, f64>, rhs: MatRef<'_, f64>) {
-    let mid = dst.ncols() / 2;
-    let (left, right) = dst.split_at_col_mut(mid);
-    let (rl, rr) = rhs.split_at_col(mid);
-    rayon::join(|| matmul(left, Accum::Replace, lhs, rl, 1.0, Par::Seq), || matmul(right, Accum::Replace, lhs, rr, 1.0, Par::Seq));
+    let rows = Mat::from_fn(tracker.seeds.len(), ka, |i, c| phi_a[(tracker.seeds[i], c)]);
+    let seed_images = nearest_rows(pt.transpose(), rows.as_ref());
+    let also: Vec<usize> = tracker.cell_of.iter().map(|&c| seed_images[c]).collect();
+    tracker.rings.nearest_rows_from(&points, ka, qa, stride, start, Some(&also), TRACKED_MOVES)
 }
 
 /// Moves of the search of [`tracked_pointwise`] per query.
