@@ -189,6 +189,9 @@ pub struct CorrespondOptions {
     /// and lowered the means by 0.064 and 0.037 (TOSCA_r pairs above 5: 17 -> 14), as replayed
     /// on runs that matched every pair with a seam above 0.3 both ways (see the README).
     pub reverse_seam: f64,
+    /// How the stages' geodesic distance rows are computed ([`DistanceRowsMethod`]; farthest
+    /// point sampling always marches).
+    pub rows: DistanceRowsMethod,
 }
 
 /// What the reverse check did ([`CorrespondOptions::reverse_residual`],
@@ -288,6 +291,22 @@ impl Default for ExtensionOptions {
     }
 }
 
+/// Where [`correspond`] takes its geodesic distance rows from (single-source distances, mesh
+/// units, `V` per row; each source computed once per shape and kept).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum DistanceRowsMethod {
+    /// Fast marching ([`crate::geodesic::FastMarching`]) in every stage.
+    FastMarching,
+    /// The heat method ([`crate::heat::HeatDistanceSolver`], default options; values below 0,
+    /// near the source, set to 0) in every stage: the sparse stage's sample distances, polish
+    /// and costs, and the dense stage's screening, repair and scores. About half the CPU time
+    /// of fast marching a row on 5k-vertex meshes, at about the same accuracy against exact
+    /// geodesics ("Geodesics and sampling" in the README), but the pipeline's choices were
+    /// tuned with fast marching: see "Heat-method distance rows" in the README for the
+    /// measured effect (faster; TOSCA_r a little better, FAUST_r worse).
+    Heat,
+}
+
 /// What the transport polish did ([`Correspondence::polish`]).
 #[derive(Clone, Copy, Debug)]
 pub struct PolishReport {
@@ -364,7 +383,7 @@ pub enum Start {
 
 impl Default for CorrespondOptions {
     fn default() -> Self {
-        CorrespondOptions { sparse: MatchOptions { second_look: None, ..MatchOptions::default() }, k_sparse: 50, dense: Some(DenseOptions::default()), screen_candidates: 4, screen_samples: 32, start: Start::Auto, landmark_ratio: LANDMARK_RATIO, repair: Some(RepairOptions::default()), repair_samples: 64, final_candidates: 1, free_final: true, choice: StartChoice::Ranks, final_orientation_power: 4, final_residual_power: 3.0, final_seam_power: FINAL_SEAM_POWER, final_seam_floor: FINAL_SEAM_FLOOR, retry_orientation: RETRY_ORIENTATION, retry_margin: RETRY_MARGIN, retry_seam: RETRY_SEAM, retry_turned: RETRY_TURNED, retry_residual_ratio: RETRY_RESIDUAL_RATIO, retry_starts: RETRY_STARTS, retry_screen_ratio: RETRY_SCREEN_RATIO, finish_all_seam: FINISH_ALL_SEAM, finish_all_orientation: FINISH_ALL_ORIENTATION, finish_all_slack: FINISH_ALL_SLACK, spectral_sparse: false, refined_sparse: true, polish: Some(PolishOptions::default()), extension: None, loose_starts: LOOSE_STARTS, loose_time: LOOSE_TIME, loose_screen_ratio: LOOSE_SCREEN_RATIO, reverse_residual: REVERSE_RESIDUAL, reverse_seam: REVERSE_SEAM }
+        CorrespondOptions { sparse: MatchOptions { second_look: None, ..MatchOptions::default() }, k_sparse: 50, dense: Some(DenseOptions::default()), screen_candidates: 4, screen_samples: 32, start: Start::Auto, landmark_ratio: LANDMARK_RATIO, repair: Some(RepairOptions::default()), repair_samples: 64, final_candidates: 1, free_final: true, choice: StartChoice::Ranks, final_orientation_power: 4, final_residual_power: 3.0, final_seam_power: FINAL_SEAM_POWER, final_seam_floor: FINAL_SEAM_FLOOR, retry_orientation: RETRY_ORIENTATION, retry_margin: RETRY_MARGIN, retry_seam: RETRY_SEAM, retry_turned: RETRY_TURNED, retry_residual_ratio: RETRY_RESIDUAL_RATIO, retry_starts: RETRY_STARTS, retry_screen_ratio: RETRY_SCREEN_RATIO, finish_all_seam: FINISH_ALL_SEAM, finish_all_orientation: FINISH_ALL_ORIENTATION, finish_all_slack: FINISH_ALL_SLACK, spectral_sparse: false, refined_sparse: true, polish: Some(PolishOptions::default()), extension: None, loose_starts: LOOSE_STARTS, loose_time: LOOSE_TIME, loose_screen_ratio: LOOSE_SCREEN_RATIO, reverse_residual: REVERSE_RESIDUAL, reverse_seam: REVERSE_SEAM, rows: DistanceRowsMethod::FastMarching }
     }
 }
 
@@ -503,15 +522,24 @@ fn best_by_ranks(pool: &[usize], screening: &[Screening]) -> Option<usize> {
 
 /// Sparse candidates from A to B, then (with `opts.dense`) a dense map from the best one.
 pub fn correspond(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progress: &mut dyn FnMut(&str)) -> Result<Correspondence> {
-    // Each source vertex is marched from once for all stages (rows of up to 2^24 distances
+    // Each source vertex's row is computed once for all stages (rows of up to 2^24 distances
     // per shape are kept: 128 MB, about 670 rows of a 25k-vertex mesh).
-    let (rows_a, rows_b) = (CachedRows::new(&a.fm, ROW_CACHE_LIMIT), CachedRows::new(&b.fm, ROW_CACHE_LIMIT));
-    correspond_with(a, b, opts, progress, &rows_a, &rows_b)
+    if opts.rows == DistanceRowsMethod::FastMarching {
+        let (rows_a, rows_b) = (CachedRows::new(&a.fm, ROW_CACHE_LIMIT), CachedRows::new(&b.fm, ROW_CACHE_LIMIT));
+        return correspond_with(a, b, opts, progress, &rows_a, &rows_b);
+    }
+    // The heat method: both operators factored once per shape.
+    let h = crate::heat::HeatOptions::default();
+    let (ha, hb) = rayon::join(|| crate::heat::HeatDistanceSolver::new(&a.mesh, &h), || crate::heat::HeatDistanceSolver::new(&b.mesh, &h));
+    let (ha, hb) = (ha?, hb?);
+    let (heat_a, heat_b) = (CachedRows::over(&ha, a.mesh.num_vertices(), ROW_CACHE_LIMIT), CachedRows::over(&hb, b.mesh.num_vertices(), ROW_CACHE_LIMIT));
+    correspond_with(a, b, opts, progress, &heat_a, &heat_b)
 }
 
-/// [`correspond`] with the distance rows of A and B kept in `rows_a` and `rows_b` (caches of
-/// `a.fm` and `b.fm`), which may hold rows already: the reverse check matches B to A with the
-/// same caches swapped, so no vertex is marched from twice.
+/// [`correspond`] with the distance rows of A and B kept in `rows_a` and `rows_b` (caches over
+/// fast marching or the heat method, [`CorrespondOptions::rows`]), which may hold rows
+/// already: the reverse check matches B to A with the same caches swapped, so no row is
+/// computed twice.
 fn correspond_with(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progress: &mut dyn FnMut(&str), rows_a: &CachedRows<'_>, rows_b: &CachedRows<'_>) -> Result<Correspondence> {
     if opts.k_sparse < 2 {
         return Err(Error::InvalidArgument("k_sparse must be at least 2".into()));

@@ -762,19 +762,27 @@ impl DistanceRows for FastMarching {
     }
 }
 
-/// Fast-marching rows kept for reuse: each source vertex is marched from once, while the rows
-/// kept hold at most `limit` distances in all (beyond, new rows are marched and not kept). The
-/// rows equal [`FastMarching::distances_each`]'s. Thread-safe; the missing rows of one request
-/// are marched in parallel.
+/// Distance rows kept for reuse: each source vertex is computed once (fast marching with
+/// [`CachedRows::new`], any [`DistanceRows`] with [`CachedRows::over`], e.g. the heat method),
+/// while the rows kept hold at most `limit` distances in all (beyond, new rows are computed and
+/// not kept). The rows equal the source's (for fast marching,
+/// [`FastMarching::distances_each`]'s). Thread-safe; the missing rows of one request are
+/// computed together (in parallel for fast marching).
 pub struct CachedRows<'a> {
-    fm: &'a FastMarching,
+    source: &'a dyn DistanceRows,
+    n: usize,
     rows: std::sync::Mutex<HashMap<usize, std::sync::Arc<Vec<f64>>>>,
     limit: usize,
 }
 
 impl<'a> CachedRows<'a> {
     pub fn new(fm: &'a FastMarching, limit: usize) -> CachedRows<'a> {
-        CachedRows { fm, rows: Default::default(), limit }
+        CachedRows { source: fm, n: fm.num_vertices(), rows: Default::default(), limit }
+    }
+
+    /// Rows of `source` (a mesh of `n` vertices) kept for reuse, as [`CachedRows::new`].
+    pub fn over(source: &'a dyn DistanceRows, n: usize, limit: usize) -> CachedRows<'a> {
+        CachedRows { source, n, rows: Default::default(), limit }
     }
 
     /// Rows marched so far and kept.
@@ -789,7 +797,7 @@ impl<'a> CachedRows<'a> {
 
 impl DistanceRows for CachedRows<'_> {
     fn rows_each(&self, sources: &[usize]) -> Result<Vec<Vec<f64>>> {
-        let n = self.fm.num_vertices();
+        let n = self.n;
         for &s in sources {
             check_vertex(s, n)?;
         }
@@ -800,7 +808,7 @@ impl DistanceRows for CachedRows<'_> {
         missing.sort_unstable();
         missing.dedup();
         // Marched without holding the lock.
-        let fresh = self.fm.distances_each(&missing)?;
+        let fresh = self.source.rows_each(&missing)?;
         let mut rows = self.rows.lock().unwrap_or_else(|e| e.into_inner());
         let mut fresh_of: HashMap<usize, Vec<f64>> = HashMap::new();
         for (s, r) in missing.into_iter().zip(fresh) {

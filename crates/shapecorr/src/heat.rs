@@ -133,6 +133,60 @@ impl HeatDistanceSolver {
         Ok(HeatDistanceSolver { n, faces: tri.faces, geom, heat, poisson, label, time_step: t, flips: tri.flips })
     }
 
+    /// Distances from each of `sources` separately (`S` rows of length `V`), the heat and
+    /// Poisson steps solved for all of them at once: as [`HeatDistanceSolver::distance`] of
+    /// each source alone, up to rounding.
+    pub fn distances_each(&self, sources: &[usize]) -> Result<Vec<Vec<f64>>> {
+        let n = self.n;
+        if let Some(&s) = sources.iter().find(|&&s| s >= n) {
+            return Err(Error::InvalidArgument(format!("source vertex {s} out of range (mesh has {n} vertices)")));
+        }
+        let m = sources.len();
+        let mut u = Mat::<f64>::zeros(n, m);
+        for (j, &s) in sources.iter().enumerate() {
+            u[(s, j)] = 1.0;
+        }
+        self.heat.solve_in_place(u.as_mut());
+        let mut phi = Mat::<f64>::zeros(n, m);
+        for (fv, g) in self.faces.iter().zip(&self.geom) {
+            // The face's gradient operator: grad u = sum_k u_k w_k.
+            let w = [0, 1, 2].map(|k| {
+                let (a, b) = (g.pos[(k + 1) % 3], g.pos[(k + 2) % 3]);
+                [-(b[1] - a[1]) / (2.0 * g.area), (b[0] - a[0]) / (2.0 * g.area)]
+            });
+            let e = [0, 1, 2].map(|k| {
+                let (pi, pj, pl) = (g.pos[k], g.pos[(k + 1) % 3], g.pos[(k + 2) % 3]);
+                ([pj[0] - pi[0], pj[1] - pi[1]], [pl[0] - pi[0], pl[1] - pi[1]])
+            });
+            for j in 0..m {
+                let mut grad = [0.0; 2];
+                for k in 0..3 {
+                    let uk = u[(fv[k], j)];
+                    grad[0] += uk * w[k][0];
+                    grad[1] += uk * w[k][1];
+                }
+                let gl = (grad[0] * grad[0] + grad[1] * grad[1]).sqrt();
+                if !(gl > 0.0) {
+                    continue;
+                }
+                let x = [-grad[0] / gl, -grad[1] / gl];
+                for k in 0..3 {
+                    let (eij, eil) = (e[k].0[0] * x[0] + e[k].0[1] * x[1], e[k].1[0] * x[0] + e[k].1[1] * x[1]);
+                    phi[(fv[k], j)] -= 0.5 * (g.cot[(k + 2) % 3] * eij + g.cot[(k + 1) % 3] * eil);
+                }
+            }
+        }
+        self.poisson.solve_in_place(phi.as_mut());
+        Ok(sources
+            .iter()
+            .enumerate()
+            .map(|(j, &s)| {
+                let (c, at) = (self.label[s], phi[(s, j)]);
+                (0..n).map(|v| if self.label[v] == c { phi[(v, j)] - at } else { f64::INFINITY }).collect()
+            })
+            .collect())
+    }
+
     /// Approximate geodesic distance from the vertex `sources` (to the nearest), length `V`.
     pub fn distance(&self, sources: &[usize]) -> Result<Vec<f64>> {
         let n = self.n;
@@ -194,5 +248,15 @@ impl HeatDistanceSolver {
                 }
             })
             .collect())
+    }
+}
+
+/// Rows from single sources by the heat method ([`HeatDistanceSolver::distances_each`]), in
+/// blocks of 16 sources solved in parallel; values below 0 (near the source) are set to 0.
+impl crate::geodesic::DistanceRows for HeatDistanceSolver {
+    fn rows_each(&self, sources: &[usize]) -> Result<Vec<Vec<f64>>> {
+        use rayon::prelude::*;
+        let blocks: Vec<Vec<Vec<f64>>> = sources.par_chunks(16).map(|c| self.distances_each(c)).collect::<Result<_>>()?;
+        Ok(blocks.into_iter().flatten().map(|r| r.into_iter().map(|d| d.max(0.0)).collect()).collect())
     }
 }

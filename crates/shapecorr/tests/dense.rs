@@ -1,7 +1,7 @@
 //! The dense stage (functional maps, ZoomOut), the whole pipeline and the evaluation protocol on
 //! generated shapes.
 
-use shapecorr::correspond::{correspond, CorrespondOptions, ExtensionOptions, Prepared, StartChoice, WksResidual};
+use shapecorr::correspond::{correspond, CorrespondOptions, DistanceRowsMethod, ExtensionOptions, Prepared, StartChoice, WksResidual};
 use shapecorr::dense::nn::nearest_rows;
 use shapecorr::dense::{dense_map, orientation_agreement, DenseMap, DenseOptions, DenseShape, VertexMap};
 use shapecorr::eval::{self, ErrorStats, GroundTruth, MapFile};
@@ -403,6 +403,13 @@ fn start_choice_by_orientation_takes_the_most_direct_quick_map_first() {
 /// against the identity and against the half turn (the rectangle's other orientation-preserving
 /// isometry).
 fn bent_strip_map(exact_nn_max: usize) -> (Mesh, DenseMap, f64, f64) {
+    let mut o = quick_options();
+    o.dense.as_mut().unwrap().exact_nn_max = exact_nn_max;
+    bent_strip_map_with(&o)
+}
+
+/// [`bent_strip_map`] with the options `o`.
+fn bent_strip_map_with(o: &CorrespondOptions) -> (Mesh, DenseMap, f64, f64) {
     let (nx, ny) = (48, 12);
     let a = shapes::grid(nx, ny, 4.0, 1.0);
     let b = shapes::bent_strip(nx, ny, 4.0, 1.0, 1.2);
@@ -410,11 +417,27 @@ fn bent_strip_map(exact_nn_max: usize) -> (Mesh, DenseMap, f64, f64) {
     let id: Vec<usize> = (0..n).collect();
     let half: Vec<usize> = (0..n).map(|v| n - 1 - v).collect();
     let (pa, pb) = (Prepared::new(a, 100).unwrap(), Prepared::new(b.clone(), 100).unwrap());
-    let mut o = quick_options();
-    o.dense.as_mut().unwrap().exact_nn_max = exact_nn_max;
-    let d = correspond(&pa, &pb, &o, &mut |_| {}).unwrap().dense.expect("dense map");
+    let d = correspond(&pa, &pb, o, &mut |_| {}).unwrap().dense.expect("dense map");
     let (e_id, e_half) = (errors(&b, &d.map.images, &id).mean, errors(&b, &d.map.images, &half).mean);
     (b, d, e_id, e_half)
+}
+
+/// With heat-method distance rows in every stage (`heat_rows`), the pipeline still recovers the
+/// permuted copy and the bent strip's isometry.
+#[test]
+fn heat_distance_rows_keep_the_recoveries() {
+    let mut o = quick_options();
+    o.rows = DistanceRowsMethod::Heat;
+    let a = shapes::bumpy_sphere(4, 0.25);
+    let perm = Rng::new(11).permutation(a.num_vertices());
+    let b = a.permuted(&perm);
+    let (pa, pb) = (Prepared::new(a, 100).unwrap(), Prepared::new(b.clone(), 100).unwrap());
+    let d = correspond(&pa, &pb, &o, &mut |_| {}).unwrap().dense.expect("dense map");
+    let e = errors(&b, &d.map.images, &perm);
+    assert!(e.mean < 0.01 && e.within_005 > 0.99, "mean {} within 0.05 {}", e.mean, e.within_005);
+    let (_, d, e_id, e_half) = bent_strip_map_with(&o);
+    assert!(e_id.min(e_half) < 0.02, "bent strip: identity {e_id}, half turn {e_half}");
+    assert!(d.orientation_agreement > 0.9, "orientation {}", d.orientation_agreement);
 }
 
 #[test]

@@ -200,6 +200,33 @@ mod heat_and_sampling {
         assert!((d[far] - std::f64::consts::PI).abs() < 0.1, "antipode at {}", d[far]);
     }
 
+    /// Heat-method rows (the solver's `DistanceRows`, solved in blocks of 16 sources): each row
+    /// is its source's own distance (clamped at 0), 0 at the source, and close to fast
+    /// marching away from it; rows cached over the solver are the same rows.
+    #[test]
+    fn heat_rows_are_single_source_distances_near_fast_marching() {
+        use shapecorr::geodesic::{CachedRows, DistanceRows};
+        let m = shapes::bumpy_sphere(3, 0.25);
+        let n = m.num_vertices();
+        let h = HeatDistanceSolver::new(&m, &HeatOptions::default()).unwrap();
+        let sources: Vec<usize> = (0..40).map(|i| (i * 37) % n).collect();
+        let rows = h.rows_each(&sources).unwrap();
+        assert_eq!(rows.len(), sources.len());
+        let marched = FastMarching::new(&m).distances_each(&sources).unwrap();
+        for (k, &s) in sources.iter().enumerate() {
+            let single = h.distance(&[s]).unwrap();
+            assert!(rows[k].iter().zip(&single).all(|(r, d)| (r - d.max(0.0)).abs() < 1e-9), "row {k} differs from the single-source solve");
+            assert_eq!(rows[k][s], 0.0);
+            assert!(rows[k].iter().all(|&d| d >= 0.0));
+            let far = marched[k].iter().cloned().fold(0.0, f64::max);
+            let (e, c) = (0..n).filter(|&v| marched[k][v] > 0.3 * far).fold((0.0, 0), |(e, c), v| (e + (rows[k][v] - marched[k][v]).abs() / marched[k][v], c + 1));
+            assert!(e / (c as f64) < 0.05, "source {s}: mean relative difference from fast marching {}", e / c as f64);
+        }
+        let cache = CachedRows::over(&h, n, 10 * n);
+        assert_eq!(cache.rows_each(&sources[..5]).unwrap(), rows[..5].to_vec());
+        assert!(h.rows_each(&[n]).is_err());
+    }
+
     #[test]
     fn farthest_point_sampling_is_deterministic_and_covers() {
         let m = shapes::torus(48, 24, 1.0, 0.4);
