@@ -785,7 +785,7 @@ impl<'a> CachedRows<'a> {
         CachedRows { source, n, rows: Default::default(), limit }
     }
 
-    /// Rows marched so far and kept.
+    /// Rows computed so far and kept.
     pub fn len(&self) -> usize {
         self.rows.lock().unwrap_or_else(|e| e.into_inner()).len()
     }
@@ -807,7 +807,7 @@ impl DistanceRows for CachedRows<'_> {
         };
         missing.sort_unstable();
         missing.dedup();
-        // Marched without holding the lock.
+        // Computed without holding the lock.
         let fresh = self.source.rows_each(&missing)?;
         let mut rows = self.rows.lock().unwrap_or_else(|e| e.into_inner());
         let mut fresh_of: HashMap<usize, Vec<f64>> = HashMap::new();

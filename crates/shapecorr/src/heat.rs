@@ -2,6 +2,9 @@
 //!
 //! [`HeatDistanceSolver::new`] factors `M + t L` (heat step) and `L + eps M` (Poisson step) once;
 //! each [`HeatDistanceSolver::distance`] call then costs two sparse solves plus linear work.
+//! [`HeatDistanceSolver::distances_each`] solves one problem per source at once (a row per
+//! source), and the solver is a [`crate::geodesic::DistanceRows`] source for the pipeline's
+//! row caches (`correspond`'s `--rows heat`).
 //! `L` is the weak-form cotangent stiffness (positive semi-definite, the sign convention of
 //! [`crate::laplacian`]) and `M` a lumped mass. By default both are built on the intrinsic
 //! Delaunay triangulation of the mesh (same vertices and metric, edges flipped until every
@@ -135,48 +138,17 @@ impl HeatDistanceSolver {
 
     /// Distances from each of `sources` separately (`S` rows of length `V`), the heat and
     /// Poisson steps solved for all of them at once: as [`HeatDistanceSolver::distance`] of
-    /// each source alone, up to rounding.
+    /// each source alone.
     pub fn distances_each(&self, sources: &[usize]) -> Result<Vec<Vec<f64>>> {
         let n = self.n;
         if let Some(&s) = sources.iter().find(|&&s| s >= n) {
             return Err(Error::InvalidArgument(format!("source vertex {s} out of range (mesh has {n} vertices)")));
         }
-        let m = sources.len();
-        let mut u = Mat::<f64>::zeros(n, m);
+        let mut u = Mat::<f64>::zeros(n, sources.len());
         for (j, &s) in sources.iter().enumerate() {
             u[(s, j)] = 1.0;
         }
-        self.heat.solve_in_place(u.as_mut());
-        let mut phi = Mat::<f64>::zeros(n, m);
-        for (fv, g) in self.faces.iter().zip(&self.geom) {
-            // The face's gradient operator: grad u = sum_k u_k w_k.
-            let w = [0, 1, 2].map(|k| {
-                let (a, b) = (g.pos[(k + 1) % 3], g.pos[(k + 2) % 3]);
-                [-(b[1] - a[1]) / (2.0 * g.area), (b[0] - a[0]) / (2.0 * g.area)]
-            });
-            let e = [0, 1, 2].map(|k| {
-                let (pi, pj, pl) = (g.pos[k], g.pos[(k + 1) % 3], g.pos[(k + 2) % 3]);
-                ([pj[0] - pi[0], pj[1] - pi[1]], [pl[0] - pi[0], pl[1] - pi[1]])
-            });
-            for j in 0..m {
-                let mut grad = [0.0; 2];
-                for k in 0..3 {
-                    let uk = u[(fv[k], j)];
-                    grad[0] += uk * w[k][0];
-                    grad[1] += uk * w[k][1];
-                }
-                let gl = (grad[0] * grad[0] + grad[1] * grad[1]).sqrt();
-                if !(gl > 0.0) {
-                    continue;
-                }
-                let x = [-grad[0] / gl, -grad[1] / gl];
-                for k in 0..3 {
-                    let (eij, eil) = (e[k].0[0] * x[0] + e[k].0[1] * x[1], e[k].1[0] * x[0] + e[k].1[1] * x[1]);
-                    phi[(fv[k], j)] -= 0.5 * (g.cot[(k + 2) % 3] * eij + g.cot[(k + 1) % 3] * eil);
-                }
-            }
-        }
-        self.poisson.solve_in_place(phi.as_mut());
+        let phi = self.solve(u);
         Ok(sources
             .iter()
             .enumerate()
@@ -196,40 +168,11 @@ impl HeatDistanceSolver {
         if let Some(&s) = sources.iter().find(|&&s| s >= n) {
             return Err(Error::InvalidArgument(format!("source vertex {s} out of range (mesh has {n} vertices)")));
         }
-        // Heat step: (M + t L) u = delta_sources.
         let mut u = Mat::<f64>::zeros(n, 1);
         for &s in sources {
             u[(s, 0)] = 1.0;
         }
-        self.heat.solve_in_place(u.as_mut());
-        // Normalized negative gradient per face (in its planar layout), integrated divergence.
-        let mut phi = Mat::<f64>::zeros(n, 1);
-        for (fv, g) in self.faces.iter().zip(&self.geom) {
-            let mut grad = [0.0; 2];
-            for k in 0..3 {
-                // Edge opposite corner k, counter-clockwise, turned by +90 degrees.
-                let (a, b) = (g.pos[(k + 1) % 3], g.pos[(k + 2) % 3]);
-                let e = [b[0] - a[0], b[1] - a[1]];
-                let uk = u[(fv[k], 0)];
-                grad[0] += uk * -e[1] / (2.0 * g.area);
-                grad[1] += uk * e[0] / (2.0 * g.area);
-            }
-            let gl = (grad[0] * grad[0] + grad[1] * grad[1]).sqrt();
-            if !(gl > 0.0) {
-                continue;
-            }
-            let x = [-grad[0] / gl, -grad[1] / gl];
-            for k in 0..3 {
-                let (pi, pj, pl) = (g.pos[k], g.pos[(k + 1) % 3], g.pos[(k + 2) % 3]);
-                let eij = (pj[0] - pi[0]) * x[0] + (pj[1] - pi[1]) * x[1];
-                let eil = (pl[0] - pi[0]) * x[0] + (pl[1] - pi[1]) * x[1];
-                // cot of the angle opposite edge (i, j) is at corner l, and vice versa.
-                let div = 0.5 * (g.cot[(k + 2) % 3] * eij + g.cot[(k + 1) % 3] * eil);
-                // Poisson step: Delta phi = div X, i.e. L phi = -div with the PSD stiffness L.
-                phi[(fv[k], 0)] -= div;
-            }
-        }
-        self.poisson.solve_in_place(phi.as_mut());
+        let phi = self.solve(u);
         // Each component's solution is defined up to a constant: shift it so that the mean over
         // that component's sources is 0.
         let ncomp = self.label.iter().max().map_or(0, |m| m + 1);
@@ -248,6 +191,51 @@ impl HeatDistanceSolver {
                 }
             })
             .collect())
+    }
+
+    /// The method's two steps for each column of `u` (`V x S`, the initial heat of each
+    /// problem): the heat step `(M + t L) u = u0`, the normalized negative gradient of `u` per
+    /// face (in its planar layout) and its integrated divergence, then the Poisson step
+    /// `L phi = -div` (PSD stiffness). Returns `phi` (`V x S`), each column up to a constant per
+    /// component.
+    fn solve(&self, mut u: Mat<f64>) -> Mat<f64> {
+        let m = u.ncols();
+        self.heat.solve_in_place(u.as_mut());
+        let mut phi = Mat::<f64>::zeros(self.n, m);
+        for (fv, g) in self.faces.iter().zip(&self.geom) {
+            // The face's gradient operator: grad u = sum_k u_k w_k (edge opposite corner k,
+            // counter-clockwise, turned by +90 degrees, over twice the area).
+            let w = [0, 1, 2].map(|k| {
+                let (a, b) = (g.pos[(k + 1) % 3], g.pos[(k + 2) % 3]);
+                [-(b[1] - a[1]) / (2.0 * g.area), (b[0] - a[0]) / (2.0 * g.area)]
+            });
+            // Corner k's edges to corners k + 1 and k + 2.
+            let e = [0, 1, 2].map(|k| {
+                let (pi, pj, pl) = (g.pos[k], g.pos[(k + 1) % 3], g.pos[(k + 2) % 3]);
+                ([pj[0] - pi[0], pj[1] - pi[1]], [pl[0] - pi[0], pl[1] - pi[1]])
+            });
+            for j in 0..m {
+                let mut grad = [0.0; 2];
+                for k in 0..3 {
+                    let uk = u[(fv[k], j)];
+                    grad[0] += uk * w[k][0];
+                    grad[1] += uk * w[k][1];
+                }
+                let gl = (grad[0] * grad[0] + grad[1] * grad[1]).sqrt();
+                if !(gl > 0.0) {
+                    continue;
+                }
+                let x = [-grad[0] / gl, -grad[1] / gl];
+                for k in 0..3 {
+                    let (eij, eil) = (e[k].0[0] * x[0] + e[k].0[1] * x[1], e[k].1[0] * x[0] + e[k].1[1] * x[1]);
+                    // cot of the angle opposite edge (i, j) is at corner l, and vice versa.
+                    // Poisson step: Delta phi = div X, i.e. L phi = -div with the PSD stiffness L.
+                    phi[(fv[k], j)] -= 0.5 * (g.cot[(k + 2) % 3] * eij + g.cot[(k + 1) % 3] * eil);
+                }
+            }
+        }
+        self.poisson.solve_in_place(phi.as_mut());
+        phi
     }
 }
 
