@@ -3,7 +3,7 @@
 
 use anyhow::{bail, Context, Result};
 use serde_json::json;
-use shapecorr::correspond::{correspond, CorrespondOptions, Correspondence, DistanceRowsMethod, ExtensionOptions, PolishOptions, Prepared, Start};
+use shapecorr::correspond::{correspond, CorrespondOptions, Correspondence, DistanceRowsMethod, ExtensionOptions, PolishOptions, Prepared, Start, HEAT_TIME_FACTOR};
 use shapecorr::dense::transport::TransportOptions;
 use shapecorr::dense::{DenseOptions, ZoomOutOptions};
 use shapecorr::eval::{self, ErrorStats, Evaluation, GroundTruth, MapFile};
@@ -254,7 +254,7 @@ pub struct PipelineArgs {
     #[arg(long, default_value = "fmm")]
     pub rows: String,
     /// With --rows heat: the heat step's time, in units of the squared mean edge length.
-    #[arg(long, default_value_t = CorrespondOptions::default().heat_time_factor)]
+    #[arg(long, default_value_t = HEAT_TIME_FACTOR)]
     pub heat_time_factor: f64,
     /// Skip ZoomOut (use the pointwise map of the fitted functional map).
     #[arg(long)]
@@ -497,7 +497,7 @@ impl PipelineArgs {
         });
         let rows = match self.rows.as_str() {
             "fmm" => DistanceRowsMethod::FastMarching,
-            "heat" => DistanceRowsMethod::Heat,
+            "heat" => DistanceRowsMethod::Heat { time_factor: self.heat_time_factor },
             o => bail!("unknown --rows '{o}': fmm or heat"),
         };
         let start = match self.start.as_str() {
@@ -517,7 +517,7 @@ impl PipelineArgs {
             o => bail!("unknown --repair-start '{o}': embedding or fit"),
         };
         let repair = Some(shapecorr::dense::repair::RepairOptions { rounds: self.repair_rounds, outlier_factor: self.repair_factor, k_start: self.repair_k_start, start: repair_start, anchor_weight: self.repair_anchor_weight, anchor_until: self.repair_anchor_until, anchor_trigger: self.repair_anchor_trigger, residual_ratio: self.repair_residual_ratio, residual_seam: !self.repair_residual_any_seam, ..Default::default() });
-        Ok(CorrespondOptions { sparse, k_sparse: self.k_sparse, dense, start, landmark_ratio: self.landmark_ratio, repair, final_candidates: self.final_candidates, free_final: !self.no_free_final, choice, final_orientation_power: self.final_power, final_residual_power: self.final_residual_power, final_seam_power: self.final_seam_power, final_seam_floor: self.final_seam_floor, retry_seam: self.retry_seam, retry_turned: self.retry_turned, retry_residual_ratio: self.retry_residual_ratio, retry_orientation: self.retry_orientation, retry_margin: self.retry_margin, retry_starts: self.retry_starts, retry_screen_ratio: self.retry_screen_ratio, finish_all_seam: self.finish_all_seam, finish_all_orientation: self.finish_all_orientation, finish_all_slack: self.finish_all_slack, loose_starts: self.loose_starts, loose_time: self.loose_time, loose_screen_ratio: self.loose_screen_ratio, reverse_residual: self.reverse_residual, reverse_seam: self.reverse_seam, rows, heat_time_factor: self.heat_time_factor, spectral_sparse: self.spectral_sparse, refined_sparse: !self.no_refined_sparse, polish: (self.transport_iterations > 0).then_some(PolishOptions { transport: TransportOptions { neighbours: self.transport_neighbours, epsilon: self.transport_epsilon, iterations: self.transport_iterations, relax: self.transport_relax }, from: self.polish_from, ..Default::default() }), extension: (self.extend_to > 0).then_some(ExtensionOptions { to: self.extend_to, step: self.extend_step, subsample: self.extend_subsample, exact: self.extend_exact }), ..Default::default() })
+        Ok(CorrespondOptions { sparse, k_sparse: self.k_sparse, dense, start, landmark_ratio: self.landmark_ratio, repair, final_candidates: self.final_candidates, free_final: !self.no_free_final, choice, final_orientation_power: self.final_power, final_residual_power: self.final_residual_power, final_seam_power: self.final_seam_power, final_seam_floor: self.final_seam_floor, retry_seam: self.retry_seam, retry_turned: self.retry_turned, retry_residual_ratio: self.retry_residual_ratio, retry_orientation: self.retry_orientation, retry_margin: self.retry_margin, retry_starts: self.retry_starts, retry_screen_ratio: self.retry_screen_ratio, finish_all_seam: self.finish_all_seam, finish_all_orientation: self.finish_all_orientation, finish_all_slack: self.finish_all_slack, loose_starts: self.loose_starts, loose_time: self.loose_time, loose_screen_ratio: self.loose_screen_ratio, reverse_residual: self.reverse_residual, reverse_seam: self.reverse_seam, rows, spectral_sparse: self.spectral_sparse, refined_sparse: !self.no_refined_sparse, polish: (self.transport_iterations > 0).then_some(PolishOptions { transport: TransportOptions { neighbours: self.transport_neighbours, epsilon: self.transport_epsilon, iterations: self.transport_iterations, relax: self.transport_relax }, from: self.polish_from, ..Default::default() }), extension: (self.extend_to > 0).then_some(ExtensionOptions { to: self.extend_to, step: self.extend_step, subsample: self.extend_subsample, exact: self.extend_exact }), ..Default::default() })
     }
 
     fn fine(&self) -> usize {

@@ -192,10 +192,6 @@ pub struct CorrespondOptions {
     /// How the stages' geodesic distance rows are computed ([`DistanceRowsMethod`]; farthest
     /// point sampling always marches).
     pub rows: DistanceRowsMethod,
-    /// With [`DistanceRowsMethod::Heat`]: the heat step's time `t = heat_time_factor h^2`
-    /// ([`crate::heat::HeatOptions::time_factor`], `h` the mean edge length). Default
-    /// [`HEAT_TIME_FACTOR`] (larger: smoother distances; see the README).
-    pub heat_time_factor: f64,
 }
 
 /// What the reverse check did ([`CorrespondOptions::reverse_residual`],
@@ -295,7 +291,8 @@ impl Default for ExtensionOptions {
     }
 }
 
-/// Default [`CorrespondOptions::heat_time_factor`]: the heat method's usual 1. In full runs 1 was
+/// The usual `time_factor` of [`DistanceRowsMethod::Heat`] (the CLI's default): the heat
+/// method's usual 1. In full runs 1 was
 /// the better factor for the whole pipeline (TOSCA_r 2.505 and FAUST_r 2.690, against 2.692
 /// and 2.782 with 4), 4 for `--sparse` (4.56 and 2.66, against 4.82 and 3.11; fast marching
 /// 4.42 and 2.61).
@@ -303,19 +300,20 @@ pub const HEAT_TIME_FACTOR: f64 = 1.0;
 
 /// Where [`correspond`] takes its geodesic distance rows from (single-source distances, mesh
 /// units, `V` per row; each source computed once per shape and kept).
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq)]
 pub enum DistanceRowsMethod {
     /// Fast marching ([`crate::geodesic::FastMarching`]) in every stage.
     FastMarching,
-    /// The heat method ([`crate::heat::HeatDistanceSolver`] with
-    /// [`CorrespondOptions::heat_time_factor`], the other options default; values below 0,
+    /// The heat method ([`crate::heat::HeatDistanceSolver`] with the heat step's time
+    /// `t = time_factor h^2`, `h` the mean edge length, [`crate::heat::HeatOptions::time_factor`];
+    /// larger: smoother distances; the other options default; values below 0,
     /// near the source, set to 0) in every stage: the sparse stage's sample distances, polish
     /// and costs, and the dense stage's screening, repair and scores. About half the CPU time
     /// of fast marching a row on 5k-vertex meshes, at about the same accuracy against exact
     /// geodesics ("Geodesics and sampling" in the README), but the pipeline's choices were
     /// tuned with fast marching: see "Heat-method distance rows" in the README for the
     /// measured effect (faster; TOSCA_r a little better, FAUST_r worse).
-    Heat,
+    Heat { time_factor: f64 },
 }
 
 /// What the transport polish did ([`Correspondence::polish`]).
@@ -394,7 +392,7 @@ pub enum Start {
 
 impl Default for CorrespondOptions {
     fn default() -> Self {
-        CorrespondOptions { sparse: MatchOptions { second_look: None, ..MatchOptions::default() }, k_sparse: 50, dense: Some(DenseOptions::default()), screen_candidates: 4, screen_samples: 32, start: Start::Auto, landmark_ratio: LANDMARK_RATIO, repair: Some(RepairOptions::default()), repair_samples: 64, final_candidates: 1, free_final: true, choice: StartChoice::Ranks, final_orientation_power: 4, final_residual_power: 3.0, final_seam_power: FINAL_SEAM_POWER, final_seam_floor: FINAL_SEAM_FLOOR, retry_orientation: RETRY_ORIENTATION, retry_margin: RETRY_MARGIN, retry_seam: RETRY_SEAM, retry_turned: RETRY_TURNED, retry_residual_ratio: RETRY_RESIDUAL_RATIO, retry_starts: RETRY_STARTS, retry_screen_ratio: RETRY_SCREEN_RATIO, finish_all_seam: FINISH_ALL_SEAM, finish_all_orientation: FINISH_ALL_ORIENTATION, finish_all_slack: FINISH_ALL_SLACK, spectral_sparse: false, refined_sparse: true, polish: Some(PolishOptions::default()), extension: None, loose_starts: LOOSE_STARTS, loose_time: LOOSE_TIME, loose_screen_ratio: LOOSE_SCREEN_RATIO, reverse_residual: REVERSE_RESIDUAL, reverse_seam: REVERSE_SEAM, rows: DistanceRowsMethod::FastMarching, heat_time_factor: HEAT_TIME_FACTOR }
+        CorrespondOptions { sparse: MatchOptions { second_look: None, ..MatchOptions::default() }, k_sparse: 50, dense: Some(DenseOptions::default()), screen_candidates: 4, screen_samples: 32, start: Start::Auto, landmark_ratio: LANDMARK_RATIO, repair: Some(RepairOptions::default()), repair_samples: 64, final_candidates: 1, free_final: true, choice: StartChoice::Ranks, final_orientation_power: 4, final_residual_power: 3.0, final_seam_power: FINAL_SEAM_POWER, final_seam_floor: FINAL_SEAM_FLOOR, retry_orientation: RETRY_ORIENTATION, retry_margin: RETRY_MARGIN, retry_seam: RETRY_SEAM, retry_turned: RETRY_TURNED, retry_residual_ratio: RETRY_RESIDUAL_RATIO, retry_starts: RETRY_STARTS, retry_screen_ratio: RETRY_SCREEN_RATIO, finish_all_seam: FINISH_ALL_SEAM, finish_all_orientation: FINISH_ALL_ORIENTATION, finish_all_slack: FINISH_ALL_SLACK, spectral_sparse: false, refined_sparse: true, polish: Some(PolishOptions::default()), extension: None, loose_starts: LOOSE_STARTS, loose_time: LOOSE_TIME, loose_screen_ratio: LOOSE_SCREEN_RATIO, reverse_residual: REVERSE_RESIDUAL, reverse_seam: REVERSE_SEAM, rows: DistanceRowsMethod::FastMarching }
     }
 }
 
@@ -535,12 +533,15 @@ fn best_by_ranks(pool: &[usize], screening: &[Screening]) -> Option<usize> {
 pub fn correspond(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progress: &mut dyn FnMut(&str)) -> Result<Correspondence> {
     // Each source vertex's row is computed once for all stages (rows of up to 2^24 distances
     // per shape are kept: 128 MB, about 670 rows of a 25k-vertex mesh).
-    if opts.rows == DistanceRowsMethod::FastMarching {
-        let (rows_a, rows_b) = (CachedRows::new(&a.fm, ROW_CACHE_LIMIT), CachedRows::new(&b.fm, ROW_CACHE_LIMIT));
-        return correspond_with(a, b, opts, progress, &rows_a, &rows_b);
-    }
+    let time_factor = match opts.rows {
+        DistanceRowsMethod::FastMarching => {
+            let (rows_a, rows_b) = (CachedRows::new(&a.fm, ROW_CACHE_LIMIT), CachedRows::new(&b.fm, ROW_CACHE_LIMIT));
+            return correspond_with(a, b, opts, progress, &rows_a, &rows_b);
+        }
+        DistanceRowsMethod::Heat { time_factor } => time_factor,
+    };
     // The heat method: both operators factored once per shape.
-    let h = crate::heat::HeatOptions { time_factor: opts.heat_time_factor, ..Default::default() };
+    let h = crate::heat::HeatOptions { time_factor, ..Default::default() };
     let (ha, hb) = rayon::join(|| crate::heat::HeatDistanceSolver::new(&a.mesh, &h), || crate::heat::HeatDistanceSolver::new(&b.mesh, &h));
     let (ha, hb) = (ha?, hb?);
     let (heat_a, heat_b) = (CachedRows::over(&ha, a.mesh.num_vertices(), ROW_CACHE_LIMIT), CachedRows::over(&hb, b.mesh.num_vertices(), ROW_CACHE_LIMIT));

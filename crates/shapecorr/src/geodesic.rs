@@ -537,7 +537,7 @@ impl FrontHeap {
     }
 }
 
-fn check_vertex(v: usize, n: usize) -> Result<usize> {
+pub(crate) fn check_vertex(v: usize, n: usize) -> Result<usize> {
     if v >= n {
         return Err(Error::InvalidArgument(format!("source vertex {v} out of range (mesh has {n} vertices)")));
     }

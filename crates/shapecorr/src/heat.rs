@@ -17,6 +17,7 @@
 //! components without a source are `f64::INFINITY`.
 
 use crate::error::{Error, Result};
+use crate::geodesic::check_vertex;
 use crate::intrinsic::{cot_opposite, tri_area, IntrinsicTriangulation};
 use crate::laplacian::MassKind;
 use crate::mesh::{norm, sub, Mesh};
@@ -141,8 +142,8 @@ impl HeatDistanceSolver {
     /// each source alone.
     pub fn distances_each(&self, sources: &[usize]) -> Result<Vec<Vec<f64>>> {
         let n = self.n;
-        if let Some(&s) = sources.iter().find(|&&s| s >= n) {
-            return Err(Error::InvalidArgument(format!("source vertex {s} out of range (mesh has {n} vertices)")));
+        for &s in sources {
+            check_vertex(s, n)?;
         }
         let mut u = Mat::<f64>::zeros(n, sources.len());
         for (j, &s) in sources.iter().enumerate() {
@@ -165,8 +166,8 @@ impl HeatDistanceSolver {
         if sources.is_empty() {
             return Err(Error::InvalidArgument("at least one source is needed".into()));
         }
-        if let Some(&s) = sources.iter().find(|&&s| s >= n) {
-            return Err(Error::InvalidArgument(format!("source vertex {s} out of range (mesh has {n} vertices)")));
+        for &s in sources {
+            check_vertex(s, n)?;
         }
         let mut u = Mat::<f64>::zeros(n, 1);
         for &s in sources {

@@ -1,7 +1,7 @@
 //! The dense stage (functional maps, ZoomOut), the whole pipeline and the evaluation protocol on
 //! generated shapes.
 
-use shapecorr::correspond::{correspond, CorrespondOptions, DistanceRowsMethod, ExtensionOptions, Prepared, StartChoice, WksResidual};
+use shapecorr::correspond::{correspond, CorrespondOptions, DistanceRowsMethod, ExtensionOptions, HEAT_TIME_FACTOR, Prepared, StartChoice, WksResidual};
 use shapecorr::dense::nn::nearest_rows;
 use shapecorr::dense::{dense_map, orientation_agreement, DenseMap, DenseOptions, DenseShape, VertexMap};
 use shapecorr::eval::{self, ErrorStats, GroundTruth, MapFile};
@@ -427,7 +427,7 @@ fn bent_strip_map_with(o: &CorrespondOptions) -> (Mesh, DenseMap, f64, f64) {
 #[test]
 fn heat_distance_rows_keep_the_recoveries() {
     let mut o = quick_options();
-    o.rows = DistanceRowsMethod::Heat;
+    o.rows = DistanceRowsMethod::Heat { time_factor: HEAT_TIME_FACTOR };
     let a = shapes::bumpy_sphere(4, 0.25);
     let perm = Rng::new(11).permutation(a.num_vertices());
     let b = a.permuted(&perm);
