@@ -211,6 +211,12 @@ pub struct PipelineArgs {
     /// (inf: no such test).
     #[arg(long, default_value_t = CorrespondOptions::default().retry_screen_ratio)]
     pub retry_screen_ratio: f64,
+    /// Residual retry: when the kept map's WKS residual is above this times the lowest residual of the maps finished, more screened starts (loose ones too) are finished; one replaces it when its residual and score are lower (inf: off)
+    #[arg(long, default_value_t = CorrespondOptions::default().residual_gap)]
+    pub residual_gap: f64,
+    /// The most starts the residual retry finishes (0: all)
+    #[arg(long, default_value_t = CorrespondOptions::default().residual_gap_starts)]
+    pub residual_gap_starts: usize,
     /// When the map kept after that still has a seam longer than this (units of sqrt(area))
     /// and an orientation agreement below --finish-all-orientation, every distinct screened
     /// start not finished yet is finished too; of those that score lower (within
@@ -249,10 +255,11 @@ pub struct PipelineArgs {
     #[arg(long, default_value_t = CorrespondOptions::default().reverse_seam)]
     pub reverse_seam: f64,
     /// Geodesic distance rows of every stage: fmm (fast marching) or heat (the heat method:
-    /// faster, with different errors; see "Heat-method distance rows" in the README). Farthest
-    /// point sampling and the evaluation always use fast marching.
-    #[arg(long, default_value = "fmm")]
-    pub rows: String,
+    /// faster, with different errors; see "Heat-method distance rows" in the README). Default
+    /// heat for the whole pipeline and fmm with --sparse (the more accurate of the two in each,
+    /// as measured). Farthest point sampling and the evaluation always use fast marching.
+    #[arg(long)]
+    pub rows: Option<String>,
     /// With --rows heat: the heat step's time, in units of the squared mean edge length.
     #[arg(long, default_value_t = HEAT_TIME_FACTOR)]
     pub heat_time_factor: f64,
@@ -391,6 +398,7 @@ impl PipelineArgs {
             ("--retry-turned", self.retry_turned, true),
             ("--retry-residual-ratio", self.retry_residual_ratio, true),
             ("--retry-screen-ratio", self.retry_screen_ratio, true),
+            ("--residual-gap", self.residual_gap, true),
             ("--finish-all-seam", self.finish_all_seam, true),
             ("--finish-all-orientation", self.finish_all_orientation, true),
             ("--finish-all-slack", self.finish_all_slack, true),
@@ -495,7 +503,7 @@ impl PipelineArgs {
             exact_nn_max: self.exact_nn_max,
             ..Default::default()
         });
-        let rows = match self.rows.as_str() {
+        let rows = match self.rows() {
             "fmm" => DistanceRowsMethod::FastMarching,
             "heat" => DistanceRowsMethod::Heat { time_factor: self.heat_time_factor },
             o => bail!("unknown --rows '{o}': fmm or heat"),
@@ -517,7 +525,13 @@ impl PipelineArgs {
             o => bail!("unknown --repair-start '{o}': embedding or fit"),
         };
         let repair = Some(shapecorr::dense::repair::RepairOptions { rounds: self.repair_rounds, outlier_factor: self.repair_factor, k_start: self.repair_k_start, start: repair_start, anchor_weight: self.repair_anchor_weight, anchor_until: self.repair_anchor_until, anchor_trigger: self.repair_anchor_trigger, residual_ratio: self.repair_residual_ratio, residual_seam: !self.repair_residual_any_seam, ..Default::default() });
-        Ok(CorrespondOptions { sparse, k_sparse: self.k_sparse, dense, start, landmark_ratio: self.landmark_ratio, repair, final_candidates: self.final_candidates, free_final: !self.no_free_final, choice, final_orientation_power: self.final_power, final_residual_power: self.final_residual_power, final_seam_power: self.final_seam_power, final_seam_floor: self.final_seam_floor, retry_seam: self.retry_seam, retry_turned: self.retry_turned, retry_residual_ratio: self.retry_residual_ratio, retry_orientation: self.retry_orientation, retry_margin: self.retry_margin, retry_starts: self.retry_starts, retry_screen_ratio: self.retry_screen_ratio, finish_all_seam: self.finish_all_seam, finish_all_orientation: self.finish_all_orientation, finish_all_slack: self.finish_all_slack, loose_starts: self.loose_starts, loose_time: self.loose_time, loose_screen_ratio: self.loose_screen_ratio, reverse_residual: self.reverse_residual, reverse_seam: self.reverse_seam, rows, spectral_sparse: self.spectral_sparse, refined_sparse: !self.no_refined_sparse, polish: (self.transport_iterations > 0).then_some(PolishOptions { transport: TransportOptions { neighbours: self.transport_neighbours, epsilon: self.transport_epsilon, iterations: self.transport_iterations, relax: self.transport_relax }, from: self.polish_from, ..Default::default() }), extension: (self.extend_to > 0).then_some(ExtensionOptions { to: self.extend_to, step: self.extend_step, subsample: self.extend_subsample, exact: self.extend_exact }), ..Default::default() })
+        Ok(CorrespondOptions { sparse, k_sparse: self.k_sparse, dense, start, landmark_ratio: self.landmark_ratio, repair, final_candidates: self.final_candidates, free_final: !self.no_free_final, choice, final_orientation_power: self.final_power, final_residual_power: self.final_residual_power, final_seam_power: self.final_seam_power, final_seam_floor: self.final_seam_floor, retry_seam: self.retry_seam, retry_turned: self.retry_turned, retry_residual_ratio: self.retry_residual_ratio, retry_orientation: self.retry_orientation, retry_margin: self.retry_margin, retry_starts: self.retry_starts, retry_screen_ratio: self.retry_screen_ratio, residual_gap: self.residual_gap, residual_gap_starts: self.residual_gap_starts, finish_all_seam: self.finish_all_seam, finish_all_orientation: self.finish_all_orientation, finish_all_slack: self.finish_all_slack, loose_starts: self.loose_starts, loose_time: self.loose_time, loose_screen_ratio: self.loose_screen_ratio, reverse_residual: self.reverse_residual, reverse_seam: self.reverse_seam, rows, spectral_sparse: self.spectral_sparse, refined_sparse: !self.no_refined_sparse, polish: (self.transport_iterations > 0).then_some(PolishOptions { transport: TransportOptions { neighbours: self.transport_neighbours, epsilon: self.transport_epsilon, iterations: self.transport_iterations, relax: self.transport_relax }, from: self.polish_from, ..Default::default() }), extension: (self.extend_to > 0).then_some(ExtensionOptions { to: self.extend_to, step: self.extend_step, subsample: self.extend_subsample, exact: self.extend_exact }), ..Default::default() })
+    }
+
+    /// The distance rows' method: `--rows`, else heat for the whole pipeline and fmm with
+    /// `--sparse`.
+    fn rows(&self) -> &str {
+        self.rows.as_deref().unwrap_or(if self.sparse { "fmm" } else { "heat" })
     }
 
     fn fine(&self) -> usize {
@@ -542,7 +556,7 @@ impl PipelineArgs {
             "second_look_ratio": self.second_look_ratio(), "second_look_starts": self.second_look_starts, "second_look_oriented": self.second_look_oriented, "second_look_repair_rounds": self.second_look_repair_rounds,
             "second_look_loose": self.second_look_loose, "second_look_loose_time": self.second_look_loose_time, "second_look_loose_ratio": self.second_look_loose_ratio,
             "k_sparse": self.k_sparse, "k": self.k, "dense": !self.sparse, "k_fit": self.k_fit, "mu_lap": self.mu_lap, "mu_orient": self.mu_orient, "mu_dcomm": self.mu_dcomm, "repair_rounds": self.repair_rounds, "final_candidates": self.final_candidates, "free_final": !self.no_free_final, "repair_factor": self.repair_factor, "repair_k_start": self.repair_k_start, "repair_anchor_weight": self.repair_anchor_weight, "repair_anchor_until": self.repair_anchor_until, "repair_anchor_trigger": self.repair_anchor_trigger, "repair_residual_ratio": self.repair_residual_ratio, "repair_residual_any_seam": self.repair_residual_any_seam,
-            "wks": self.wks, "landmark_times": self.landmark_times, "landmark_weight": self.landmark_weight, "zoomout": !self.no_zoomout, "zoomout_step": self.zoomout_step, "start": self.start, "start_choice": self.start_choice, "final_power": self.final_power, "final_residual_power": self.final_residual_power, "final_seam_power": self.final_seam_power, "final_seam_floor": self.final_seam_floor, "retry_seam": self.retry_seam, "retry_turned": self.retry_turned, "retry_residual_ratio": self.retry_residual_ratio, "repair_start": self.repair_start, "retry_orientation": self.retry_orientation, "retry_margin": self.retry_margin, "retry_starts": self.retry_starts, "retry_screen_ratio": self.retry_screen_ratio, "finish_all_seam": self.finish_all_seam, "finish_all_orientation": self.finish_all_orientation, "finish_all_slack": self.finish_all_slack, "loose_starts": self.loose_starts, "loose_time": self.loose_time, "loose_screen_ratio": self.loose_screen_ratio, "reverse_residual": self.reverse_residual, "reverse_seam": self.reverse_seam, "refined_sparse": !self.sparse && !self.no_refined_sparse, "landmark_ratio": self.landmark_ratio, "zoomout_subsample": self.zoomout_subsample, "transport_iterations": self.transport_iterations, "transport_neighbours": self.transport_neighbours, "transport_epsilon": self.transport_epsilon, "transport_relax": self.transport_relax, "polish_from": self.polish_from, "extend_to": self.extend_to, "extend_step": self.extend_step, "extend_subsample": self.extend_subsample, "extend_exact": self.extend_exact, "rows": self.rows, "heat_time_factor": self.heat_time_factor, "exact_nn_max": self.exact_nn_max,
+            "wks": self.wks, "landmark_times": self.landmark_times, "landmark_weight": self.landmark_weight, "zoomout": !self.no_zoomout, "zoomout_step": self.zoomout_step, "start": self.start, "start_choice": self.start_choice, "final_power": self.final_power, "final_residual_power": self.final_residual_power, "final_seam_power": self.final_seam_power, "final_seam_floor": self.final_seam_floor, "retry_seam": self.retry_seam, "retry_turned": self.retry_turned, "retry_residual_ratio": self.retry_residual_ratio, "repair_start": self.repair_start, "retry_orientation": self.retry_orientation, "retry_margin": self.retry_margin, "retry_starts": self.retry_starts, "retry_screen_ratio": self.retry_screen_ratio, "residual_gap": self.residual_gap, "residual_gap_starts": self.residual_gap_starts, "finish_all_seam": self.finish_all_seam, "finish_all_orientation": self.finish_all_orientation, "finish_all_slack": self.finish_all_slack, "loose_starts": self.loose_starts, "loose_time": self.loose_time, "loose_screen_ratio": self.loose_screen_ratio, "reverse_residual": self.reverse_residual, "reverse_seam": self.reverse_seam, "refined_sparse": !self.sparse && !self.no_refined_sparse, "landmark_ratio": self.landmark_ratio, "zoomout_subsample": self.zoomout_subsample, "transport_iterations": self.transport_iterations, "transport_neighbours": self.transport_neighbours, "transport_epsilon": self.transport_epsilon, "transport_relax": self.transport_relax, "polish_from": self.polish_from, "extend_to": self.extend_to, "extend_step": self.extend_step, "extend_subsample": self.extend_subsample, "extend_exact": self.extend_exact, "rows": self.rows(), "heat_time_factor": self.heat_time_factor, "exact_nn_max": self.exact_nn_max,
         })
     }
 }

@@ -119,6 +119,15 @@ pub struct CorrespondOptions {
     /// screened score of the kept map's start (`f64::INFINITY`: no such test). A start whose
     /// quick map was more distorted or less direct than the kept one's seldom ends better.
     pub retry_screen_ratio: f64,
+    /// Residual retry: when the kept map's WKS residual (see [`FinalMap::descriptor_residual`])
+    /// is above this times the lowest residual of the maps finished so far, up to
+    /// `residual_gap_starts` more distinct screened starts (loose starts that keep the
+    /// orientation among them) are finished, in parallel, by their screened score; one
+    /// replaces the kept map when both its residual and its score are lower
+    /// (`f64::INFINITY`: never).
+    pub residual_gap: f64,
+    /// See [`CorrespondOptions::residual_gap`] (0: all of them).
+    pub residual_gap_starts: usize,
     /// Last resort for a torn map: when the map kept after the retry has a seam (see
     /// [`FinalMap::seam`]) longer than this and an orientation agreement below
     /// `finish_all_orientation`, every distinct screened start not finished yet (among those
@@ -190,7 +199,10 @@ pub struct CorrespondOptions {
     /// on runs that matched every pair with a seam above 0.3 both ways (see the README).
     pub reverse_seam: f64,
     /// How the stages' geodesic distance rows are computed ([`DistanceRowsMethod`]; farthest
-    /// point sampling always marches).
+    /// point sampling always marches). Default: the heat method with [`HEAT_TIME_FACTOR`],
+    /// which with the residual retry ([`CorrespondOptions::residual_gap`]) measured better and
+    /// faster than fast marching for the whole pipeline; with `dense: None` (the sparse stage
+    /// alone) fast marching measured more accurate, and the CLI's `--sparse` uses it.
     pub rows: DistanceRowsMethod,
 }
 
@@ -357,6 +369,12 @@ pub const RETRY_STARTS: usize = 2;
 pub const FINAL_SEAM_POWER: f64 = 0.5;
 pub const FINAL_SEAM_FLOOR: f64 = 0.5;
 pub const RETRY_SEAM: f64 = f64::INFINITY;
+/// Default of [`CorrespondOptions::residual_gap`]. With heat-method rows it ran on 4 of the 190
+/// FAUST_r pairs, whose half turns (errors 48.8-55.3) it mended (FAUST_r 2.690 -> 1.921); the
+/// turns' residuals were 1.19-1.29 times the other finished map's (see the README).
+pub const RESIDUAL_GAP: f64 = 1.15;
+/// Default of [`CorrespondOptions::residual_gap_starts`].
+pub const RESIDUAL_GAP_STARTS: usize = 3;
 /// Default of [`CorrespondOptions::retry_turned`] (see the README for the measurements).
 pub const RETRY_TURNED: f64 = 0.1;
 pub const RETRY_RESIDUAL_RATIO: f64 = 1.05;
@@ -392,7 +410,7 @@ pub enum Start {
 
 impl Default for CorrespondOptions {
     fn default() -> Self {
-        CorrespondOptions { sparse: MatchOptions { second_look: None, ..MatchOptions::default() }, k_sparse: 50, dense: Some(DenseOptions::default()), screen_candidates: 4, screen_samples: 32, start: Start::Auto, landmark_ratio: LANDMARK_RATIO, repair: Some(RepairOptions::default()), repair_samples: 64, final_candidates: 1, free_final: true, choice: StartChoice::Ranks, final_orientation_power: 4, final_residual_power: 3.0, final_seam_power: FINAL_SEAM_POWER, final_seam_floor: FINAL_SEAM_FLOOR, retry_orientation: RETRY_ORIENTATION, retry_margin: RETRY_MARGIN, retry_seam: RETRY_SEAM, retry_turned: RETRY_TURNED, retry_residual_ratio: RETRY_RESIDUAL_RATIO, retry_starts: RETRY_STARTS, retry_screen_ratio: RETRY_SCREEN_RATIO, finish_all_seam: FINISH_ALL_SEAM, finish_all_orientation: FINISH_ALL_ORIENTATION, finish_all_slack: FINISH_ALL_SLACK, spectral_sparse: false, refined_sparse: true, polish: Some(PolishOptions::default()), extension: None, loose_starts: LOOSE_STARTS, loose_time: LOOSE_TIME, loose_screen_ratio: LOOSE_SCREEN_RATIO, reverse_residual: REVERSE_RESIDUAL, reverse_seam: REVERSE_SEAM, rows: DistanceRowsMethod::FastMarching }
+        CorrespondOptions { sparse: MatchOptions { second_look: None, ..MatchOptions::default() }, k_sparse: 50, dense: Some(DenseOptions::default()), screen_candidates: 4, screen_samples: 32, start: Start::Auto, landmark_ratio: LANDMARK_RATIO, repair: Some(RepairOptions::default()), repair_samples: 64, final_candidates: 1, free_final: true, choice: StartChoice::Ranks, final_orientation_power: 4, final_residual_power: 3.0, final_seam_power: FINAL_SEAM_POWER, final_seam_floor: FINAL_SEAM_FLOOR, retry_orientation: RETRY_ORIENTATION, retry_margin: RETRY_MARGIN, retry_seam: RETRY_SEAM, retry_turned: RETRY_TURNED, retry_residual_ratio: RETRY_RESIDUAL_RATIO, retry_starts: RETRY_STARTS, retry_screen_ratio: RETRY_SCREEN_RATIO, residual_gap: RESIDUAL_GAP, residual_gap_starts: RESIDUAL_GAP_STARTS, finish_all_seam: FINISH_ALL_SEAM, finish_all_orientation: FINISH_ALL_ORIENTATION, finish_all_slack: FINISH_ALL_SLACK, spectral_sparse: false, refined_sparse: true, polish: Some(PolishOptions::default()), extension: None, loose_starts: LOOSE_STARTS, loose_time: LOOSE_TIME, loose_screen_ratio: LOOSE_SCREEN_RATIO, reverse_residual: REVERSE_RESIDUAL, reverse_seam: REVERSE_SEAM, rows: DistanceRowsMethod::Heat { time_factor: HEAT_TIME_FACTOR } }
     }
 }
 
@@ -845,6 +863,30 @@ fn correspond_with(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progres
                     // distorted; its WKS residual gives it away.
                     let residual_ok = !(f.residual > opts.retry_residual_ratio * kept_r);
                     if f.dm.orientation_agreement > kept_o + opts.retry_margin && residual_ok && best.as_ref().is_none_or(|(_, b)| f.score < b.score) {
+                        best = Some((ci, f));
+                    }
+                }
+            }
+            // A kept map whose WKS residual is well above that of another finished map is often
+            // a half turn of a body (front onto back), which keeps the orientation and the
+            // geodesics about as well as the right map and may even have the shorter seam: the
+            // distinct screened starts not finished yet (loose ones that keep the orientation
+            // included) are finished too, up to `residual_gap_starts` of them by their screened
+            // score, and one replaces the kept map when its residual and its score are lower.
+            let lowest_residual = finals.iter().map(|f| f.descriptor_residual).fold(f64::INFINITY, f64::min);
+            if let Some(kept_r) = best.as_ref().map(|(_, b)| b.residual).filter(|&r| r > opts.residual_gap * lowest_residual) {
+                let taken: Vec<usize> = finals.iter().map(|f| f.start).collect();
+                let mut more = untaken(taken.clone());
+                more.extend((plain..m).filter(|&l| screening[l].orientation_agreement >= 0.5 && taken.iter().all(|&s| l != s && dis[l][s] >= 0.02)));
+                more.sort_by(|&x, &y| screened(x).total_cmp(&screened(y)).then(x.cmp(&y)));
+                if opts.residual_gap_starts > 0 {
+                    more.truncate(opts.residual_gap_starts);
+                }
+                if !more.is_empty() {
+                    progress(&format!("dense stage: the kept map's WKS residual is {:.2} times another's; full maps from {} more starts", kept_r / lowest_residual, more.len()));
+                }
+                for (ci, f) in finish_more(&more, &mut timings, &mut finals)? {
+                    if f.residual < kept_r && best.as_ref().is_none_or(|(_, b)| f.score < b.score) {
                         best = Some((ci, f));
                     }
                 }

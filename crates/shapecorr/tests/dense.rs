@@ -945,3 +945,26 @@ fn the_reverse_check_for_torn_maps_keeps_the_lower_final_score() {
     let r = correspond(&pa, &pb, &bare, &mut |_| {}).unwrap().reverse.expect("reverse report");
     assert!(r.distortion_kept.is_finite() && r.score_kept.is_finite() && r.score_reversed.is_finite(), "{r:?}");
 }
+
+/// The residual retry (`residual_gap`), forced on every pair (a gap of 0, every distinct
+/// start): it only adds final maps, never keeps a map with a higher WKS residual than the
+/// one kept without it, and the pipeline still recovers the permuted copy and the bent strip.
+#[test]
+fn residual_retry_only_lowers_the_kept_residual_and_keeps_the_recoveries() {
+    let a = shapes::bumpy_sphere(4, 0.25);
+    let perm = Rng::new(5).permutation(a.num_vertices());
+    let b = a.permuted(&perm);
+    let (pa, pb) = (Prepared::new(a, 100).unwrap(), Prepared::new(b.clone(), 100).unwrap());
+    let plain = quick_options();
+    let forced = CorrespondOptions { residual_gap: 0.0, residual_gap_starts: 0, ..quick_options() };
+    let c0 = correspond(&pa, &pb, &plain, &mut |_| {}).unwrap();
+    let c1 = correspond(&pa, &pb, &forced, &mut |_| {}).unwrap();
+    let kept = |c: &shapecorr::correspond::Correspondence| c.finals.iter().find(|f| f.kept).expect("a kept final").descriptor_residual;
+    assert!(c1.finals.len() >= c0.finals.len(), "finals {} -> {}", c0.finals.len(), c1.finals.len());
+    assert!(kept(&c1) <= kept(&c0) + 1e-12, "kept residual {} -> {}", kept(&c0), kept(&c1));
+    let e = errors(&b, &c1.dense.expect("dense map").map.images, &perm);
+    assert!(e.mean < 0.01 && e.within_005 > 0.99, "mean {} within 0.05 {}", e.mean, e.within_005);
+    let (_, d, e_id, e_half) = bent_strip_map_with(&forced);
+    assert!(e_id.min(e_half) < 0.02, "bent strip: identity {e_id}, half turn {e_half}");
+    assert!(d.orientation_agreement > 0.9, "orientation {}", d.orientation_agreement);
+}
