@@ -122,9 +122,11 @@ pub struct CorrespondOptions {
     /// Residual retry: when the kept map's WKS residual (see [`FinalMap::descriptor_residual`])
     /// is above this times the lowest residual of the maps finished so far, up to
     /// `residual_gap_starts` more distinct screened starts (loose starts that keep the
-    /// orientation among them) are finished, in parallel, by their screened score; one
-    /// replaces the kept map when both its residual and its score are lower
-    /// (`f64::INFINITY`: never).
+    /// orientation among them; none that landed where another finished or chosen start did)
+    /// are finished, in parallel, by their screened score; one replaces the kept map when both
+    /// its residual and its score are lower (`f64::INFINITY`: never). Runs after the retry of
+    /// partial flips ([`CorrespondOptions::retry_orientation`]) and before the last resort for
+    /// torn maps ([`CorrespondOptions::finish_all_seam`]).
     pub residual_gap: f64,
     /// See [`CorrespondOptions::residual_gap`] (0: all of them).
     pub residual_gap_starts: usize,
@@ -877,7 +879,12 @@ fn correspond_with(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progres
             if let Some(kept_r) = best.as_ref().map(|(_, b)| b.residual).filter(|&r| r > opts.residual_gap * lowest_residual) {
                 let taken: Vec<usize> = finals.iter().map(|f| f.start).collect();
                 let mut more = untaken(taken.clone());
-                more.extend((plain..m).filter(|&l| screening[l].orientation_agreement >= 0.5 && taken.iter().all(|&s| l != s && dis[l][s] >= 0.02)));
+                // (A loose start joins unless it landed where a finished or chosen start did.)
+                for l in plain..m {
+                    if screening[l].orientation_agreement >= 0.5 && taken.iter().chain(&more).all(|&s| l != s && dis[l][s] >= 0.02) {
+                        more.push(l);
+                    }
+                }
                 more.sort_by(|&x, &y| screened(x).total_cmp(&screened(y)).then(x.cmp(&y)));
                 if opts.residual_gap_starts > 0 {
                     more.truncate(opts.residual_gap_starts);

@@ -947,7 +947,7 @@ fn the_reverse_check_for_torn_maps_keeps_the_lower_final_score() {
 }
 
 /// The residual retry (`residual_gap`), forced on every pair (a gap of 0, every distinct
-/// start): it only adds final maps, never keeps a map with a higher WKS residual than the
+/// start): it adds final maps, never keeps a map with a higher WKS residual than the
 /// one kept without it, and the pipeline still recovers the permuted copy and the bent strip.
 #[test]
 fn residual_retry_only_lowers_the_kept_residual_and_keeps_the_recoveries() {
@@ -960,7 +960,8 @@ fn residual_retry_only_lowers_the_kept_residual_and_keeps_the_recoveries() {
     let c0 = correspond(&pa, &pb, &plain, &mut |_| {}).unwrap();
     let c1 = correspond(&pa, &pb, &forced, &mut |_| {}).unwrap();
     let kept = |c: &shapecorr::correspond::Correspondence| c.finals.iter().find(|f| f.kept).expect("a kept final").descriptor_residual;
-    assert!(c1.finals.len() >= c0.finals.len(), "finals {} -> {}", c0.finals.len(), c1.finals.len());
+    // (On this pair the screened starts land on distinct maps: 1 final without it, 5 with it.)
+    assert!(c1.finals.len() > c0.finals.len(), "finals {} -> {}", c0.finals.len(), c1.finals.len());
     assert!(kept(&c1) <= kept(&c0) + 1e-12, "kept residual {} -> {}", kept(&c0), kept(&c1));
     let e = errors(&b, &c1.dense.expect("dense map").map.images, &perm);
     assert!(e.mean < 0.01 && e.within_005 > 0.99, "mean {} within 0.05 {}", e.mean, e.within_005);
