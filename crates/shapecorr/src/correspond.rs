@@ -456,8 +456,11 @@ pub struct Correspondence {
     /// `retry_turned`), up to `retry_starts` of the remaining screened starts are
     /// finished too (those screened below `retry_screen_ratio` times its start), and one
     /// replaces it if it is more direct by more than `retry_margin`, has a WKS residual at
-    /// most `retry_residual_ratio` times its own and scores lower. Last, a kept map that is
-    /// still torn is compared with every remaining start (`finish_all_seam`).
+    /// most `retry_residual_ratio` times its own and scores lower. Then, when the kept map's
+    /// WKS residual is above `residual_gap` times the lowest of the finished maps, up to
+    /// `residual_gap_starts` more starts (loose ones too) are finished, and one with a lower
+    /// residual and score replaces it. Last, a kept map that is still torn is compared with
+    /// every remaining start (`finish_all_seam`).
     pub chosen: Option<usize>,
     /// What each round of the repair did (empty when off).
     pub repair: Vec<RepairRound>,
