@@ -567,7 +567,7 @@ pub fn correspond(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progress
     let h = crate::heat::HeatOptions { time_factor, ..Default::default() };
     let (ha, hb) = rayon::join(|| crate::heat::HeatDistanceSolver::new(&a.mesh, &h), || crate::heat::HeatDistanceSolver::new(&b.mesh, &h));
     let (ha, hb) = (ha?, hb?);
-    let (heat_a, heat_b) = (CachedRows::over(&ha, a.mesh.num_vertices(), ROW_CACHE_LIMIT), CachedRows::over(&hb, b.mesh.num_vertices(), ROW_CACHE_LIMIT));
+    let (heat_a, heat_b) = (CachedRows::new(&ha, ROW_CACHE_LIMIT), CachedRows::new(&hb, ROW_CACHE_LIMIT));
     correspond_with(a, b, opts, progress, &heat_a, &heat_b)
 }
 

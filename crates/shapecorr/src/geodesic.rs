@@ -753,6 +753,8 @@ impl FastMarching {
 /// units) from `sources[s]` to vertex `v` (`S x V`; unreachable vertices `inf`).
 pub trait DistanceRows: Sync {
     fn rows_each(&self, sources: &[usize]) -> Result<Vec<Vec<f64>>>;
+    /// `V`, the length of every row (the mesh's vertex count).
+    fn num_vertices(&self) -> usize;
 }
 
 impl DistanceRows for FastMarching {
@@ -760,29 +762,28 @@ impl DistanceRows for FastMarching {
     fn rows_each(&self, sources: &[usize]) -> Result<Vec<Vec<f64>>> {
         self.distances_each(sources)
     }
+
+    fn num_vertices(&self) -> usize {
+        FastMarching::num_vertices(self)
+    }
 }
 
-/// Distance rows kept for reuse: each source vertex is computed once (fast marching with
-/// [`CachedRows::new`], any [`DistanceRows`] with [`CachedRows::over`], e.g. the heat method),
-/// while the rows kept hold at most `limit` distances in all (beyond, new rows are computed and
+/// Distance rows kept for reuse: each source vertex is computed once by the [`DistanceRows`]
+/// source given to [`CachedRows::new`] (fast marching, or e.g. the heat method), while the rows kept hold at most `limit` distances in all (beyond, new rows are computed and
 /// not kept). The rows equal the source's (for fast marching,
 /// [`FastMarching::distances_each`]'s). Thread-safe; the missing rows of one request are
 /// computed together (in parallel for fast marching).
 pub struct CachedRows<'a> {
     source: &'a dyn DistanceRows,
-    n: usize,
     rows: std::sync::Mutex<HashMap<usize, std::sync::Arc<Vec<f64>>>>,
     limit: usize,
 }
 
 impl<'a> CachedRows<'a> {
-    pub fn new(fm: &'a FastMarching, limit: usize) -> CachedRows<'a> {
-        CachedRows { source: fm, n: fm.num_vertices(), rows: Default::default(), limit }
-    }
-
-    /// Rows of `source` (a mesh of `n` vertices) kept for reuse, as [`CachedRows::new`].
-    pub fn over(source: &'a dyn DistanceRows, n: usize, limit: usize) -> CachedRows<'a> {
-        CachedRows { source, n, rows: Default::default(), limit }
+    /// The rows of `source` (fast marching, the heat method, ...), kept up to `limit`
+    /// distances in all.
+    pub fn new(source: &'a dyn DistanceRows, limit: usize) -> CachedRows<'a> {
+        CachedRows { source, rows: Default::default(), limit }
     }
 
     /// Rows computed so far and kept.
@@ -797,7 +798,7 @@ impl<'a> CachedRows<'a> {
 
 impl DistanceRows for CachedRows<'_> {
     fn rows_each(&self, sources: &[usize]) -> Result<Vec<Vec<f64>>> {
-        let n = self.n;
+        let n = self.source.num_vertices();
         for &s in sources {
             check_vertex(s, n)?;
         }
@@ -819,6 +820,10 @@ impl DistanceRows for CachedRows<'_> {
             }
         }
         Ok(sources.iter().map(|s| rows.get(s).map(|r| r.as_ref().clone()).or_else(|| fresh_of.get(s).cloned()).expect("every source marched")).collect())
+    }
+
+    fn num_vertices(&self) -> usize {
+        self.source.num_vertices()
     }
 }
 

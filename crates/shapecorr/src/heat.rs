@@ -248,4 +248,8 @@ impl crate::geodesic::DistanceRows for HeatDistanceSolver {
         let blocks: Vec<Vec<Vec<f64>>> = sources.par_chunks(16).map(|c| self.distances_each(c)).collect::<Result<_>>()?;
         Ok(blocks.into_iter().flatten().map(|r| r.into_iter().map(|d| d.max(0.0)).collect()).collect())
     }
+
+    fn num_vertices(&self) -> usize {
+        self.n
+    }
 }

@@ -1,7 +1,7 @@
 //! The dense stage (functional maps, ZoomOut), the whole pipeline and the evaluation protocol on
 //! generated shapes.
 
-use shapecorr::correspond::{correspond, CorrespondOptions, DistanceRowsMethod, ExtensionOptions, HEAT_TIME_FACTOR, Prepared, StartChoice, WksResidual};
+use shapecorr::correspond::{correspond, CorrespondOptions, DistanceRowsMethod, ExtensionOptions, Prepared, StartChoice, WksResidual};
 use shapecorr::dense::nn::nearest_rows;
 use shapecorr::dense::{dense_map, orientation_agreement, DenseMap, DenseOptions, DenseShape, VertexMap};
 use shapecorr::eval::{self, ErrorStats, GroundTruth, MapFile};
@@ -80,12 +80,8 @@ fn nearest_rows_resolves_below_single_precision() {
 
 #[test]
 fn pipeline_recovers_a_vertex_permuted_copy() {
-    let a = shapes::bumpy_sphere(4, 0.25);
-    let perm = Rng::new(11).permutation(a.num_vertices());
-    let b = a.permuted(&perm);
-    // Vertex i of a is vertex perm[i] of b.
-    let truth = perm.clone();
-    let (pa, pb) = (Prepared::new(a, 100).unwrap(), Prepared::new(b.clone(), 100).unwrap());
+    // Vertex i of a is vertex truth[i] of b.
+    let (b, truth, pa, pb) = permuted_fine_sphere(11, 100);
     let c = correspond(&pa, &pb, &quick_options(), &mut |_| {}).unwrap();
     let d = c.dense.expect("dense map");
     assert_eq!(d.map.images.len(), pa.mesh.num_vertices());
@@ -114,10 +110,7 @@ fn pipeline_recovers_a_vertex_permuted_copy() {
 /// without the extension), and the permuted copy is still recovered.
 #[test]
 fn the_extension_goes_on_to_more_eigenfunctions_after_the_rest_of_the_stage() {
-    let a = shapes::bumpy_sphere(4, 0.25);
-    let perm = Rng::new(11).permutation(a.num_vertices());
-    let b = a.permuted(&perm);
-    let (pa, pb) = (Prepared::new(a, 90).unwrap(), Prepared::new(b.clone(), 90).unwrap());
+    let (b, perm, pa, pb) = permuted_fine_sphere(11, 90);
     let with = |extend_to: usize| {
         let mut o = quick_options();
         o.dense.as_mut().unwrap().zoomout.as_mut().unwrap().k_end = 60;
@@ -181,6 +174,17 @@ fn the_extension_goes_on_to_more_eigenfunctions_after_the_rest_of_the_stage() {
     }
     let e = errors(&b, &exact.dense.as_ref().unwrap().map.images, &perm);
     assert!(e.mean < 0.01 && e.within_005 > 0.99, "mean {} within 0.05 {} with the exact search", e.mean, e.within_005);
+}
+
+/// A finer bumpy sphere A (4 subdivisions) and its copy B with vertices permuted by `seed`, each
+/// prepared with `k` eigenpairs: `(B, perm, A prepared, B prepared)`, vertex `i` of A being
+/// vertex `perm[i]` of B.
+fn permuted_fine_sphere(seed: u64, k: usize) -> (Mesh, Vec<usize>, Prepared, Prepared) {
+    let a = shapes::bumpy_sphere(4, 0.25);
+    let perm = Rng::new(seed).permutation(a.num_vertices());
+    let b = a.permuted(&perm);
+    let (pa, pb) = (Prepared::new(a, k).unwrap(), Prepared::new(b.clone(), k).unwrap());
+    (b, perm, pa, pb)
 }
 
 /// A bumpy sphere and its copy with vertices permuted by `seed`, prepared with 60 eigenpairs.
@@ -422,16 +426,14 @@ fn bent_strip_map_with(o: &CorrespondOptions) -> (Mesh, DenseMap, f64, f64) {
     (b, d, e_id, e_half)
 }
 
-/// With heat-method distance rows in every stage (`heat_rows`), the pipeline still recovers the
-/// permuted copy and the bent strip's isometry.
+/// With fast-marching distance rows in every stage (`--rows fmm`; the default is the heat
+/// method, which the other tests run), the pipeline still recovers the permuted copy and the
+/// bent strip's isometry.
 #[test]
-fn heat_distance_rows_keep_the_recoveries() {
+fn fast_marching_distance_rows_keep_the_recoveries() {
     let mut o = quick_options();
-    o.rows = DistanceRowsMethod::Heat { time_factor: HEAT_TIME_FACTOR };
-    let a = shapes::bumpy_sphere(4, 0.25);
-    let perm = Rng::new(11).permutation(a.num_vertices());
-    let b = a.permuted(&perm);
-    let (pa, pb) = (Prepared::new(a, 100).unwrap(), Prepared::new(b.clone(), 100).unwrap());
+    o.rows = DistanceRowsMethod::FastMarching;
+    let (b, perm, pa, pb) = permuted_fine_sphere(11, 100);
     let d = correspond(&pa, &pb, &o, &mut |_| {}).unwrap().dense.expect("dense map");
     let e = errors(&b, &d.map.images, &perm);
     assert!(e.mean < 0.01 && e.within_005 > 0.99, "mean {} within 0.05 {}", e.mean, e.within_005);
@@ -951,10 +953,7 @@ fn the_reverse_check_for_torn_maps_keeps_the_lower_final_score() {
 /// one kept without it, and the pipeline still recovers the permuted copy and the bent strip.
 #[test]
 fn residual_retry_only_lowers_the_kept_residual_and_keeps_the_recoveries() {
-    let a = shapes::bumpy_sphere(4, 0.25);
-    let perm = Rng::new(5).permutation(a.num_vertices());
-    let b = a.permuted(&perm);
-    let (pa, pb) = (Prepared::new(a, 100).unwrap(), Prepared::new(b.clone(), 100).unwrap());
+    let (b, perm, pa, pb) = permuted_fine_sphere(5, 100);
     let plain = quick_options();
     let forced = CorrespondOptions { residual_gap: 0.0, residual_gap_starts: 0, ..quick_options() };
     let c0 = correspond(&pa, &pb, &plain, &mut |_| {}).unwrap();

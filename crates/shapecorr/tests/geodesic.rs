@@ -222,7 +222,7 @@ mod heat_and_sampling {
             let (e, c) = (0..n).filter(|&v| marched[k][v] > 0.3 * far).fold((0.0, 0), |(e, c), v| (e + (rows[k][v] - marched[k][v]).abs() / marched[k][v], c + 1));
             assert!(e / (c as f64) < 0.05, "source {s}: mean relative difference from fast marching {}", e / c as f64);
         }
-        let cache = CachedRows::over(&h, n, 10 * n);
+        let cache = CachedRows::new(&h, 10 * n);
         assert_eq!(cache.rows_each(&sources[..5]).unwrap(), rows[..5].to_vec());
         assert!(h.rows_each(&[n]).is_err());
     }
