@@ -73,6 +73,13 @@ pub struct CorrespondOptions {
     pub repair: Option<RepairOptions>,
     /// Samples of A (farthest points) for the repair's metric consistency and the final choice.
     pub repair_samples: usize,
+    /// Further repair rounds for the kept map alone, after the final choice and before the
+    /// transport polish, when its last round was accepted (its repair may not be done yet):
+    /// the rounds [`RepairOptions::rounds`] would add there, without their cost on every
+    /// finished start (0: none). The scores that chose the kept map, and its entry in
+    /// [`Correspondence::finals`], are those before these rounds; [`Correspondence::repair`]
+    /// lists them after the first rounds.
+    pub kept_repair_rounds: usize,
     /// Screened starts taken to the full dense map (with repair); the one with the least
     /// distortion at the samples, over its orientation agreement squared, is kept.
     pub final_candidates: usize,
@@ -389,6 +396,8 @@ pub const LOOSE_SCREEN_RATIO: f64 = 1.0;
 pub const REVERSE_RESIDUAL: f64 = 0.5;
 /// Default of [`CorrespondOptions::reverse_seam`] (see the README for the measurements).
 pub const REVERSE_SEAM: f64 = 0.5;
+/// Default of [`CorrespondOptions::kept_repair_rounds`] (see the README for the measurements).
+pub const KEPT_REPAIR_ROUNDS: usize = 1;
 /// Default of [`CorrespondOptions::retry_screen_ratio`].
 pub const RETRY_SCREEN_RATIO: f64 = 1.0;
 /// Defaults of [`CorrespondOptions::finish_all_seam`], [`CorrespondOptions::finish_all_orientation`]
@@ -412,7 +421,7 @@ pub enum Start {
 
 impl Default for CorrespondOptions {
     fn default() -> Self {
-        CorrespondOptions { sparse: MatchOptions { second_look: None, ..MatchOptions::default() }, k_sparse: 50, dense: Some(DenseOptions::default()), screen_candidates: 4, screen_samples: 32, start: Start::Auto, landmark_ratio: LANDMARK_RATIO, repair: Some(RepairOptions::default()), repair_samples: 64, final_candidates: 1, free_final: true, choice: StartChoice::Ranks, final_orientation_power: 4, final_residual_power: 3.0, final_seam_power: FINAL_SEAM_POWER, final_seam_floor: FINAL_SEAM_FLOOR, retry_orientation: RETRY_ORIENTATION, retry_margin: RETRY_MARGIN, retry_seam: RETRY_SEAM, retry_turned: RETRY_TURNED, retry_residual_ratio: RETRY_RESIDUAL_RATIO, retry_starts: RETRY_STARTS, retry_screen_ratio: RETRY_SCREEN_RATIO, residual_gap: RESIDUAL_GAP, residual_gap_starts: RESIDUAL_GAP_STARTS, finish_all_seam: FINISH_ALL_SEAM, finish_all_orientation: FINISH_ALL_ORIENTATION, finish_all_slack: FINISH_ALL_SLACK, spectral_sparse: false, refined_sparse: true, polish: Some(PolishOptions::default()), extension: None, loose_starts: LOOSE_STARTS, loose_time: LOOSE_TIME, loose_screen_ratio: LOOSE_SCREEN_RATIO, reverse_residual: REVERSE_RESIDUAL, reverse_seam: REVERSE_SEAM, rows: DistanceRowsMethod::Heat { time_factor: HEAT_TIME_FACTOR } }
+        CorrespondOptions { sparse: MatchOptions { second_look: None, ..MatchOptions::default() }, k_sparse: 50, dense: Some(DenseOptions::default()), screen_candidates: 4, screen_samples: 32, start: Start::Auto, landmark_ratio: LANDMARK_RATIO, repair: Some(RepairOptions::default()), repair_samples: 64, kept_repair_rounds: KEPT_REPAIR_ROUNDS, final_candidates: 1, free_final: true, choice: StartChoice::Ranks, final_orientation_power: 4, final_residual_power: 3.0, final_seam_power: FINAL_SEAM_POWER, final_seam_floor: FINAL_SEAM_FLOOR, retry_orientation: RETRY_ORIENTATION, retry_margin: RETRY_MARGIN, retry_seam: RETRY_SEAM, retry_turned: RETRY_TURNED, retry_residual_ratio: RETRY_RESIDUAL_RATIO, retry_starts: RETRY_STARTS, retry_screen_ratio: RETRY_SCREEN_RATIO, residual_gap: RESIDUAL_GAP, residual_gap_starts: RESIDUAL_GAP_STARTS, finish_all_seam: FINISH_ALL_SEAM, finish_all_orientation: FINISH_ALL_ORIENTATION, finish_all_slack: FINISH_ALL_SLACK, spectral_sparse: false, refined_sparse: true, polish: Some(PolishOptions::default()), extension: None, loose_starts: LOOSE_STARTS, loose_time: LOOSE_TIME, loose_screen_ratio: LOOSE_SCREEN_RATIO, reverse_residual: REVERSE_RESIDUAL, reverse_seam: REVERSE_SEAM, rows: DistanceRowsMethod::Heat { time_factor: HEAT_TIME_FACTOR } }
     }
 }
 
@@ -462,7 +471,8 @@ pub struct Correspondence {
     /// residual and score replaces it. Last, a kept map that is still torn is compared with
     /// every remaining start (`finish_all_seam`).
     pub chosen: Option<usize>,
-    /// What each round of the repair did (empty when off).
+    /// What each round of the kept map's repair did, its further rounds
+    /// ([`CorrespondOptions::kept_repair_rounds`]) last (empty when off).
     pub repair: Vec<RepairRound>,
     /// Every start taken to the full map, in the order tried (the kept one among them): its
     /// final map and score, for diagnostics and benchmarks.
@@ -915,9 +925,25 @@ fn correspond_with(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progres
                     best = Some(done.swap_remove(i));
                 }
             }
-            if let Some((ci, Finished { mut dm, rounds, residual: mut res, distortion: measured, seam: mut kept_seam, .. })) = best {
+            if let Some((ci, Finished { mut dm, mut rounds, residual: mut res, distortion: mut measured, seam: mut kept_seam, .. })) = best {
                 for f in finals.iter_mut() {
                     f.kept = f.start == ci;
+                }
+                // The kept map's further repair rounds (its last one was accepted: the repair
+                // may go on).
+                if let Some(metric) = metric.filter(|_| opts.kept_repair_rounds > 0 && rounds.len() == repair_opts.rounds && rounds.last().is_some_and(|r| r.accepted)) {
+                    let t = Instant::now();
+                    progress("dense stage: a further repair round for the kept map");
+                    let more_opts = RepairOptions { rounds: opts.kept_repair_rounds, ..repair_opts.clone() };
+                    let resf = wks_residual.as_ref().map(|w| move |images: &[usize]| w.of(images));
+                    let (repaired, more, d) = repair(solver, rows_b, b.area(), metric, dm, &more_opts, resf.as_ref().map(|f| f as &dyn Fn(&[usize]) -> f64))?;
+                    if more.iter().any(|r| r.accepted) {
+                        res = wks_residual.as_ref().map_or(f64::NAN, |w| w.of(&repaired.map.images));
+                        kept_seam = map_seam(&a.mesh, &b.mesh, &repaired.map.images);
+                    }
+                    (dm, measured) = (repaired, d);
+                    rounds.extend(more);
+                    timings.push(("kept_repair".to_string(), t.elapsed().as_secs_f64()));
                 }
                 // The kept map's distortion at the repair samples (unless it was measured, or
                 // neither the polish, the refined candidate nor the reverse check's seam rule

@@ -968,3 +968,43 @@ fn residual_retry_only_lowers_the_kept_residual_and_keeps_the_recoveries() {
     assert!(e_id.min(e_half) < 0.02, "bent strip: identity {e_id}, half turn {e_half}");
     assert!(d.orientation_agreement > 0.9, "orientation {}", d.orientation_agreement);
 }
+
+/// The kept map's further repair round (`kept_repair_rounds`) is the second round that
+/// `RepairOptions::rounds = 2` would give it: with a single start finished (the landmark-free
+/// one), both give the same rounds and the same map. It runs only after an accepted round, and
+/// an accepted further round lowers the repair's score (distortion over orientation agreement
+/// squared).
+#[test]
+fn the_kept_maps_further_repair_round_is_its_second_round() {
+    use shapecorr::correspond::{Correspondence, Start};
+    use shapecorr::dense::repair::{score, RepairOptions};
+    let mut exercised = 0;
+    // (Both jittered spheres accept their first round; the L-shaped sheet finds no outlier.)
+    for (pa, pb) in [perturbed_sphere(7, 0.03), perturbed_sphere(3, 0.05), l_pair()] {
+        let mut one = quick_options();
+        one.start = Start::LandmarkFree;
+        (one.reverse_residual, one.reverse_seam) = (f64::INFINITY, f64::INFINITY);
+        let rounds_2 = CorrespondOptions { repair: Some(RepairOptions { rounds: 2, ..Default::default() }), kept_repair_rounds: 0, ..one.clone() };
+        let kept_1 = CorrespondOptions { repair: Some(RepairOptions { rounds: 1, ..Default::default() }), kept_repair_rounds: 1, ..one.clone() };
+        let none = CorrespondOptions { kept_repair_rounds: 0, ..kept_1.clone() };
+        let run = |o: &CorrespondOptions| correspond(&pa, &pb, o, &mut |_| {}).unwrap();
+        let (x, y, z) = (run(&rounds_2), run(&kept_1), run(&none));
+        assert!(x.finals.len() == 1 && y.finals.len() == 1, "one start finished");
+        let summary = |c: &Correspondence| c.repair.iter().map(|r| (r.outliers, r.turned, r.accepted, r.distortion_after.to_bits(), r.orientation_after.to_bits())).collect::<Vec<_>>();
+        assert_eq!(summary(&x), summary(&y));
+        let maps = |c: &Correspondence| c.dense.as_ref().expect("dense map").map.images.clone();
+        assert_eq!(maps(&x), maps(&y));
+        // Without it, the first round alone; the further round only after an accepted one.
+        assert!(z.repair.len() == 1 && summary(&y)[..1] == summary(&z)[..]);
+        assert_eq!(y.repair.len() == 2, z.repair[0].accepted, "{:?}", y.repair);
+        if let Some(r) = y.repair.get(1) {
+            exercised += 1;
+            if r.accepted {
+                assert!(score(r.distortion_after, r.orientation_after) < score(r.distortion_before, r.orientation_before), "{r:?}");
+            } else {
+                assert_eq!(maps(&y), maps(&z));
+            }
+        }
+    }
+    assert!(exercised > 0, "no fixture accepted its first repair round");
+}
