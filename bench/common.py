@@ -1,4 +1,5 @@
 """Set-up shared by the benchmark scripts: the peers' interpreter, numpy, the release build."""
+import itertools
 import os
 import subprocess
 import sys
@@ -34,3 +35,35 @@ def build():
         return exe
     subprocess.run(["cargo", "build", "--release", "-q"], cwd=ROOT, check=True)
     return os.path.join(ROOT, "target", "release", "shapecorr")
+
+
+def dataset_roots(data, which):
+    """`(name, folder)` of the datasets `which` (tosca, faust or both) under `data`."""
+    sets = []
+    if which in ("tosca", "both"):
+        sets.append(("TOSCA_r", os.path.join(data, "TOSCA_Isometric_5k")))
+    if which in ("faust", "both"):
+        sets.append(("FAUST_r", os.path.join(data, "FAUST_5k")))
+    return sets
+
+
+def pairs_of(root):
+    """The meshes' folder of a dataset and its pairs as `shapecorr bench` picks them: those of
+    test_pairs.txt when every shape is present, else every pair of the shapes present."""
+    vdir = os.path.join(root, "vtx_5k") if os.path.isdir(os.path.join(root, "vtx_5k")) else root
+    names = sorted(f[:-4] for f in os.listdir(vdir) if f.endswith(".off"))
+    tp = os.path.join(root, "test_pairs.txt")
+    if os.path.isfile(tp):
+        ps = [l.split() for l in open(tp) if l.strip()]
+        if all(a in names and b in names for a, b in ps):
+            return vdir, ps
+    return vdir, [list(p) for p in itertools.combinations(names, 2)]
+
+
+def spread(pairs, limit):
+    """`limit` of `pairs` evenly spread over the list (as `shapecorr bench --limit`); all of
+    them when `limit` is 0 or not below their count."""
+    if limit and len(pairs) > limit:
+        stride = len(pairs) / limit
+        return [pairs[int(i * stride)] for i in range(limit)]
+    return pairs

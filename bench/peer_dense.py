@@ -9,25 +9,13 @@ Usage (any Python; re-executes under the peers' venv): bench/peer_dense.py [--da
 Writes OUT/pyfm-<dataset>.json: per pair {a, b, error (direct mean), sym_error, seconds}.
 """
 import argparse
-import itertools
 import json
 import os
 import subprocess
 import sys
 import time
 
-from common import ROOT, build, numpy_or_reexec, peers_python
-
-
-def pairs_of(root):
-    vdir = os.path.join(root, "vtx_5k") if os.path.isdir(os.path.join(root, "vtx_5k")) else root
-    names = sorted(f[:-4] for f in os.listdir(vdir) if f.endswith(".off"))
-    tp = os.path.join(root, "test_pairs.txt")
-    if os.path.isfile(tp):
-        ps = [l.split() for l in open(tp) if l.strip()]
-        if all(a in names and b in names for a, b in ps):
-            return vdir, ps
-    return vdir, [list(p) for p in itertools.combinations(names, 2)]
+from common import ROOT, build, dataset_roots, numpy_or_reexec, pairs_of, peers_python, spread
 
 
 def main():
@@ -43,18 +31,11 @@ def main():
     from peer_fmap import pyfm_map
     exe = build()
     os.makedirs(a.out, exist_ok=True)
-    sets = []
-    if a.dataset in ("tosca", "both"):
-        sets.append(("TOSCA_r", os.path.join(a.data, "TOSCA_Isometric_5k")))
-    if a.dataset in ("faust", "both"):
-        sets.append(("FAUST_r", os.path.join(a.data, "FAUST_5k")))
-    for name, root in sets:
+    for name, root in dataset_roots(a.data, a.dataset):
         if not os.path.isdir(root):
             sys.exit(f"data absent: {root}")
         vdir, pairs = pairs_of(root)
-        if a.limit and len(pairs) > a.limit:
-            stride = len(pairs) / a.limit
-            pairs = [pairs[int(i * stride)] for i in range(a.limit)]
+        pairs = spread(pairs, a.limit)
         cdir = os.path.join(vdir, "corres")
         rows = []
         for x, y in pairs:
