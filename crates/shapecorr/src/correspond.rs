@@ -935,8 +935,7 @@ fn correspond_with(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progres
                     let t = Instant::now();
                     progress("dense stage: a further repair round for the kept map");
                     let more_opts = RepairOptions { rounds: opts.kept_repair_rounds, ..repair_opts.clone() };
-                    let resf = wks_residual.as_ref().map(|w| move |images: &[usize]| w.of(images));
-                    let (repaired, more, d) = repair(solver, rows_b, b.area(), metric, dm, &more_opts, resf.as_ref().map(|f| f as &dyn Fn(&[usize]) -> f64))?;
+                    let (repaired, more, d) = repair_with_residual(solver, rows_b, b, metric, dm, &more_opts, wks_residual.as_ref())?;
                     if more.iter().any(|r| r.accepted) {
                         res = wks_residual.as_ref().map_or(f64::NAN, |w| w.of(&repaired.map.images));
                         kept_seam = map_seam(&a.mesh, &b.mesh, &repaired.map.images);
@@ -1154,8 +1153,7 @@ fn finish_start(solver: &DenseSolver<'_>, b: &Prepared, rows: &dyn DistanceRows,
     let mut rounds = Vec::new();
     let mut distortion = 0.0;
     if let Some(metric) = metric {
-        let res = wks.map(|w| move |images: &[usize]| w.of(images));
-        (dm, rounds, distortion) = repair(solver, rows, b.area(), metric, dm, repair_opts, res.as_ref().map(|f| f as &dyn Fn(&[usize]) -> f64))?;
+        (dm, rounds, distortion) = repair_with_residual(solver, rows, b, metric, dm, repair_opts, wks)?;
     }
     let seconds = t.elapsed().as_secs_f64();
     // Less distortion wins; a map that turns faces over pays for it.
@@ -1163,6 +1161,13 @@ fn finish_start(solver: &DenseSolver<'_>, b: &Prepared, rows: &dyn DistanceRows,
     let seam = map_seam(solver.shapes().0.mesh, &b.mesh, &dm.map.images);
     let score = final_score(opts, distortion, dm.orientation_agreement, residual, seam);
     Ok(Finished { score, seam, residual, distortion, dm, rounds, seconds })
+}
+
+/// [`repair`] of `dm` (A to B), with its residual test by the WKS residual `wks` when given
+/// (see [`RepairOptions::residual_ratio`]).
+fn repair_with_residual(solver: &DenseSolver<'_>, rows: &dyn DistanceRows, b: &Prepared, metric: &SampleMetric, dm: DenseMap, repair_opts: &RepairOptions, wks: Option<&WksResidual<'_>>) -> Result<(DenseMap, Vec<RepairRound>, f64)> {
+    let res = wks.map(|w| move |images: &[usize]| w.of(images));
+    repair(solver, rows, b.area(), metric, dm, repair_opts, res.as_ref().map(|f| f as &dyn Fn(&[usize]) -> f64))
 }
 
 /// The seam of the map `images` from `a` to `b` ([`crate::dense::seam::seam_length`] with
