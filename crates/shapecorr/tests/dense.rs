@@ -26,6 +26,12 @@ fn errors(b: &Mesh, map: &[usize], truth: &[usize]) -> ErrorStats {
     eval::evaluate_map(&fm, b.area(), &VertexMap { images: map.to_vec() }, &gt).unwrap().direct
 }
 
+/// Asserts that `map` (A to B) recovers the truth `truth` almost exactly (`what` names the run).
+fn assert_recovered(b: &Mesh, map: &[usize], truth: &[usize], what: &str) {
+    let e = errors(b, map, truth);
+    assert!(e.mean < 0.01 && e.within_005 > 0.99, "mean {} within 0.05 {}{what}", e.mean, e.within_005);
+}
+
 #[test]
 fn identity_map_has_zero_error_and_a_one_step_shift_has_the_known_error() {
     // Grid 21 x 11 over 2 x 1: spacing h = 0.1 along x, area 2.
@@ -85,8 +91,7 @@ fn pipeline_recovers_a_vertex_permuted_copy() {
     let c = correspond(&pa, &pb, &quick_options(), &mut |_| {}).unwrap();
     let d = c.dense.expect("dense map");
     assert_eq!(d.map.images.len(), pa.mesh.num_vertices());
-    let e = errors(&b, &d.map.images, &truth);
-    assert!(e.mean < 0.01 && e.within_005 > 0.99, "mean {} within 0.05 {}", e.mean, e.within_005);
+    assert_recovered(&b, &d.map.images, &truth, "");
     assert!(d.orientation_agreement > 0.95);
     assert_eq!((d.c_ab.nrows(), d.c_ab.ncols()), (100, 100));
     // The finished starts are reported; the kept one is the map returned, with the lowest score.
@@ -148,8 +153,7 @@ fn the_extension_goes_on_to_more_eigenfunctions_after_the_rest_of_the_stage() {
     for (x, y) in short.finals.iter().zip(&off.finals) {
         assert_eq!(x.score.to_bits(), y.score.to_bits());
     }
-    let e = errors(&b, &on.dense.as_ref().unwrap().map.images, &perm);
-    assert!(e.mean < 0.01 && e.within_005 > 0.99, "mean {} within 0.05 {}", e.mean, e.within_005);
+    assert_recovered(&b, &on.dense.as_ref().unwrap().map.images, &perm, "");
     // With the search in mesh neighbourhoods (as for 100k+ vertices), whose steps use the
     // final ZoomOut's subsample.
     let mut o = quick_options();
@@ -172,8 +176,7 @@ fn the_extension_goes_on_to_more_eigenfunctions_after_the_rest_of_the_stage() {
     for (x, y) in off.finals.iter().zip(&exact.finals) {
         assert_eq!(x.map.images, y.map.images);
     }
-    let e = errors(&b, &exact.dense.as_ref().unwrap().map.images, &perm);
-    assert!(e.mean < 0.01 && e.within_005 > 0.99, "mean {} within 0.05 {} with the exact search", e.mean, e.within_005);
+    assert_recovered(&b, &exact.dense.as_ref().unwrap().map.images, &perm, " with the exact search");
 }
 
 /// A finer bumpy sphere A (4 subdivisions) and its copy B with vertices permuted by `seed`, each
@@ -402,17 +405,9 @@ fn start_choice_by_orientation_takes_the_most_direct_quick_map_first() {
     }
 }
 
-/// The pipeline on a 4 x 1 strip and its bent copy (same vertex order, so the truth is the
-/// identity), with `exact_nn_max` for the dense stage: B, the dense map, and the mean errors
-/// against the identity and against the half turn (the rectangle's other orientation-preserving
-/// isometry).
-fn bent_strip_map(exact_nn_max: usize) -> (Mesh, DenseMap, f64, f64) {
-    let mut o = quick_options();
-    o.dense.as_mut().unwrap().exact_nn_max = exact_nn_max;
-    bent_strip_map_with(&o)
-}
-
-/// [`bent_strip_map`] with the options `o`.
+/// The pipeline with the options `o` on a 4 x 1 strip and its bent copy (same vertex order,
+/// so the truth is the identity): B, the dense map, and the mean errors against the identity
+/// and against the half turn (the rectangle's other orientation-preserving isometry).
 fn bent_strip_map_with(o: &CorrespondOptions) -> (Mesh, DenseMap, f64, f64) {
     let (nx, ny) = (48, 12);
     let a = shapes::grid(nx, ny, 4.0, 1.0);
@@ -426,6 +421,14 @@ fn bent_strip_map_with(o: &CorrespondOptions) -> (Mesh, DenseMap, f64, f64) {
     (b, d, e_id, e_half)
 }
 
+/// Asserts that the pipeline with `o` finds one of the bent strip's two isometries almost
+/// exactly and keeps the orientation ([`bent_strip_map_with`]).
+fn assert_recovers_bent_strip(o: &CorrespondOptions) {
+    let (_, d, e_id, e_half) = bent_strip_map_with(o);
+    assert!(e_id.min(e_half) < 0.02, "bent strip: identity {e_id}, half turn {e_half}");
+    assert!(d.orientation_agreement > 0.9, "orientation {}", d.orientation_agreement);
+}
+
 /// With fast-marching distance rows in every stage (`--rows fmm`; the default is the heat
 /// method, which the other tests run), the pipeline still recovers the permuted copy and the
 /// bent strip's isometry.
@@ -435,20 +438,14 @@ fn fast_marching_distance_rows_keep_the_recoveries() {
     o.rows = DistanceRowsMethod::FastMarching;
     let (b, perm, pa, pb) = permuted_fine_sphere(11, 100);
     let d = correspond(&pa, &pb, &o, &mut |_| {}).unwrap().dense.expect("dense map");
-    let e = errors(&b, &d.map.images, &perm);
-    assert!(e.mean < 0.01 && e.within_005 > 0.99, "mean {} within 0.05 {}", e.mean, e.within_005);
-    let (_, d, e_id, e_half) = bent_strip_map_with(&o);
-    assert!(e_id.min(e_half) < 0.02, "bent strip: identity {e_id}, half turn {e_half}");
-    assert!(d.orientation_agreement > 0.9, "orientation {}", d.orientation_agreement);
+    assert_recovered(&b, &d.map.images, &perm, "");
+    assert_recovers_bent_strip(&o);
 }
 
 #[test]
 fn pipeline_recovers_the_bent_strip_isometry() {
     // The pipeline must find one of the two isometries almost exactly and keep the orientation.
-    let (_, d, e_id, e_half) = bent_strip_map(DenseOptions::default().exact_nn_max);
-    let e = e_id.min(e_half);
-    assert!(e < 0.02, "mean error {e} (identity {e_id}, half turn {e_half})");
-    assert!(d.orientation_agreement > 0.9, "orientation {}", d.orientation_agreement);
+    assert_recovers_bent_strip(&quick_options());
 }
 
 /// A coarse and a fine copy of the same bumpy sphere, mapped from known landmarks (the nearest
@@ -526,9 +523,9 @@ fn map_direction_with_different_vertex_counts() {
 /// pipeline's exact recoveries: the bent strip, and a map between different vertex counts.
 #[test]
 fn neighbourhood_search_keeps_the_recoveries() {
-    let (_, d, e_id, e_half) = bent_strip_map(0);
-    let e = e_id.min(e_half);
-    assert!(e < 0.02 && d.orientation_agreement > 0.9, "mean error {e}, orientation {}", d.orientation_agreement);
+    let mut o = quick_options();
+    o.dense.as_mut().unwrap().exact_nn_max = 0;
+    assert_recovers_bent_strip(&o);
 
     let (a, b, d, truth) = coarse_to_fine_map(0);
     assert!(d.map.images.len() == a.num_vertices() && d.map.images.iter().all(|&j| j < b.num_vertices()));
@@ -962,11 +959,8 @@ fn residual_retry_only_lowers_the_kept_residual_and_keeps_the_recoveries() {
     // (On this pair the screened starts land on distinct maps: 1 final without it, 5 with it.)
     assert!(c1.finals.len() > c0.finals.len(), "finals {} -> {}", c0.finals.len(), c1.finals.len());
     assert!(kept(&c1) <= kept(&c0) + 1e-12, "kept residual {} -> {}", kept(&c0), kept(&c1));
-    let e = errors(&b, &c1.dense.expect("dense map").map.images, &perm);
-    assert!(e.mean < 0.01 && e.within_005 > 0.99, "mean {} within 0.05 {}", e.mean, e.within_005);
-    let (_, d, e_id, e_half) = bent_strip_map_with(&forced);
-    assert!(e_id.min(e_half) < 0.02, "bent strip: identity {e_id}, half turn {e_half}");
-    assert!(d.orientation_agreement > 0.9, "orientation {}", d.orientation_agreement);
+    assert_recovered(&b, &c1.dense.expect("dense map").map.images, &perm, "");
+    assert_recovers_bent_strip(&forced);
 }
 
 /// The kept map's further repair round (`kept_repair_rounds`) is the second round that
