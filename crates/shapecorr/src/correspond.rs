@@ -265,6 +265,12 @@ pub const REVERSE_ORIENTATION_DROP: f64 = 0.1;
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct PolishOptions {
     pub from: usize,
+    /// Functions added per iteration (0: the final ZoomOut's step); 10 by default.
+    pub step: usize,
+    /// ZoomOut both ways ([`crate::dense::zoomout::zoomout_bidirectional`], intermediate maps on
+    /// the final ZoomOut's subsample count of each shape) instead of from A to B only; on by
+    /// default (see "Dense map", step 8, in the README for what it gained).
+    pub bidirectional: bool,
     pub transport: TransportOptions,
     pub max_distortion_ratio: f64,
     pub max_orientation_drop: f64,
@@ -272,7 +278,7 @@ pub struct PolishOptions {
 
 impl Default for PolishOptions {
     fn default() -> Self {
-        PolishOptions { from: 50, transport: TransportOptions::default(), max_distortion_ratio: 1.25, max_orientation_drop: 0.1 }
+        PolishOptions { from: 50, step: 10, bidirectional: true, transport: TransportOptions::default(), max_distortion_ratio: 1.25, max_orientation_drop: 0.1 }
     }
 }
 
@@ -960,7 +966,8 @@ fn correspond_with(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progres
                     progress("dense stage: transport polish");
                     let from = p.from.min(dm.c_ba.nrows()).min(dm.c_ba.ncols());
                     let c0 = dm.c_ba.as_ref().submatrix(0, 0, from, from).to_owned();
-                    let pm = solver.dense_map_from_with(c0, &ZoomOutOptions { transport: Some(p.transport), ..z.clone() });
+                    let zp = ZoomOutOptions { transport: Some(p.transport), step: if p.step > 0 { p.step } else { z.step }, ..z.clone() };
+                    let pm = if p.bidirectional { solver.dense_map_bidirectional(c0, &zp) } else { solver.dense_map_from_with(c0, &zp) };
                     let pd = mean_distortion(&repair_metric.distortion(rows_b, b.area(), &pm.map.images)?.1);
                     let accepted = pd <= p.max_distortion_ratio * distortion && pm.orientation_agreement >= dm.orientation_agreement - p.max_orientation_drop;
                     let seam_after = map_seam(&a.mesh, &b.mesh, &pm.map.images);

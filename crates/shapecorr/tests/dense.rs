@@ -506,6 +506,40 @@ fn the_tracked_extension_follows_the_exact_one() {
     assert!(et <= 1.05 * ex + 1e-4, "errors: exact {ex}, tracked {et}");
 }
 
+/// The bidirectional ZoomOut (the transport polish's): from a coarse landmark fit (12
+/// functions) between a bumpy sphere and its vertex-permuted copy it recovers the permutation,
+/// on subsamples and on every vertex; and it treats its two shapes alike: from B to A with
+/// `c0^T` its functional map is exactly the transpose of the one from A to B (each iteration
+/// goes on with the mean of the two directions' fits), and its map inverts the permutation.
+#[test]
+fn bidirectional_zoomout_recovers_a_permuted_copy_and_treats_both_shapes_alike() {
+    use shapecorr::dense::{DenseSolver, ZoomOutOptions};
+    let (b, perm, pa, pb) = permuted_fine_sphere(5, 60);
+    let n = pa.mesh.num_vertices();
+    let landmarks: Vec<(usize, usize)> = (0..30).map(|i| i * n / 30).map(|v| (v, perm[v])).collect();
+    let (da, db) = (
+        DenseShape { mesh: &pa.mesh, mass: &pa.lb.mass, pairs: &pa.pairs },
+        DenseShape { mesh: &pb.mesh, mass: &pb.lb.mass, pairs: &pb.pairs },
+    );
+    let opts = DenseOptions { k_fit: 12, zoomout: None, ..Default::default() };
+    let (solver, reverse) = (DenseSolver::new(&da, &db, &opts).unwrap(), DenseSolver::new(&db, &da, &opts).unwrap());
+    let c0 = solver.fit(&landmarks).unwrap();
+    let mut inverse = vec![0; n];
+    for (i, &j) in perm.iter().enumerate() {
+        inverse[j] = i;
+    }
+    for subsample in [0, 400] {
+        let z = ZoomOutOptions { k_end: 60, step: 10, subsample, transport: None };
+        let there = solver.dense_map_bidirectional(c0.clone(), &z);
+        assert_eq!((there.c_ba.nrows(), there.c_ba.ncols(), there.zoomout_iterations), (60, 60, 5));
+        assert_recovered(&b, &there.map.images, &perm, &format!(" (subsample {subsample})"));
+        let back = reverse.dense_map_bidirectional(c0.transpose().to_owned(), &z);
+        let worst = (0..60).flat_map(|i| (0..60).map(move |j| (i, j))).map(|(i, j)| (back.c_ba[(i, j)] - there.c_ba[(j, i)]).abs()).fold(0.0, f64::max);
+        assert_eq!(worst, 0.0, "B to A is not the transpose of A to B (subsample {subsample})");
+        assert_recovered(&pa.mesh, &back.map.images, &inverse, &format!(" (B to A, subsample {subsample})"));
+    }
+}
+
 #[test]
 fn map_direction_with_different_vertex_counts() {
     // The map must have one entry per vertex of A, point into B, and send each vertex of A

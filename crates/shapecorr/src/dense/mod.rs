@@ -144,11 +144,14 @@ pub struct DenseSolver<'a> {
     pa: Mat<f64>,
     pb: Mat<f64>,
     ma: Vec<f64>,
+    mb: Vec<f64>,
     /// Unit-norm WKS coefficient columns (length k) on A and B.
     wks: Vec<(Vec<f64>, Vec<f64>)>,
     /// The last Euclidean farthest-point subsample of A that ZoomOut asked for (its count and
     /// vertices): every ZoomOut of a pair uses the same one.
     subsample_cache: std::sync::Mutex<Option<(usize, std::sync::Arc<Vec<usize>>)>>,
+    /// The same for B (the bidirectional ZoomOut's subsample of B).
+    subsample_cache_b: std::sync::Mutex<Option<(usize, std::sync::Arc<Vec<usize>>)>>,
     /// Hessians of the orientation and descriptor-commutativity terms (unweighted), with
     /// their normalising sums (`k (|op_a|^2 + |op_b|^2)`, minus `2 tr tr` for the latter).
     h_orient: Option<(Mat<f64>, f64)>,
@@ -260,7 +263,7 @@ impl<'a> DenseSolver<'a> {
         let (h_orient, h_dcomm) = rayon::join(|| hess(true), || hess(false));
         let (h_orient, h_dcomm) = (h_orient?, h_dcomm?);
         let orient_ops = ops.into_iter().filter(|o| o.0).map(|o| (o.1, o.2)).collect();
-        Ok(DenseSolver { a, b, opts: opts.clone(), k, la, lb, pa, pb, ma, wks, subsample_cache: Default::default(), h_orient, h_dcomm, orient_ops, local: Default::default(), rings: Default::default(), setup_seconds: t.elapsed().as_secs_f64() })
+        Ok(DenseSolver { a, b, opts: opts.clone(), k, la, lb, pa, pb, ma, mb, wks, subsample_cache: Default::default(), subsample_cache_b: Default::default(), h_orient, h_dcomm, orient_ops, local: Default::default(), rings: Default::default(), setup_seconds: t.elapsed().as_secs_f64() })
     }
 
     /// The initial functional map (`k_fit x k_fit`, B to A coefficients) from `landmarks`
@@ -405,14 +408,20 @@ impl<'a> DenseSolver<'a> {
 
     /// [`DenseSolver::subsample`], computed once per count in a row.
     fn cached_subsample(&self, count: usize) -> Option<std::sync::Arc<Vec<usize>>> {
-        if count == 0 || count >= self.pa.nrows() {
+        Self::cached_fps(&self.subsample_cache, self.a.mesh, count)
+    }
+
+    /// The `count` farthest vertices of `mesh` in space through `cache` (None when `count` is
+    /// 0 or not below the vertex count).
+    fn cached_fps(cache: &std::sync::Mutex<Option<(usize, std::sync::Arc<Vec<usize>>)>>, mesh: &Mesh, count: usize) -> Option<std::sync::Arc<Vec<usize>>> {
+        if count == 0 || count >= mesh.num_vertices() {
             return None;
         }
-        let mut cache = self.subsample_cache.lock().unwrap_or_else(|e| e.into_inner());
+        let mut cache = cache.lock().unwrap_or_else(|e| e.into_inner());
         match cache.as_ref() {
             Some((c, s)) if *c == count => Some(s.clone()),
             _ => {
-                let s = std::sync::Arc::new(euclidean_fps(&self.a.mesh.positions, count));
+                let s = std::sync::Arc::new(euclidean_fps(&mesh.positions, count));
                 *cache = Some((count, s.clone()));
                 Some(s)
             }
@@ -470,6 +479,16 @@ impl<'a> DenseSolver<'a> {
         });
         let tracker = zoomout::Tracker { rings, cell_of, seeds };
         let r = zoomout::zoomout_tracked(ea.vectors.as_ref(), &self.ma, eb.vectors.as_ref(), c0, images, k_end, step, &tracker);
+        self.dense_map_of(r.c_ba, r.images, r.iterations, t.elapsed().as_secs_f64())
+    }
+
+    /// [`zoomout::zoomout_bidirectional`] from `c0` with `z`: intermediate maps on `z.subsample`
+    /// farthest vertices (in space) of each shape, the final map of every vertex of A with the
+    /// solver's neighbourhood search when it has one.
+    pub fn dense_map_bidirectional(&self, c0: Mat<f64>, z: &ZoomOutOptions) -> DenseMap {
+        let t = Instant::now();
+        let (sa, sb) = (self.cached_subsample(z.subsample), Self::cached_fps(&self.subsample_cache_b, self.b.mesh, z.subsample));
+        let r = zoomout::zoomout_bidirectional(self.pa.as_ref(), &self.ma, self.pb.as_ref(), &self.mb, &c0, z, sa.as_ref().map(|s| s.as_slice()), sb.as_ref().map(|s| s.as_slice()), self.local_search());
         self.dense_map_of(r.c_ba, r.images, r.iterations, t.elapsed().as_secs_f64())
     }
 

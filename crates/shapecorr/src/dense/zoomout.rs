@@ -151,6 +151,53 @@ pub fn zoomout_with(phi_a: MatRef<'_, f64>, mass_a: &[f64], phi_b: MatRef<'_, f6
     ZoomOut { c_ba: c, images, iterations }
 }
 
+/// Bidirectional ZoomOut from `c0` (`k0 x k0`, B to A coefficients): each iteration takes the
+/// pointwise maps of the current functional map both ways, A to B from `c_ba` (as
+/// [`pointwise_from_fmap`]) and B to A from `c_ba^T` (its inverse for an isometry), fits the
+/// functional map of each in a basis `step` larger (`C1`, B to A coefficients, of the map
+/// from A to B; `C2`, A to B coefficients, of the map from B to A; both square), and goes on
+/// with their mean `(C1 + C2^T) / 2`. A map that
+/// piles many vertices of A onto few of B is pulled back by the map the other way, which
+/// covers B. With `sample_a` (vertices of A) and `sample_b` (of B), the intermediate maps are
+/// computed for those vertices only (least squares over them), otherwise for every vertex
+/// (mass-weighted projections with `mass_a`, `mass_b`, for bases orthonormal in them).
+/// `opts.transport` (when given) makes every pointwise map one by entropic transport; the
+/// final map (every vertex of A, from A to B) uses `local` when given, as [`zoomout_with`].
+/// Returns `c_ba` of `k_end x k_end` (at most the columns of `phi_a` and `phi_b`).
+#[allow(clippy::too_many_arguments)]
+pub fn zoomout_bidirectional(phi_a: MatRef<'_, f64>, mass_a: &[f64], phi_b: MatRef<'_, f64>, mass_b: &[f64], c0: &Mat<f64>, opts: &ZoomOutOptions, sample_a: Option<&[usize]>, sample_b: Option<&[usize]>, local: Option<&LocalSearch>) -> ZoomOut {
+    let k_end = opts.k_end.min(phi_a.ncols()).min(phi_b.ncols());
+    let mut c = c0.clone();
+    let mut k = c.nrows().min(c.ncols());
+    let mut iterations = 0;
+    let step = opts.step.max(1);
+    let t = opts.transport.as_ref();
+    let rows_of = |phi: MatRef<'_, f64>, s: Option<&[usize]>| s.filter(|s| !s.is_empty() && s.len() < phi.nrows() && s.iter().all(|&v| v < phi.nrows())).map(|s| Mat::from_fn(s.len(), phi.ncols(), |i, j| phi[(s[i], j)]));
+    let (sub_a, sub_b) = (rows_of(phi_a, sample_a), rows_of(phi_b, sample_b));
+    // One direction's functional map in a basis of `knext`: from the queries' (all or the
+    // subsample's) images, the pull-back (`kq x kp`) of the map from the query shape to the
+    // point shape.
+    let fit = |q: MatRef<'_, f64>, sub: &Option<Mat<f64>>, mass: &[f64], p: MatRef<'_, f64>, c: &Mat<f64>, knext: usize| -> Mat<f64> {
+        match sub {
+            Some(sq) => {
+                let images = pointwise_from_fmap_with(sq.as_ref(), p, c, None, t);
+                least_squares_fmap(sq.as_ref(), p, &images, knext, knext).unwrap_or_else(|| fmap_from_pointwise(q, mass, p, &pointwise_from_fmap_with(q, p, c, None, t), knext, knext))
+            }
+            None => fmap_from_pointwise(q, mass, p, &pointwise_from_fmap_with(q, p, c, None, t), knext, knext),
+        }
+    };
+    while k < k_end {
+        let knext = (k + step).min(k_end);
+        let ct = c.transpose().to_owned();
+        let (c1, c2) = rayon::join(|| fit(phi_a, &sub_a, mass_a, phi_b, &c, knext), || fit(phi_b, &sub_b, mass_b, phi_a, &ct, knext));
+        c = Mat::from_fn(knext, knext, |i, j| 0.5 * (c1[(i, j)] + c2[(j, i)]));
+        k = knext;
+        iterations += 1;
+    }
+    let images = pointwise_from_fmap_with(phi_a, phi_b, &c, local, t);
+    ZoomOut { c_ba: c, images, iterations }
+}
+
 /// ZoomOut of every vertex of A from `c0` (`k0 x k0`, B to A coefficients) and its map
 /// `images` (A to B, length `nA`), up to `k_end` in steps of `step`, each pointwise map
 /// (intermediate and final) by the search of [`Tracker`]: each vertex's image is sought in
