@@ -341,7 +341,8 @@ pub struct PipelineArgs {
     /// Functions the transport polish's ZoomOut adds per iteration (0: --zoomout-step's).
     #[arg(long, default_value_t = PolishOptions::default().step)]
     pub polish_step: usize,
-    /// The transport polish's ZoomOut from A to B only (as before 2026-12-19), instead of both
+    /// The transport polish's ZoomOut from A to B only (the default before the seventh session
+    /// of 2026-12-18; use with --polish-step 5 for the polish of then), instead of both
     /// ways (each iteration fitting the functional maps of the map from A to B and of the map
     /// from B to A, and going on with their mean).
     #[arg(long)]

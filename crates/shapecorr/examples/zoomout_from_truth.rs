@@ -9,8 +9,8 @@
 //! - `zoomout`: the final ZoomOut of `correspond` (30 to 100 functions in steps of 5, the
 //!   intermediate maps on 1000 farthest vertices of A);
 //! - `one_sided` and `bidirectional`: the transport polish from that ZoomOut's map cut to 50
-//!   functions, one-sided in steps of 5 (before 2026-12-19) or both ways in steps of 10 (the
-//!   default since).
+//!   functions, one-sided in steps of 5 (the default before the seventh session of
+//!   2026-12-18) or both ways in steps of 10 (the default since).
 //!
 //! Each is scored by the standard protocol (mean direct error x100 over the ground-truth rows,
 //! geodesic on B by fast marching over sqrt(area of B)).

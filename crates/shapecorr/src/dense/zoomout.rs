@@ -174,22 +174,10 @@ pub fn zoomout_bidirectional(phi_a: MatRef<'_, f64>, mass_a: &[f64], phi_b: MatR
     let t = opts.transport.as_ref();
     let rows_of = |phi: MatRef<'_, f64>, s: Option<&[usize]>| s.filter(|s| !s.is_empty() && s.len() < phi.nrows() && s.iter().all(|&v| v < phi.nrows())).map(|s| Mat::from_fn(s.len(), phi.ncols(), |i, j| phi[(s[i], j)]));
     let (sub_a, sub_b) = (rows_of(phi_a, sample_a), rows_of(phi_b, sample_b));
-    // One direction's functional map in a basis of `knext`: from the queries' (all or the
-    // subsample's) images, the pull-back (`kq x kp`) of the map from the query shape to the
-    // point shape.
-    let fit = |q: MatRef<'_, f64>, sub: &Option<Mat<f64>>, mass: &[f64], p: MatRef<'_, f64>, c: &Mat<f64>, knext: usize| -> Mat<f64> {
-        match sub {
-            Some(sq) => {
-                let images = pointwise_from_fmap_with(sq.as_ref(), p, c, None, t);
-                least_squares_fmap(sq.as_ref(), p, &images, knext, knext).unwrap_or_else(|| fmap_from_pointwise(q, mass, p, &pointwise_from_fmap_with(q, p, c, None, t), knext, knext))
-            }
-            None => fmap_from_pointwise(q, mass, p, &pointwise_from_fmap_with(q, p, c, None, t), knext, knext),
-        }
-    };
     while k < k_end {
         let knext = (k + step).min(k_end);
         let ct = c.transpose().to_owned();
-        let (c1, c2) = rayon::join(|| fit(phi_a, &sub_a, mass_a, phi_b, &c, knext), || fit(phi_b, &sub_b, mass_b, phi_a, &ct, knext));
+        let (c1, c2) = rayon::join(|| next_fmap(phi_a, sub_a.as_ref(), mass_a, phi_b, &c, knext, t), || next_fmap(phi_b, sub_b.as_ref(), mass_b, phi_a, &ct, knext, t));
         c = Mat::from_fn(knext, knext, |i, j| 0.5 * (c1[(i, j)] + c2[(j, i)]));
         k = knext;
         iterations += 1;
@@ -281,29 +269,39 @@ fn zoomout_fmap(phi_a: MatRef<'_, f64>, mass_a: &[f64], phi_b: MatRef<'_, f64>, 
     while k < k_end {
         let knext = (k + step).min(k_end);
         let anchored = anchors.filter(|an| k < an.until);
-        c = match &sub_a {
-            Some(sa) => {
-                let images = match (anchored, &sub_anchors) {
-                    (Some(an), Some(ea)) => pointwise_joined(sa.as_ref(), ea.as_ref(), phi_b, an.b, &c, opts.transport.as_ref()),
-                    _ => pointwise_from_fmap_with(sa.as_ref(), phi_b, &c, None, opts.transport.as_ref()),
-                };
+        c = match (&sub_a, anchored) {
+            (Some(sa), Some(an)) if sub_anchors.is_some() => {
+                let ea = sub_anchors.as_ref().expect("checked");
+                let images = pointwise_joined(sa.as_ref(), ea.as_ref(), phi_b, an.b, &c, opts.transport.as_ref());
                 least_squares_fmap(sa.as_ref(), phi_b, &images, knext, knext).unwrap_or_else(|| {
                     let full = pointwise_from_fmap_with(phi_a, phi_b, &c, None, opts.transport.as_ref());
                     fmap_from_pointwise(phi_a, mass_a, phi_b, &full, knext, knext)
                 })
             }
-            _ => {
-                let images = match anchored {
-                    Some(an) => pointwise_joined(phi_a, an.a, phi_b, an.b, &c, opts.transport.as_ref()),
-                    None => pointwise_from_fmap_with(phi_a, phi_b, &c, None, opts.transport.as_ref()),
-                };
-                fmap_from_pointwise(phi_a, mass_a, phi_b, &images, knext, knext)
-            }
+            (None, Some(an)) => fmap_from_pointwise(phi_a, mass_a, phi_b, &pointwise_joined(phi_a, an.a, phi_b, an.b, &c, opts.transport.as_ref()), knext, knext),
+            _ => next_fmap(phi_a, sub_a.as_ref(), mass_a, phi_b, &c, knext, opts.transport.as_ref()),
         };
         k = knext;
         iterations += 1;
     }
     (c, iterations)
+}
+
+/// One ZoomOut step of the map from the query shape Q to the point shape P: the pointwise map
+/// of `c` (`kq x kp`, P to Q coefficients, as [`pointwise_from_fmap_with`] with `transport`)
+/// and its functional map in a basis of `knext` on each side. With `sub_q` (the rows of
+/// `phi_q` at a subsample of Q), the map of the subsample and a least-squares fit (the mass
+/// projection of every vertex's map when the subsample is rank deficient); otherwise the map
+/// of every vertex and its mass projection with `mass_q`.
+fn next_fmap(phi_q: MatRef<'_, f64>, sub_q: Option<&Mat<f64>>, mass_q: &[f64], phi_p: MatRef<'_, f64>, c: &Mat<f64>, knext: usize, transport: Option<&TransportOptions>) -> Mat<f64> {
+    let full = || fmap_from_pointwise(phi_q, mass_q, phi_p, &pointwise_from_fmap_with(phi_q, phi_p, c, None, transport), knext, knext);
+    match sub_q {
+        Some(sq) => {
+            let images = pointwise_from_fmap_with(sq.as_ref(), phi_p, c, None, transport);
+            least_squares_fmap(sq.as_ref(), phi_p, &images, knext, knext).unwrap_or_else(full)
+        }
+        None => full(),
+    }
 }
 
 /// `C = argmin ||phi_s[:, :ka] C - phi_b[images, :kb]||_F` (`ka x kb`) by the normal equations;
