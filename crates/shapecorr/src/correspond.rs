@@ -256,8 +256,9 @@ pub const REVERSE_ORIENTATION_DROP: f64 = 0.1;
 
 /// The transport polish of the kept dense map ([`CorrespondOptions::polish`]): its functional
 /// map cut to the first `from` functions (on each side) is taken again through ZoomOut to the
-/// full basis, with pointwise maps by entropic transport ([`crate::dense::transport`]) instead
-/// of nearest neighbours. The polished map replaces the kept one unless its mean distortion at
+/// full basis (`step` functions more per iteration; both ways when `bidirectional`), with
+/// pointwise maps by entropic transport ([`crate::dense::transport`]) instead of nearest
+/// neighbours. The polished map replaces the kept one unless its mean distortion at
 /// the repair samples exceeds `max_distortion_ratio` times the kept map's, or its orientation
 /// agreement is more than `max_orientation_drop` below it (a part turned over or sent to its
 /// twin). The rest of the pipeline (screening, repair, final choice) keeps nearest
