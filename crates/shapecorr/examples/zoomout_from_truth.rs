@@ -24,10 +24,10 @@
 //! `len / N`-th pair. One line per pair, then the means.
 
 use shapecorr::correspond::{PolishOptions, Prepared};
-use shapecorr::dense::transport::TransportOptions;
 use shapecorr::dense::zoomout::{fmap_from_pointwise, ZoomOutOptions};
 use shapecorr::dense::{DenseOptions, DenseShape, DenseSolver, VertexMap};
 use shapecorr::eval::{evaluate_map, read_vts, GroundTruth};
+use std::io::Write;
 use std::path::{Path, PathBuf};
 
 fn main() {
@@ -76,15 +76,16 @@ fn run() -> Result<(), String> {
     }
     let names = ["proj100", "zoomout", "one_sided", "bidirectional"];
     let mut sums = [0.0; 4];
+    let mut out = std::io::stdout().lock();
     for (an, bn) in &list {
         let errs = pair(&meshes, an, bn)?;
-        println!("{an} {bn} {}", names.iter().zip(&errs).map(|(n, e)| format!("{n} {e:.3}")).collect::<Vec<_>>().join(" "));
+        writeln!(out, "{an} {bn} {}", names.iter().zip(&errs).map(|(n, e)| format!("{n} {e:.3}")).collect::<Vec<_>>().join(" ")).map_err(|e| format!("stdout: {e}"))?;
         for (s, e) in sums.iter_mut().zip(&errs) {
             *s += e;
         }
     }
     let n = list.len().max(1) as f64;
-    println!("mean over {} pairs: {}", list.len(), names.iter().zip(&sums).map(|(m, s)| format!("{m} {:.3}", s / n)).collect::<Vec<_>>().join(" "));
+    writeln!(out, "mean over {} pairs: {}", list.len(), names.iter().zip(&sums).map(|(m, s)| format!("{m} {:.3}", s / n)).collect::<Vec<_>>().join(" ")).map_err(|e| format!("stdout: {e}"))?;
     Ok(())
 }
 
@@ -114,7 +115,7 @@ fn pair(meshes: &Path, an: &str, bn: &str) -> Result<[f64; 4], String> {
     let z = solver.dense_map_from(project(30));
     let p = PolishOptions::default();
     let cut = z.c_ba.as_ref().submatrix(0, 0, p.from, p.from).to_owned();
-    let t = Some(TransportOptions::default());
+    let t = Some(p.transport);
     let one_sided = solver.dense_map_from_with(cut.clone(), &ZoomOutOptions { transport: t, ..Default::default() });
     let both = solver.dense_map_bidirectional(cut, &ZoomOutOptions { transport: t, step: p.step, ..Default::default() });
     Ok([ev(&proj100)?, ev(&z.map.images)?, ev(&one_sided.map.images)?, ev(&both.map.images)?])

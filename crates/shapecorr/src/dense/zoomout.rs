@@ -172,8 +172,7 @@ pub fn zoomout_bidirectional(phi_a: MatRef<'_, f64>, mass_a: &[f64], phi_b: MatR
     let mut iterations = 0;
     let step = opts.step.max(1);
     let t = opts.transport.as_ref();
-    let rows_of = |phi: MatRef<'_, f64>, s: Option<&[usize]>| s.filter(|s| !s.is_empty() && s.len() < phi.nrows() && s.iter().all(|&v| v < phi.nrows())).map(|s| Mat::from_fn(s.len(), phi.ncols(), |i, j| phi[(s[i], j)]));
-    let (sub_a, sub_b) = (rows_of(phi_a, sample_a), rows_of(phi_b, sample_b));
+    let (sub_a, sub_b) = (proper_sample(sample_a, phi_a.nrows()).map(|s| rows_at(phi_a, s)), proper_sample(sample_b, phi_b.nrows()).map(|s| rows_at(phi_b, s)));
     while k < k_end {
         let knext = (k + step).min(k_end);
         let ct = c.transpose().to_owned();
@@ -248,8 +247,7 @@ const TRACKED_MOVES: usize = 8;
 /// final functional map and `images[r]` = the vertex of B matched to `rows[r]`.
 pub fn zoomout_at(phi_a: MatRef<'_, f64>, mass_a: &[f64], phi_b: MatRef<'_, f64>, c0: &Mat<f64>, opts: &ZoomOutOptions, sample: Option<&[usize]>, rows: &[usize]) -> (Mat<f64>, Vec<usize>) {
     let (c, _) = zoomout_fmap(phi_a, mass_a, phi_b, c0, opts, sample, None);
-    let sub = Mat::from_fn(rows.len(), phi_a.ncols(), |i, j| phi_a[(rows[i], j)]);
-    let images = pointwise_from_fmap_with(sub.as_ref(), phi_b, &c, None, opts.transport.as_ref());
+    let images = pointwise_from_fmap_with(rows_at(phi_a, rows).as_ref(), phi_b, &c, None, opts.transport.as_ref());
     (c, images)
 }
 
@@ -261,11 +259,10 @@ fn zoomout_fmap(phi_a: MatRef<'_, f64>, mass_a: &[f64], phi_b: MatRef<'_, f64>, 
     let mut k = c.nrows().min(c.ncols());
     let mut iterations = 0;
     let step = opts.step.max(1);
-    let na = phi_a.nrows();
-    let sample = sample.filter(|s| !s.is_empty() && s.len() < na && s.iter().all(|&v| v < na));
-    let sub_a = sample.map(|s| Mat::from_fn(s.len(), phi_a.ncols(), |i, j| phi_a[(s[i], j)]));
+    let sample = proper_sample(sample, phi_a.nrows());
+    let sub_a = sample.map(|s| rows_at(phi_a, s));
     // The anchors' rows of the subsample.
-    let sub_anchors = anchors.and_then(|an| sample.map(|s| Mat::from_fn(s.len(), an.a.ncols(), |i, j| an.a[(s[i], j)])));
+    let sub_anchors = anchors.and_then(|an| sample.map(|s| rows_at(an.a, s)));
     while k < k_end {
         let knext = (k + step).min(k_end);
         let anchored = anchors.filter(|an| k < an.until);
@@ -285,6 +282,17 @@ fn zoomout_fmap(phi_a: MatRef<'_, f64>, mass_a: &[f64], phi_b: MatRef<'_, f64>, 
         iterations += 1;
     }
     (c, iterations)
+}
+
+/// `sample` when it is a proper subsample of `n` vertices (not empty, fewer than `n`, every
+/// index below `n`); None (every vertex) otherwise.
+fn proper_sample(sample: Option<&[usize]>, n: usize) -> Option<&[usize]> {
+    sample.filter(|s| !s.is_empty() && s.len() < n && s.iter().all(|&v| v < n))
+}
+
+/// The rows `rows` of `m` (`rows.len() x m.ncols()`).
+fn rows_at(m: MatRef<'_, f64>, rows: &[usize]) -> Mat<f64> {
+    Mat::from_fn(rows.len(), m.ncols(), |i, j| m[(rows[i], j)])
 }
 
 /// One ZoomOut step of the map from the query shape Q to the point shape P: the pointwise map
