@@ -4,6 +4,8 @@
 Usage: bench/match.py [--data DIR] [--python VENV_PYTHON] [--dataset tosca|faust|both]
                       [--limit N] [--pipeline] [-- extra shapecorr match arguments]
 
+`--sparse` finishes the matches through a light dense stage by default (see the README, "How
+`--sparse` finishes its matches"); pass `-- --sparse-refine spectral` for the sparse stage alone.
 With --pipeline, the whole pipeline runs (`shapecorr match` without --sparse), whose first
 sparse candidate is the dense map at 64 farthest points of A (see the README, "Refined sparse
 candidate"); the times are then those of the whole pipeline.

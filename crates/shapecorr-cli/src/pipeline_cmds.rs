@@ -16,9 +16,18 @@ use std::time::Instant;
 /// Options shared by `match` and `bench`.
 #[derive(clap::Args, Debug, Clone)]
 pub struct PipelineArgs {
-    /// Stop after the sparse stage (no map.txt / fmap.npy).
+    /// Write the sparse matches only (no map.txt / fmap.npy); --sparse-refine says how they
+    /// are finished.
     #[arg(long)]
     pub sparse: bool,
+    /// With --sparse: how the sparse matches are finished. dense: the seed's candidates (at
+    /// most 32 points) seed a light dense stage (no transport polish, reverse check or further
+    /// repair round), whose map at the --fine farthest points of A is the first candidate; the
+    /// dense map itself is not written. spectral: the seed's candidates at --fine points, each
+    /// polished through a functional map fitted to its matches (quick ZoomOut), with repair and
+    /// a second look.
+    #[arg(long, default_value = "dense")]
+    pub sparse_refine: String,
     /// Metric of the quadratic term: geodesic | diffusion
     #[arg(long, default_value = "geodesic")]
     pub metric: String,
@@ -31,8 +40,11 @@ pub struct PipelineArgs {
     /// Points of A solved exactly by branch and bound.
     #[arg(long, default_value_t = 10)]
     pub coarse: usize,
-    /// Points of A at the end of the sparse hierarchy (default 64 with --sparse; 32 when the
-    /// sparse matches only seed the dense map, which measured as accurate and faster).
+    /// Points of A in the sparse output (default 64 with --sparse; 32 when the sparse matches
+    /// only seed the dense map, which measured as accurate and faster). The sparse hierarchy
+    /// ends there, except with --sparse --sparse-refine dense, where it ends at 32 at most (64
+    /// measured worse and slower there) and the first candidate is the light dense map at
+    /// the --fine farthest points of A.
     #[arg(long)]
     pub fine: Option<usize>,
     /// bijective (each point of B used at most once) | surjective (points of B may repeat)
@@ -89,9 +101,9 @@ pub struct PipelineArgs {
     /// Sparse stage (spectral polish): a second look when the cheapest candidate costs less
     /// than this share of the first-ranked one: more coarse solutions (--second-look-starts)
     /// and the cheapest undecided reversing candidates polished with the orientation term
-    /// (--second-look-oriented) join the candidates (0: off). Default 0.9 with --sparse; off
-    /// in the whole pipeline, whose sparse stage keeps the seed's candidates (and with
-    /// --spectral-sparse was measured without it).
+    /// (--second-look-oriented) join the candidates (0: off). Default 0.9 with --sparse
+    /// --sparse-refine spectral; off when a dense stage runs, whose sparse stage keeps the
+    /// seed's candidates (and with --spectral-sparse was measured without it).
     #[arg(long)]
     pub second_look_ratio: Option<f64>,
     /// Sparse stage: coarse branch-and-bound solutions added by a second look.
@@ -256,8 +268,8 @@ pub struct PipelineArgs {
     pub reverse_seam: f64,
     /// Geodesic distance rows of every stage: fmm (fast marching) or heat (the heat method:
     /// faster, with different errors; see "Heat-method distance rows" in the README). Default
-    /// heat for the whole pipeline and fmm with --sparse (the more accurate of the two in each,
-    /// as measured). Farthest point sampling and the evaluation always use fast marching.
+    /// fmm with --sparse --sparse-refine spectral and heat otherwise (the more accurate of the
+    /// two in each, as measured). Farthest point sampling and the evaluation always use fast marching.
     #[arg(long)]
     pub rows: Option<String>,
     /// With --rows heat: the heat step's time, in units of the squared mean edge length.
@@ -480,7 +492,7 @@ impl PipelineArgs {
             alpha: self.alpha,
             constraint,
             coarse: self.coarse,
-            fine: self.fine(),
+            fine: self.hierarchy_points(),
             candidates: self.candidates,
             spectral_start: !self.no_spectral_start,
             oriented_start: !self.no_oriented_start,
@@ -504,7 +516,7 @@ impl PipelineArgs {
             relaxed: RelaxedOptions { rounds: self.relaxed_rounds, iterations: self.relaxed_iterations, ..Default::default() },
             ..Default::default()
         };
-        let dense = (!self.sparse).then(|| DenseOptions {
+        let dense = self.dense_stage()?.then(|| DenseOptions {
             k_fit: self.k_fit,
             wks_count: self.wks,
             landmark_times,
@@ -538,40 +550,89 @@ impl PipelineArgs {
             o => bail!("unknown --repair-start '{o}': embedding or fit"),
         };
         let repair = Some(shapecorr::dense::repair::RepairOptions { rounds: self.repair_rounds, outlier_factor: self.repair_factor, k_start: self.repair_k_start, start: repair_start, anchor_weight: self.repair_anchor_weight, anchor_until: self.repair_anchor_until, anchor_trigger: self.repair_anchor_trigger, residual_ratio: self.repair_residual_ratio, residual_seam: !self.repair_residual_any_seam, ..Default::default() });
-        Ok(CorrespondOptions { sparse, k_sparse: self.k_sparse, dense, start, landmark_ratio: self.landmark_ratio, repair, kept_repair_rounds: self.kept_repair_rounds, final_candidates: self.final_candidates, free_final: !self.no_free_final, choice, final_orientation_power: self.final_power, final_residual_power: self.final_residual_power, final_seam_power: self.final_seam_power, final_seam_floor: self.final_seam_floor, retry_seam: self.retry_seam, retry_turned: self.retry_turned, retry_residual_ratio: self.retry_residual_ratio, retry_orientation: self.retry_orientation, retry_margin: self.retry_margin, retry_starts: self.retry_starts, retry_screen_ratio: self.retry_screen_ratio, residual_gap: self.residual_gap, residual_gap_starts: self.residual_gap_starts, finish_all_seam: self.finish_all_seam, finish_all_orientation: self.finish_all_orientation, finish_all_slack: self.finish_all_slack, loose_starts: self.loose_starts, loose_time: self.loose_time, loose_screen_ratio: self.loose_screen_ratio, reverse_residual: self.reverse_residual, reverse_seam: self.reverse_seam, rows, spectral_sparse: self.spectral_sparse, refined_sparse: !self.no_refined_sparse, polish: (self.transport_iterations > 0).then_some(PolishOptions { transport: TransportOptions { neighbours: self.transport_neighbours, epsilon: self.transport_epsilon, iterations: self.transport_iterations, relax: self.transport_relax }, from: self.polish_from, step: self.polish_step, bidirectional: !self.polish_one_sided, ..Default::default() }), extension: (self.extend_to > 0).then_some(ExtensionOptions { to: self.extend_to, step: self.extend_step, subsample: self.extend_subsample, exact: self.extend_exact }), ..Default::default() })
+        let mut opts = CorrespondOptions { sparse, k_sparse: self.k_sparse, dense, start, landmark_ratio: self.landmark_ratio, repair, kept_repair_rounds: self.kept_repair_rounds, final_candidates: self.final_candidates, free_final: !self.no_free_final, choice, final_orientation_power: self.final_power, final_residual_power: self.final_residual_power, final_seam_power: self.final_seam_power, final_seam_floor: self.final_seam_floor, retry_seam: self.retry_seam, retry_turned: self.retry_turned, retry_residual_ratio: self.retry_residual_ratio, retry_orientation: self.retry_orientation, retry_margin: self.retry_margin, retry_starts: self.retry_starts, retry_screen_ratio: self.retry_screen_ratio, residual_gap: self.residual_gap, residual_gap_starts: self.residual_gap_starts, finish_all_seam: self.finish_all_seam, finish_all_orientation: self.finish_all_orientation, finish_all_slack: self.finish_all_slack, loose_starts: self.loose_starts, loose_time: self.loose_time, loose_screen_ratio: self.loose_screen_ratio, reverse_residual: self.reverse_residual, reverse_seam: self.reverse_seam, rows, spectral_sparse: self.spectral_sparse, refined_sparse: !self.no_refined_sparse, polish: (self.transport_iterations > 0).then_some(PolishOptions { transport: TransportOptions { neighbours: self.transport_neighbours, epsilon: self.transport_epsilon, iterations: self.transport_iterations, relax: self.transport_relax }, from: self.polish_from, step: self.polish_step, bidirectional: !self.polish_one_sided, ..Default::default() }), extension: (self.extend_to > 0).then_some(ExtensionOptions { to: self.extend_to, step: self.extend_step, subsample: self.extend_subsample, exact: self.extend_exact }), ..Default::default() };
+        if self.sparse && self.dense_stage()? {
+            // The light dense stage of `--sparse --sparse-refine dense`: its map is sampled at
+            // the --fine points and not written.
+            opts = CorrespondOptions { repair_samples: self.fine(), kept_repair_rounds: 0, reverse_residual: f64::INFINITY, reverse_seam: f64::INFINITY, refined_sparse: true, polish: None, extension: None, ..opts };
+        }
+        Ok(opts)
     }
 
-    /// The distance rows' method: `--rows`, else heat for the whole pipeline and fmm with
-    /// `--sparse`.
+    /// Whether a dense stage runs: always without `--sparse`; with it, by `--sparse-refine`.
+    fn dense_stage(&self) -> Result<bool> {
+        Ok(match self.sparse_refine.as_str() {
+            _ if !self.sparse => true,
+            "dense" => true,
+            "spectral" => false,
+            o => bail!("unknown --sparse-refine '{o}': dense or spectral"),
+        })
+    }
+
+    /// `--sparse --sparse-refine spectral`: the sparse stage alone, with its spectral polish.
+    fn sparse_alone(&self) -> bool {
+        self.sparse && self.sparse_refine == "spectral"
+    }
+
+    /// Points of A at the end of the sparse hierarchy: `--fine`, at most 32 when `--sparse`
+    /// finishes them through the dense stage (whose seeds measured better at 32 than at 64).
+    fn hierarchy_points(&self) -> usize {
+        if self.sparse && !self.sparse_alone() { self.fine().min(32) } else { self.fine() }
+    }
+
+    /// The distance rows' method: `--rows`, else fmm with `--sparse --sparse-refine spectral`
+    /// and heat otherwise.
     fn rows(&self) -> &str {
-        self.rows.as_deref().unwrap_or(if self.sparse { "fmm" } else { "heat" })
+        self.rows.as_deref().unwrap_or(if self.sparse_alone() { "fmm" } else { "heat" })
     }
 
     fn fine(&self) -> usize {
         self.fine.unwrap_or(if self.sparse { 64 } else { 32 })
     }
 
-    /// The second look's ratio: 0.9 ([`SecondLook::default`]) with `--sparse`, 0 (off) in the
-    /// whole pipeline, unless given.
+    /// The second look's ratio: 0.9 ([`SecondLook::default`]) with `--sparse --sparse-refine
+    /// spectral`, 0 (off) when a dense stage runs, unless given.
     fn second_look_ratio(&self) -> f64 {
-        self.second_look_ratio.unwrap_or(if self.sparse { SecondLook::default().ratio } else { 0.0 })
+        self.second_look_ratio.unwrap_or(if self.sparse_alone() { SecondLook::default().ratio } else { 0.0 })
     }
 
     /// Eigenpairs each shape needs.
     fn eigenpairs(&self) -> usize {
-        if self.sparse { self.k_sparse } else { self.k.max(self.k_sparse).max(self.k_fit).max(if self.no_zoomout { 0 } else { self.extend_to }) }
+        if self.sparse_alone() { self.k_sparse } else { self.k.max(self.k_sparse).max(self.k_fit).max(if self.no_zoomout { 0 } else { self.extend_to }) }
     }
 
     fn parameters(&self) -> serde_json::Value {
+        let mut v = self.given_parameters();
+        if self.sparse && !self.sparse_alone() {
+            // What the light dense stage of `--sparse-refine dense` leaves out, whatever was given
+            // (the reverse check: `reverse_residual` and `reverse_seam` infinite, written null).
+            for (k, x) in [("kept_repair_rounds", json!(0)), ("transport_iterations", json!(0)), ("reverse_residual", json!(null)), ("reverse_seam", json!(null)), ("extend_to", json!(0))] {
+                v[k] = x;
+            }
+        }
+        v
+    }
+
+    /// The parameters as given (or defaulted).
+    fn given_parameters(&self) -> serde_json::Value {
         json!({
             "descriptor": self.descriptor, "metric": self.metric, "alpha": self.alpha, "coarse": self.coarse,
-            "fine": self.fine(), "constraint": self.constraint, "candidates": self.candidates, "spectral_start": !self.no_spectral_start, "oriented_start": !self.no_oriented_start,
+            "fine": self.fine(), "hierarchy_points": self.hierarchy_points(), "constraint": self.constraint, "candidates": self.candidates, "spectral_start": !self.no_spectral_start, "oriented_start": !self.no_oriented_start,
             "second_look_ratio": self.second_look_ratio(), "second_look_starts": self.second_look_starts, "second_look_oriented": self.second_look_oriented, "second_look_repair_rounds": self.second_look_repair_rounds,
             "second_look_loose": self.second_look_loose, "second_look_loose_time": self.second_look_loose_time, "second_look_loose_ratio": self.second_look_loose_ratio,
             "k_sparse": self.k_sparse, "k": self.k, "dense": !self.sparse, "k_fit": self.k_fit, "mu_lap": self.mu_lap, "mu_orient": self.mu_orient, "mu_dcomm": self.mu_dcomm, "repair_rounds": self.repair_rounds, "kept_repair_rounds": self.kept_repair_rounds, "final_candidates": self.final_candidates, "free_final": !self.no_free_final, "repair_factor": self.repair_factor, "repair_k_start": self.repair_k_start, "repair_anchor_weight": self.repair_anchor_weight, "repair_anchor_until": self.repair_anchor_until, "repair_anchor_trigger": self.repair_anchor_trigger, "repair_residual_ratio": self.repair_residual_ratio, "repair_residual_any_seam": self.repair_residual_any_seam,
-            "wks": self.wks, "landmark_times": self.landmark_times, "landmark_weight": self.landmark_weight, "zoomout": !self.no_zoomout, "zoomout_step": self.zoomout_step, "start": self.start, "start_choice": self.start_choice, "final_power": self.final_power, "final_residual_power": self.final_residual_power, "final_seam_power": self.final_seam_power, "final_seam_floor": self.final_seam_floor, "retry_seam": self.retry_seam, "retry_turned": self.retry_turned, "retry_residual_ratio": self.retry_residual_ratio, "repair_start": self.repair_start, "retry_orientation": self.retry_orientation, "retry_margin": self.retry_margin, "retry_starts": self.retry_starts, "retry_screen_ratio": self.retry_screen_ratio, "residual_gap": self.residual_gap, "residual_gap_starts": self.residual_gap_starts, "finish_all_seam": self.finish_all_seam, "finish_all_orientation": self.finish_all_orientation, "finish_all_slack": self.finish_all_slack, "loose_starts": self.loose_starts, "loose_time": self.loose_time, "loose_screen_ratio": self.loose_screen_ratio, "reverse_residual": self.reverse_residual, "reverse_seam": self.reverse_seam, "refined_sparse": !self.sparse && !self.no_refined_sparse, "landmark_ratio": self.landmark_ratio, "zoomout_subsample": self.zoomout_subsample, "transport_iterations": self.transport_iterations, "transport_neighbours": self.transport_neighbours, "transport_epsilon": self.transport_epsilon, "transport_relax": self.transport_relax, "polish_from": self.polish_from, "polish_step": self.polish_step, "polish_bidirectional": !self.polish_one_sided, "extend_to": self.extend_to, "extend_step": self.extend_step, "extend_subsample": self.extend_subsample, "extend_exact": self.extend_exact, "rows": self.rows(), "heat_time_factor": self.heat_time_factor, "exact_nn_max": self.exact_nn_max,
+            "wks": self.wks, "landmark_times": self.landmark_times, "landmark_weight": self.landmark_weight, "zoomout": !self.no_zoomout, "zoomout_step": self.zoomout_step, "start": self.start, "start_choice": self.start_choice, "final_power": self.final_power, "final_residual_power": self.final_residual_power, "final_seam_power": self.final_seam_power, "final_seam_floor": self.final_seam_floor, "retry_seam": self.retry_seam, "retry_turned": self.retry_turned, "retry_residual_ratio": self.retry_residual_ratio, "repair_start": self.repair_start, "retry_orientation": self.retry_orientation, "retry_margin": self.retry_margin, "retry_starts": self.retry_starts, "retry_screen_ratio": self.retry_screen_ratio, "residual_gap": self.residual_gap, "residual_gap_starts": self.residual_gap_starts, "finish_all_seam": self.finish_all_seam, "finish_all_orientation": self.finish_all_orientation, "finish_all_slack": self.finish_all_slack, "loose_starts": self.loose_starts, "loose_time": self.loose_time, "loose_screen_ratio": self.loose_screen_ratio, "reverse_residual": self.reverse_residual, "reverse_seam": self.reverse_seam, "sparse_refine": self.sparse.then_some(&self.sparse_refine), "refined_sparse": !self.sparse_alone() && (self.sparse || !self.no_refined_sparse), "landmark_ratio": self.landmark_ratio, "zoomout_subsample": self.zoomout_subsample, "transport_iterations": self.transport_iterations, "transport_neighbours": self.transport_neighbours, "transport_epsilon": self.transport_epsilon, "transport_relax": self.transport_relax, "polish_from": self.polish_from, "polish_step": self.polish_step, "polish_bidirectional": !self.polish_one_sided, "extend_to": self.extend_to, "extend_step": self.extend_step, "extend_subsample": self.extend_subsample, "extend_exact": self.extend_exact, "rows": self.rows(), "heat_time_factor": self.heat_time_factor, "exact_nn_max": self.exact_nn_max,
         })
     }
+}
+
+/// What is written and evaluated of `c`: with `sparse` (`--sparse`), no dense map (the light
+/// dense stage of `--sparse-refine dense` only finishes the sparse matches).
+fn as_written(sparse: bool, mut c: Correspondence) -> Correspondence {
+    if sparse {
+        c.dense = None;
+    }
+    c
 }
 
 /// Creates `dir`, refusing to reuse a non-empty one unless `force`.
@@ -784,7 +845,7 @@ impl TruthArgs {
 pub fn run_match(x: &Prepared, y: &Prepared, names: (&str, &str), out: &Path, p: &PipelineArgs, truth: Option<&Truth>, t0: Instant, t_spectra: f64, progress: &mut dyn FnMut(&str)) -> Result<serde_json::Value> {
     use shapecorr::render::{colors, figures, html};
     let opts = p.options()?;
-    let c = correspond(x, y, &opts, progress)?;
+    let c = as_written(p.sparse, correspond(x, y, &opts, progress)?);
     write_outputs(out, &c, p.candidates)?;
     let t_match = t0.elapsed().as_secs_f64();
     // Evaluation against the truth, when given.
@@ -1104,7 +1165,7 @@ pub fn bench_cmd(dataset: PathBuf, pairs: Option<String>, out: PathBuf, limit: u
     let results = run_jobs(
         jobs,
         total,
-        |n| bench_pair(&ds, &list[n].0, &list[n].1, cache[list[n].0.as_str()], cache[list[n].1.as_str()], &opts, first_use[n], &out.join("pairs")),
+        |n| bench_pair(&ds, &list[n].0, &list[n].1, cache[list[n].0.as_str()], cache[list[n].1.as_str()], &opts, p.sparse, first_use[n], &out.join("pairs")),
         |n, r: &BenchPair| -> Result<()> {
             let (xa, xb) = &list[n];
             done += 1;
@@ -1207,9 +1268,9 @@ struct BenchPair {
 /// ground truth and writes the pair's JSON to `pairs_dir/xa-xb.json` at once (so an
 /// interrupted run keeps it); `spectra` is the spectrum time charged to this pair.
 #[allow(clippy::too_many_arguments)]
-fn bench_pair(ds: &Dataset, xa: &str, xb: &str, a: &Prepared, b: &Prepared, opts: &CorrespondOptions, spectra: f64, pairs_dir: &Path) -> Result<BenchPair> {
+fn bench_pair(ds: &Dataset, xa: &str, xb: &str, a: &Prepared, b: &Prepared, opts: &CorrespondOptions, sparse: bool, spectra: f64, pairs_dir: &Path) -> Result<BenchPair> {
     let t = Instant::now();
-    let c = correspond(a, b, opts, &mut |_| {}).with_context(|| format!("{xa} -> {xb}"))?;
+    let c = as_written(sparse, correspond(a, b, opts, &mut |_| {}).with_context(|| format!("{xa} -> {xb}"))?);
     let secs = t.elapsed().as_secs_f64();
     let sv = eval::read_vts(&ds.corres.join(format!("{xa}.vts")), a.mesh.num_vertices())?;
     let tv = eval::read_vts(&ds.corres.join(format!("{xb}.vts")), b.mesh.num_vertices())?;

@@ -208,8 +208,29 @@ fn match_writes_its_files_and_protects_existing_output() {
     let s: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
     assert!(s["branch_and_bound"]["proven_optimal"].is_boolean());
     assert!(s["seconds"]["total"].as_f64().unwrap() > 0.0);
-    // The second look is on by default with --sparse, off in the whole pipeline (below).
+    // --sparse finishes the matches through the light dense stage by default: the first
+    // candidate is its map at the 20 points, the hierarchy stopped at 20 (at most 32), and no
+    // dense map is written.
+    assert_eq!(c[0]["dense_refined"], true, "{c}");
+    assert_eq!(s["parameters"]["sparse_refine"], "dense", "{s}");
+    assert_eq!(s["parameters"]["hierarchy_points"], 20, "{s}");
+    assert!(!out.join("map.txt").exists() && !out.join("fmap.npy").exists());
+    assert!(s["dense"].is_null(), "{s}");
+    assert_eq!(s["parameters"]["second_look_ratio"].as_f64(), Some(0.0), "{s}");
+    // The sparse stage alone (--sparse-refine spectral): its own polish, the second look on.
+    let alone = d.join("alone");
+    let st = bin().arg("match").arg(&a).arg(&b).arg("--out").arg(&alone).args(["--sparse", "--sparse-refine", "spectral", "--fine", "20", "--quiet"]).status().unwrap();
+    assert!(st.success());
+    let c: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(alone.join("candidates.json")).unwrap()).unwrap();
+    assert_eq!(c[0]["dense_refined"], false, "{c}");
+    assert_eq!(c[0]["pairs"].as_array().unwrap().len(), 20);
+    assert!(!alone.join("map.txt").exists());
+    let s: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(alone.join("summary.json")).unwrap()).unwrap();
     assert_eq!(s["parameters"]["second_look_ratio"].as_f64(), Some(0.9), "{s}");
+    let bad = bin().arg("match").arg(&a).arg(&b).arg("--out").arg(d.join("bad")).args(["--sparse", "--sparse-refine", "metric", "--quiet"]).output().unwrap();
+    assert_eq!(bad.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("--sparse-refine"));
+    assert!(!d.join("bad").join("sparse.txt").exists());
     // The directory is now non-empty: refused without --force, accepted with it.
     let again = bin().arg("match").arg(&a).arg(&b).arg("--out").arg(&out).args(["--fine", "20", "--quiet"]).output().unwrap();
     assert_eq!(again.status.code(), Some(2));
