@@ -26,7 +26,7 @@ pub struct PipelineArgs {
     /// dense map itself is not written. spectral: the seed's candidates at --fine points, each
     /// polished through a functional map fitted to its matches (quick ZoomOut), with repair and
     /// a second look.
-    #[arg(long, default_value = "dense")]
+    #[arg(long, default_value = "dense", value_parser = ["dense", "spectral"])]
     pub sparse_refine: String,
     /// Metric of the quadratic term: geodesic | diffusion
     #[arg(long, default_value = "geodesic")]
@@ -516,7 +516,7 @@ impl PipelineArgs {
             relaxed: RelaxedOptions { rounds: self.relaxed_rounds, iterations: self.relaxed_iterations, ..Default::default() },
             ..Default::default()
         };
-        let dense = self.dense_stage()?.then(|| DenseOptions {
+        let dense = (!self.sparse_alone()).then(|| DenseOptions {
             k_fit: self.k_fit,
             wks_count: self.wks,
             landmark_times,
@@ -551,7 +551,7 @@ impl PipelineArgs {
         };
         let repair = Some(shapecorr::dense::repair::RepairOptions { rounds: self.repair_rounds, outlier_factor: self.repair_factor, k_start: self.repair_k_start, start: repair_start, anchor_weight: self.repair_anchor_weight, anchor_until: self.repair_anchor_until, anchor_trigger: self.repair_anchor_trigger, residual_ratio: self.repair_residual_ratio, residual_seam: !self.repair_residual_any_seam, ..Default::default() });
         let mut opts = CorrespondOptions { sparse, k_sparse: self.k_sparse, dense, start, landmark_ratio: self.landmark_ratio, repair, kept_repair_rounds: self.kept_repair_rounds, final_candidates: self.final_candidates, free_final: !self.no_free_final, choice, final_orientation_power: self.final_power, final_residual_power: self.final_residual_power, final_seam_power: self.final_seam_power, final_seam_floor: self.final_seam_floor, retry_seam: self.retry_seam, retry_turned: self.retry_turned, retry_residual_ratio: self.retry_residual_ratio, retry_orientation: self.retry_orientation, retry_margin: self.retry_margin, retry_starts: self.retry_starts, retry_screen_ratio: self.retry_screen_ratio, residual_gap: self.residual_gap, residual_gap_starts: self.residual_gap_starts, finish_all_seam: self.finish_all_seam, finish_all_orientation: self.finish_all_orientation, finish_all_slack: self.finish_all_slack, loose_starts: self.loose_starts, loose_time: self.loose_time, loose_screen_ratio: self.loose_screen_ratio, reverse_residual: self.reverse_residual, reverse_seam: self.reverse_seam, rows, spectral_sparse: self.spectral_sparse, refined_sparse: !self.no_refined_sparse, polish: (self.transport_iterations > 0).then_some(PolishOptions { transport: TransportOptions { neighbours: self.transport_neighbours, epsilon: self.transport_epsilon, iterations: self.transport_iterations, relax: self.transport_relax }, from: self.polish_from, step: self.polish_step, bidirectional: !self.polish_one_sided, ..Default::default() }), extension: (self.extend_to > 0).then_some(ExtensionOptions { to: self.extend_to, step: self.extend_step, subsample: self.extend_subsample, exact: self.extend_exact }), ..Default::default() };
-        if self.sparse && self.dense_stage()? {
+        if self.sparse && !self.sparse_alone() {
             // The light dense stage of `--sparse --sparse-refine dense`: its map is sampled at
             // the --fine points and not written.
             opts = CorrespondOptions { repair_samples: self.fine(), kept_repair_rounds: 0, reverse_residual: f64::INFINITY, reverse_seam: f64::INFINITY, refined_sparse: true, polish: None, extension: None, ..opts };
@@ -559,17 +559,8 @@ impl PipelineArgs {
         Ok(opts)
     }
 
-    /// Whether a dense stage runs: always without `--sparse`; with it, by `--sparse-refine`.
-    fn dense_stage(&self) -> Result<bool> {
-        Ok(match self.sparse_refine.as_str() {
-            _ if !self.sparse => true,
-            "dense" => true,
-            "spectral" => false,
-            o => bail!("unknown --sparse-refine '{o}': dense or spectral"),
-        })
-    }
-
-    /// `--sparse --sparse-refine spectral`: the sparse stage alone, with its spectral polish.
+    /// `--sparse --sparse-refine spectral`: the sparse stage alone, with its spectral polish
+    /// (otherwise a dense stage runs; clap admits `dense` and `spectral` only).
     fn sparse_alone(&self) -> bool {
         self.sparse && self.sparse_refine == "spectral"
     }
