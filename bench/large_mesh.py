@@ -10,7 +10,8 @@ vertex order), splits every triangle into four at its edge midpoints `--levels` 
 them to OUT (never into the repository), runs `shapecorr match A B --out OUT/match` (default
 options) under `/usr/bin/time -v` when it exists, and scores the map on every `--every`-th
 original vertex, whose true image is the same vertex (`shapecorr eval`, fast-marching
-geodesics on B over sqrt(area of B)). Options after `--` go to `shapecorr match` (e.g.
+geodesics on B over sqrt(area of B)); with `-- --sparse`, its sparse matches (every vertex's
+true image is the same vertex, the subdivision being the same on both). Options after `--` go to `shapecorr match` (e.g.
 `-- --exact-nn-max 18446744073709551615` for the exact nearest neighbours everywhere). Pure
 Python; needs no numpy.
 """
@@ -103,14 +104,19 @@ def main():
     for line in r.stderr.splitlines():
         if line.startswith("["):
             print("  " + line)
-    vts = os.path.join(out, "original.vts")
+    # With `-- --sparse` there is no map.txt: the sparse matches are scored, against every
+    # vertex (both meshes are subdivided alike, so each vertex's true image is the same vertex).
+    dense = os.path.exists(os.path.join(match_dir, "map.txt"))
+    vts = os.path.join(out, "original.vts" if dense else "all.vts")
     with open(vts, "w") as fh:
-        fh.writelines(f"{i + 1}\n" for i in range(0, n0, a.every))
+        rows = range(0, n0, a.every) if dense else range(len(v))
+        fh.writelines(f"{i + 1}\n" for i in rows)
     ev = os.path.join(out, "eval.json")
-    subprocess.run([exe, "eval", "--map", os.path.join(match_dir, "map.txt"), "--target", paths[1],
+    subprocess.run([exe, "eval", "--map", os.path.join(match_dir, "map.txt" if dense else "sparse.txt"), "--target", paths[1],
                     "--source-vts", vts, "--target-vts", vts, "--json", ev], check=True, capture_output=True)
     d = json.load(open(ev))["direct"]
-    print(f"error on {d['count']} original vertices (true image: the same vertex): mean x100 {100 * d['mean']:.2f}, "
+    what = "original vertices" if dense else "sparse matches"
+    print(f"error on {d['count']} {what} (true image: the same vertex): mean x100 {100 * d['mean']:.2f}, "
           f"median {100 * d['median']:.2f}, within 0.05 {100 * d['within_0.05']:.1f}%")
 
 
