@@ -21,9 +21,11 @@ pub struct PipelineArgs {
     #[arg(long)]
     pub sparse: bool,
     /// With --sparse: how the sparse matches are finished. dense: the seed's candidates (at
-    /// most 32 points) seed a light dense stage (no transport polish, reverse check or further
-    /// repair round), whose map at the --fine farthest points of A is the first candidate; the
-    /// dense map itself is not written. spectral: the seed's candidates at --fine points, each
+    /// most 32 points) seed a light dense stage (by default without the transport polish, the
+    /// reverse check and the kept map's further repair round: --transport-iterations 0,
+    /// --reverse-residual inf, --reverse-seam inf, --kept-repair-rounds 0 unless given), whose
+    /// map at the --fine farthest points of A is the first candidate; the dense map itself is
+    /// not written. spectral: the seed's candidates at --fine points, each
     /// polished through a functional map fitted to its matches (quick ZoomOut), with repair and
     /// a second look.
     #[arg(long, default_value = "dense", value_parser = ["dense", "spectral"])]
@@ -258,14 +260,14 @@ pub struct PipelineArgs {
     pub loose_screen_ratio: f64,
     /// Reverse check: when the kept map's WKS residual is above this, B is also matched to A
     /// and that map, inverted, replaces the kept one if its WKS residual is lower (and its
-    /// orientation agreement at most 0.1 lower). inf: off.
-    #[arg(long, default_value_t = CorrespondOptions::default().reverse_residual)]
-    pub reverse_residual: f64,
+    /// orientation agreement at most 0.1 lower). inf: off. Default 0.5; inf with --sparse.
+    #[arg(long)]
+    pub reverse_residual: Option<f64>,
     /// Reverse check for torn maps: when the kept map's seam is longer than this, B is matched
     /// to A too, and the inverted map replaces the kept one when its final score is lower
-    /// (`inf`: off).
-    #[arg(long, default_value_t = CorrespondOptions::default().reverse_seam)]
-    pub reverse_seam: f64,
+    /// (`inf`: off). Default 0.5; inf with --sparse.
+    #[arg(long)]
+    pub reverse_seam: Option<f64>,
     /// Geodesic distance rows of every stage: fmm (fast marching) or heat (the heat method:
     /// faster, with different errors; see "Heat-method distance rows" in the README). Default
     /// fmm with --sparse --sparse-refine spectral and heat otherwise (the more accurate of the
@@ -283,9 +285,9 @@ pub struct PipelineArgs {
     #[arg(long, default_value_t = shapecorr::dense::repair::RepairOptions::default().rounds)]
     pub repair_rounds: usize,
     /// Further repair rounds for the kept map alone (after the final choice, when its last
-    /// round was accepted; 0: none).
-    #[arg(long, default_value_t = shapecorr::correspond::KEPT_REPAIR_ROUNDS)]
-    pub kept_repair_rounds: usize,
+    /// round was accepted; 0: none). Default 1; 0 with --sparse.
+    #[arg(long)]
+    pub kept_repair_rounds: Option<usize>,
     /// Repair: a sample is inconsistent above this many times the median distortion.
     #[arg(long, default_value_t = shapecorr::dense::repair::RepairOptions::default().outlier_factor)]
     pub repair_factor: f64,
@@ -333,9 +335,9 @@ pub struct PipelineArgs {
     #[arg(long, default_value_t = ZoomOutOptions::default().subsample)]
     pub zoomout_subsample: usize,
     /// Sinkhorn iterations of the last step's entropic-transport pointwise maps (0: no
-    /// transport polish); see "Dense map", step 8, in the README.
-    #[arg(long, default_value_t = TransportOptions::default().iterations)]
-    pub transport_iterations: usize,
+    /// transport polish); see "Dense map", step 8, in the README. Default 5; 0 with --sparse.
+    #[arg(long)]
+    pub transport_iterations: Option<usize>,
     /// Nearest points of B over which each vertex of A spreads its mass in that transport.
     #[arg(long, default_value_t = TransportOptions::default().neighbours)]
     pub transport_neighbours: usize,
@@ -429,8 +431,8 @@ impl PipelineArgs {
             ("--finish-all-slack", self.finish_all_slack, true),
             ("--loose-time", self.loose_time, true),
             ("--loose-screen-ratio", self.loose_screen_ratio, true),
-            ("--reverse-residual", self.reverse_residual, true),
-            ("--reverse-seam", self.reverse_seam, true),
+            ("--reverse-residual", self.reverse_residual(), true),
+            ("--reverse-seam", self.reverse_seam(), true),
             ("--transport-epsilon", self.transport_epsilon, true),
             ("--transport-relax", self.transport_relax, true),
             ("--repair-factor", self.repair_factor, true),
@@ -438,6 +440,9 @@ impl PipelineArgs {
             ("--repair-anchor-weight", self.repair_anchor_weight, true),
             ("--repair-anchor-trigger", self.repair_anchor_trigger, false),
         ];
+        if self.sparse && self.no_refined_sparse {
+            bail!("--no-refined-sparse does not apply with --sparse (its first candidate is the refined one; --sparse-refine spectral for the sparse stage alone)");
+        }
         for (name, v, nonnegative) in numbers {
             if v.is_nan() || (nonnegative && v < 0.0) {
                 bail!("{name} must be a number{}, got {v}", if nonnegative { " >= 0" } else { "" });
@@ -550,11 +555,11 @@ impl PipelineArgs {
             o => bail!("unknown --repair-start '{o}': embedding or fit"),
         };
         let repair = Some(shapecorr::dense::repair::RepairOptions { rounds: self.repair_rounds, outlier_factor: self.repair_factor, k_start: self.repair_k_start, start: repair_start, anchor_weight: self.repair_anchor_weight, anchor_until: self.repair_anchor_until, anchor_trigger: self.repair_anchor_trigger, residual_ratio: self.repair_residual_ratio, residual_seam: !self.repair_residual_any_seam, ..Default::default() });
-        let mut opts = CorrespondOptions { sparse, k_sparse: self.k_sparse, dense, start, landmark_ratio: self.landmark_ratio, repair, kept_repair_rounds: self.kept_repair_rounds, final_candidates: self.final_candidates, free_final: !self.no_free_final, choice, final_orientation_power: self.final_power, final_residual_power: self.final_residual_power, final_seam_power: self.final_seam_power, final_seam_floor: self.final_seam_floor, retry_seam: self.retry_seam, retry_turned: self.retry_turned, retry_residual_ratio: self.retry_residual_ratio, retry_orientation: self.retry_orientation, retry_margin: self.retry_margin, retry_starts: self.retry_starts, retry_screen_ratio: self.retry_screen_ratio, residual_gap: self.residual_gap, residual_gap_starts: self.residual_gap_starts, finish_all_seam: self.finish_all_seam, finish_all_orientation: self.finish_all_orientation, finish_all_slack: self.finish_all_slack, loose_starts: self.loose_starts, loose_time: self.loose_time, loose_screen_ratio: self.loose_screen_ratio, reverse_residual: self.reverse_residual, reverse_seam: self.reverse_seam, rows, spectral_sparse: self.spectral_sparse, refined_sparse: !self.no_refined_sparse, polish: (self.transport_iterations > 0).then_some(PolishOptions { transport: TransportOptions { neighbours: self.transport_neighbours, epsilon: self.transport_epsilon, iterations: self.transport_iterations, relax: self.transport_relax }, from: self.polish_from, step: self.polish_step, bidirectional: !self.polish_one_sided, ..Default::default() }), extension: (self.extend_to > 0).then_some(ExtensionOptions { to: self.extend_to, step: self.extend_step, subsample: self.extend_subsample, exact: self.extend_exact }), ..Default::default() };
+        let mut opts = CorrespondOptions { sparse, k_sparse: self.k_sparse, dense, start, landmark_ratio: self.landmark_ratio, repair, kept_repair_rounds: self.kept_repair_rounds(), final_candidates: self.final_candidates, free_final: !self.no_free_final, choice, final_orientation_power: self.final_power, final_residual_power: self.final_residual_power, final_seam_power: self.final_seam_power, final_seam_floor: self.final_seam_floor, retry_seam: self.retry_seam, retry_turned: self.retry_turned, retry_residual_ratio: self.retry_residual_ratio, retry_orientation: self.retry_orientation, retry_margin: self.retry_margin, retry_starts: self.retry_starts, retry_screen_ratio: self.retry_screen_ratio, residual_gap: self.residual_gap, residual_gap_starts: self.residual_gap_starts, finish_all_seam: self.finish_all_seam, finish_all_orientation: self.finish_all_orientation, finish_all_slack: self.finish_all_slack, loose_starts: self.loose_starts, loose_time: self.loose_time, loose_screen_ratio: self.loose_screen_ratio, reverse_residual: self.reverse_residual(), reverse_seam: self.reverse_seam(), rows, spectral_sparse: self.spectral_sparse, refined_sparse: !self.no_refined_sparse, polish: (self.transport_iterations() > 0).then_some(PolishOptions { transport: TransportOptions { neighbours: self.transport_neighbours, epsilon: self.transport_epsilon, iterations: self.transport_iterations(), relax: self.transport_relax }, from: self.polish_from, step: self.polish_step, bidirectional: !self.polish_one_sided, ..Default::default() }), extension: (self.extend_to > 0).then_some(ExtensionOptions { to: self.extend_to, step: self.extend_step, subsample: self.extend_subsample, exact: self.extend_exact }), ..Default::default() };
         if self.sparse && !self.sparse_alone() {
-            // The light dense stage of `--sparse --sparse-refine dense`: its map is sampled at
-            // the --fine points and not written.
-            opts = CorrespondOptions { repair_samples: self.fine(), kept_repair_rounds: 0, reverse_residual: f64::INFINITY, reverse_seam: f64::INFINITY, refined_sparse: true, polish: None, extension: None, ..opts };
+            // `--sparse --sparse-refine dense`: the dense map is sampled at the --fine points.
+            opts.repair_samples = self.fine();
+            opts.refined_sparse = true;
         }
         Ok(opts)
     }
@@ -568,7 +573,7 @@ impl PipelineArgs {
     /// Points of A at the end of the sparse hierarchy: `--fine`, at most 32 when `--sparse`
     /// finishes them through the dense stage (whose seeds measured better at 32 than at 64).
     fn hierarchy_points(&self) -> usize {
-        if self.sparse && !self.sparse_alone() { self.fine().min(32) } else { self.fine() }
+        if self.light_dense() { self.fine().min(32) } else { self.fine() }
     }
 
     /// The distance rows' method: `--rows`, else fmm with `--sparse --sparse-refine spectral`
@@ -587,32 +592,41 @@ impl PipelineArgs {
         self.second_look_ratio.unwrap_or(if self.sparse_alone() { SecondLook::default().ratio } else { 0.0 })
     }
 
+    /// `--sparse` without `--sparse-refine spectral`: the light dense stage, whose defaults
+    /// leave out the transport polish, the reverse check and the kept map's further repair round.
+    fn light_dense(&self) -> bool {
+        self.sparse && !self.sparse_alone()
+    }
+
+    fn kept_repair_rounds(&self) -> usize {
+        self.kept_repair_rounds.unwrap_or(if self.light_dense() { 0 } else { shapecorr::correspond::KEPT_REPAIR_ROUNDS })
+    }
+
+    fn transport_iterations(&self) -> usize {
+        self.transport_iterations.unwrap_or(if self.light_dense() { 0 } else { TransportOptions::default().iterations })
+    }
+
+    fn reverse_residual(&self) -> f64 {
+        self.reverse_residual.unwrap_or(if self.light_dense() { f64::INFINITY } else { CorrespondOptions::default().reverse_residual })
+    }
+
+    fn reverse_seam(&self) -> f64 {
+        self.reverse_seam.unwrap_or(if self.light_dense() { f64::INFINITY } else { CorrespondOptions::default().reverse_seam })
+    }
+
     /// Eigenpairs each shape needs.
     fn eigenpairs(&self) -> usize {
         if self.sparse_alone() { self.k_sparse } else { self.k.max(self.k_sparse).max(self.k_fit).max(if self.no_zoomout { 0 } else { self.extend_to }) }
     }
 
     fn parameters(&self) -> serde_json::Value {
-        let mut v = self.given_parameters();
-        if self.sparse && !self.sparse_alone() {
-            // What the light dense stage of `--sparse-refine dense` leaves out, whatever was given
-            // (the reverse check: `reverse_residual` and `reverse_seam` infinite, written null).
-            for (k, x) in [("kept_repair_rounds", json!(0)), ("transport_iterations", json!(0)), ("reverse_residual", json!(null)), ("reverse_seam", json!(null)), ("extend_to", json!(0))] {
-                v[k] = x;
-            }
-        }
-        v
-    }
-
-    /// The parameters as given (or defaulted).
-    fn given_parameters(&self) -> serde_json::Value {
         json!({
             "descriptor": self.descriptor, "metric": self.metric, "alpha": self.alpha, "coarse": self.coarse,
             "fine": self.fine(), "hierarchy_points": self.hierarchy_points(), "constraint": self.constraint, "candidates": self.candidates, "spectral_start": !self.no_spectral_start, "oriented_start": !self.no_oriented_start,
             "second_look_ratio": self.second_look_ratio(), "second_look_starts": self.second_look_starts, "second_look_oriented": self.second_look_oriented, "second_look_repair_rounds": self.second_look_repair_rounds,
             "second_look_loose": self.second_look_loose, "second_look_loose_time": self.second_look_loose_time, "second_look_loose_ratio": self.second_look_loose_ratio,
-            "k_sparse": self.k_sparse, "k": self.k, "dense": !self.sparse, "k_fit": self.k_fit, "mu_lap": self.mu_lap, "mu_orient": self.mu_orient, "mu_dcomm": self.mu_dcomm, "repair_rounds": self.repair_rounds, "kept_repair_rounds": self.kept_repair_rounds, "final_candidates": self.final_candidates, "free_final": !self.no_free_final, "repair_factor": self.repair_factor, "repair_k_start": self.repair_k_start, "repair_anchor_weight": self.repair_anchor_weight, "repair_anchor_until": self.repair_anchor_until, "repair_anchor_trigger": self.repair_anchor_trigger, "repair_residual_ratio": self.repair_residual_ratio, "repair_residual_any_seam": self.repair_residual_any_seam,
-            "wks": self.wks, "landmark_times": self.landmark_times, "landmark_weight": self.landmark_weight, "zoomout": !self.no_zoomout, "zoomout_step": self.zoomout_step, "start": self.start, "start_choice": self.start_choice, "final_power": self.final_power, "final_residual_power": self.final_residual_power, "final_seam_power": self.final_seam_power, "final_seam_floor": self.final_seam_floor, "retry_seam": self.retry_seam, "retry_turned": self.retry_turned, "retry_residual_ratio": self.retry_residual_ratio, "repair_start": self.repair_start, "retry_orientation": self.retry_orientation, "retry_margin": self.retry_margin, "retry_starts": self.retry_starts, "retry_screen_ratio": self.retry_screen_ratio, "residual_gap": self.residual_gap, "residual_gap_starts": self.residual_gap_starts, "finish_all_seam": self.finish_all_seam, "finish_all_orientation": self.finish_all_orientation, "finish_all_slack": self.finish_all_slack, "loose_starts": self.loose_starts, "loose_time": self.loose_time, "loose_screen_ratio": self.loose_screen_ratio, "reverse_residual": self.reverse_residual, "reverse_seam": self.reverse_seam, "sparse_refine": self.sparse.then_some(&self.sparse_refine), "refined_sparse": !self.sparse_alone() && (self.sparse || !self.no_refined_sparse), "landmark_ratio": self.landmark_ratio, "zoomout_subsample": self.zoomout_subsample, "transport_iterations": self.transport_iterations, "transport_neighbours": self.transport_neighbours, "transport_epsilon": self.transport_epsilon, "transport_relax": self.transport_relax, "polish_from": self.polish_from, "polish_step": self.polish_step, "polish_bidirectional": !self.polish_one_sided, "extend_to": self.extend_to, "extend_step": self.extend_step, "extend_subsample": self.extend_subsample, "extend_exact": self.extend_exact, "rows": self.rows(), "heat_time_factor": self.heat_time_factor, "exact_nn_max": self.exact_nn_max,
+            "k_sparse": self.k_sparse, "k": self.k, "dense": !self.sparse, "k_fit": self.k_fit, "mu_lap": self.mu_lap, "mu_orient": self.mu_orient, "mu_dcomm": self.mu_dcomm, "repair_rounds": self.repair_rounds, "kept_repair_rounds": self.kept_repair_rounds(), "final_candidates": self.final_candidates, "free_final": !self.no_free_final, "repair_factor": self.repair_factor, "repair_k_start": self.repair_k_start, "repair_anchor_weight": self.repair_anchor_weight, "repair_anchor_until": self.repair_anchor_until, "repair_anchor_trigger": self.repair_anchor_trigger, "repair_residual_ratio": self.repair_residual_ratio, "repair_residual_any_seam": self.repair_residual_any_seam,
+            "wks": self.wks, "landmark_times": self.landmark_times, "landmark_weight": self.landmark_weight, "zoomout": !self.no_zoomout, "zoomout_step": self.zoomout_step, "start": self.start, "start_choice": self.start_choice, "final_power": self.final_power, "final_residual_power": self.final_residual_power, "final_seam_power": self.final_seam_power, "final_seam_floor": self.final_seam_floor, "retry_seam": self.retry_seam, "retry_turned": self.retry_turned, "retry_residual_ratio": self.retry_residual_ratio, "repair_start": self.repair_start, "retry_orientation": self.retry_orientation, "retry_margin": self.retry_margin, "retry_starts": self.retry_starts, "retry_screen_ratio": self.retry_screen_ratio, "residual_gap": self.residual_gap, "residual_gap_starts": self.residual_gap_starts, "finish_all_seam": self.finish_all_seam, "finish_all_orientation": self.finish_all_orientation, "finish_all_slack": self.finish_all_slack, "loose_starts": self.loose_starts, "loose_time": self.loose_time, "loose_screen_ratio": self.loose_screen_ratio, "reverse_residual": self.reverse_residual(), "reverse_seam": self.reverse_seam(), "sparse_refine": self.sparse.then_some(&self.sparse_refine), "refined_sparse": !self.sparse_alone() && (self.sparse || !self.no_refined_sparse), "landmark_ratio": self.landmark_ratio, "zoomout_subsample": self.zoomout_subsample, "transport_iterations": self.transport_iterations(), "transport_neighbours": self.transport_neighbours, "transport_epsilon": self.transport_epsilon, "transport_relax": self.transport_relax, "polish_from": self.polish_from, "polish_step": self.polish_step, "polish_bidirectional": !self.polish_one_sided, "extend_to": self.extend_to, "extend_step": self.extend_step, "extend_subsample": self.extend_subsample, "extend_exact": self.extend_exact, "rows": self.rows(), "heat_time_factor": self.heat_time_factor, "exact_nn_max": self.exact_nn_max,
         })
     }
 }

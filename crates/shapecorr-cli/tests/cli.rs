@@ -217,6 +217,19 @@ fn match_writes_its_files_and_protects_existing_output() {
     assert!(!out.join("map.txt").exists() && !out.join("fmap.npy").exists());
     assert!(s["dense"].is_null(), "{s}");
     assert_eq!(s["parameters"]["second_look_ratio"].as_f64(), Some(0.0), "{s}");
+    // Its light dense stage leaves out the transport polish, the reverse check and the kept
+    // map's further repair round by default; given explicitly, they are honoured.
+    assert_eq!((s["parameters"]["transport_iterations"].as_u64(), s["parameters"]["kept_repair_rounds"].as_u64()), (Some(0), Some(0)), "{s}");
+    assert!(s["parameters"]["reverse_residual"].is_null() && s["parameters"]["reverse_seam"].is_null(), "{s}");
+    let given = d.join("given");
+    let st = bin().arg("match").arg(&a).arg(&b).arg("--out").arg(&given).args(["--sparse", "--fine", "20", "--quiet", "--transport-iterations", "5", "--kept-repair-rounds", "1", "--reverse-seam", "0.5"]).status().unwrap();
+    assert!(st.success());
+    let s: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(given.join("summary.json")).unwrap()).unwrap();
+    assert_eq!((s["parameters"]["transport_iterations"].as_u64(), s["parameters"]["kept_repair_rounds"].as_u64()), (Some(5), Some(1)), "{s}");
+    assert_eq!(s["parameters"]["reverse_seam"].as_f64(), Some(0.5), "{s}");
+    let refused = bin().arg("match").arg(&a).arg(&b).arg("--out").arg(d.join("refused")).args(["--sparse", "--no-refined-sparse", "--quiet"]).output().unwrap();
+    assert_eq!(refused.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&refused.stderr).contains("--no-refined-sparse"));
     // The sparse stage alone (--sparse-refine spectral): its own polish, the second look on.
     let alone = d.join("alone");
     let st = bin().arg("match").arg(&a).arg(&b).arg("--out").arg(&alone).args(["--sparse", "--sparse-refine", "spectral", "--fine", "20", "--quiet"]).status().unwrap();
