@@ -244,6 +244,12 @@ pub enum Command {
         /// the contention (time with 1 for the speed tables).
         #[arg(long, default_value_t = 1)]
         jobs: usize,
+        /// Compute both shapes' spectra again for every pair, at the same time, as `shapecorr
+        /// match` does, and count that wall time end to end. Otherwise each shape's spectrum
+        /// is computed once and a pair's end-to-end time adds the two shapes' spectrum times,
+        /// as if they were computed one after the other.
+        #[arg(long)]
+        spectra_per_pair: bool,
         #[command(flatten)]
         pipeline: crate::pipeline_cmds::PipelineArgs,
         #[command(flatten)]
@@ -287,7 +293,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Eval { map, target, source, source_vts, target_vts, target_sym, json, plot } => {
             crate::pipeline_cmds::eval_cmd(map, target, source, source_vts, target_vts, target_sym, json, plot)
         }
-        Command::Bench { dataset, pairs, out, limit, jobs, pipeline, flags } => crate::pipeline_cmds::bench_cmd(dataset, pairs, out, limit, jobs, pipeline, flags),
+        Command::Bench { dataset, pairs, out, limit, jobs, spectra_per_pair, pipeline, flags } => crate::pipeline_cmds::bench_cmd(dataset, pairs, out, limit, jobs, spectra_per_pair, pipeline, flags),
         Command::Descriptors { mesh, kind, k, times, count, no_scale, sources, samples, bins, dmax, diffusion_time, out } => {
             descriptors(DescriptorArgs { mesh, kind, k, times, count, scaled: !no_scale, sources, samples, bins, dmax, diffusion_time, out })
         }

@@ -1075,7 +1075,8 @@ pub fn progress_bar(done: usize, total: usize, width: usize) -> String {
 }
 
 /// `shapecorr bench`.
-pub fn bench_cmd(dataset: PathBuf, pairs: Option<String>, out: PathBuf, limit: usize, jobs: usize, p: PipelineArgs, flags: RunFlags) -> Result<()> {
+#[allow(clippy::too_many_arguments)]
+pub fn bench_cmd(dataset: PathBuf, pairs: Option<String>, out: PathBuf, limit: usize, jobs: usize, spectra_per_pair: bool, p: PipelineArgs, flags: RunFlags) -> Result<()> {
     let RunFlags { force, quiet, json: as_json } = flags;
     if jobs == 0 {
         bail!("--jobs must be at least 1");
@@ -1170,7 +1171,19 @@ pub fn bench_cmd(dataset: PathBuf, pairs: Option<String>, out: PathBuf, limit: u
     let results = run_jobs(
         jobs,
         total,
-        |n| bench_pair(&ds, &list[n].0, &list[n].1, cache[list[n].0.as_str()], cache[list[n].1.as_str()], &opts, p.sparse, first_use[n], &out.join("pairs")),
+        |n| {
+            let (xa, xb) = (&list[n].0, &list[n].1);
+            let (a, b) = (cache[xa.as_str()], cache[xb.as_str()]);
+            if !spectra_per_pair {
+                return bench_pair(&ds, xa, xb, a, b, &opts, p.sparse, first_use[n], a.seconds + b.seconds, &out.join("pairs"));
+            }
+            // Both spectra again, at the same time, as `shapecorr match` computes them.
+            let t = Instant::now();
+            let (x, y) = rayon::join(|| prepare(&ds.mesh(xa), p.eigenpairs()), || prepare(&ds.mesh(xb), p.eigenpairs()));
+            let (x, y) = (x?, y?);
+            let both = t.elapsed().as_secs_f64();
+            bench_pair(&ds, xa, xb, &x, &y, &opts, p.sparse, first_use[n], both, &out.join("pairs"))
+        },
         |n, r: &BenchPair| -> Result<()> {
             let (xa, xb) = &list[n];
             done += 1;
@@ -1271,9 +1284,10 @@ struct BenchPair {
 
 /// Matches `xa` to `xb` (prepared as `a`, `b`), evaluates the result against the dataset's
 /// ground truth and writes the pair's JSON to `pairs_dir/xa-xb.json` at once (so an
-/// interrupted run keeps it); `spectra` is the spectrum time charged to this pair.
+/// interrupted run keeps it); `spectra` is the spectrum time charged to this pair and
+/// `spectra_end_to_end` the spectrum time its end-to-end time counts (see `--spectra-per-pair`).
 #[allow(clippy::too_many_arguments)]
-fn bench_pair(ds: &Dataset, xa: &str, xb: &str, a: &Prepared, b: &Prepared, opts: &CorrespondOptions, sparse: bool, spectra: f64, pairs_dir: &Path) -> Result<BenchPair> {
+fn bench_pair(ds: &Dataset, xa: &str, xb: &str, a: &Prepared, b: &Prepared, opts: &CorrespondOptions, sparse: bool, spectra: f64, spectra_end_to_end: f64, pairs_dir: &Path) -> Result<BenchPair> {
     let t = Instant::now();
     let c = as_written(sparse, correspond(a, b, opts, &mut |_| {}).with_context(|| format!("{xa} -> {xb}"))?);
     let secs = t.elapsed().as_secs_f64();
@@ -1310,7 +1324,7 @@ fn bench_pair(ds: &Dataset, xa: &str, xb: &str, a: &Prepared, b: &Prepared, opts
     }
     let json = json!({
         "a": xa, "b": xb, "seconds": secs, "spectra_seconds": spectra, "second_look": c.sparse.second_look,
-        "end_to_end_seconds": secs + a.seconds + b.seconds,
+        "end_to_end_seconds": secs + spectra_end_to_end,
         "timings": c.timings.iter().map(|(k, v)| (k.clone(), json!(v))).collect::<serde_json::Map<_, _>>(),
         "sparse": evaluation_json(&es),
         "dense": ed.as_ref().map(evaluation_json),

@@ -351,6 +351,14 @@ fn dense_match_eval_and_bench() {
         assert_eq!(x["dense"], y["dense"]);
         assert_eq!(x["candidates"], y["candidates"]);
     }
+    // The spectra again for every pair (timed as `match` computes them): the same matches, and
+    // an end-to-end time above the match alone.
+    let o = bin().arg("bench").arg("--dataset").arg(&data).arg("--pairs").arg(data.join("pairs.txt")).arg("--out").arg(d.join("bench3")).args(["--fine", "20", "--quiet", "--spectra-per-pair"]).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let three: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(d.join("bench3/pairs/flat-bent.json")).unwrap()).unwrap();
+    assert_eq!(three["dense"], one.0["dense"]);
+    assert_eq!(three["candidates"], one.0["candidates"]);
+    assert!(three["end_to_end_seconds"].as_f64().unwrap() > three["seconds"].as_f64().unwrap(), "{three}");
     let o = bin().arg("bench").arg("--dataset").arg(&data).arg("--out").arg(d.join("b0")).args(["--jobs", "0"]).output().unwrap();
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("--jobs"));
