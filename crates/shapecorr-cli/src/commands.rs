@@ -244,10 +244,11 @@ pub enum Command {
         /// the contention (time with 1 for the speed tables).
         #[arg(long, default_value_t = 1)]
         jobs: usize,
-        /// Compute both shapes' spectra again for every pair, at the same time, as `shapecorr
-        /// match` does, and count that wall time end to end. Otherwise each shape's spectrum
-        /// is computed once and a pair's end-to-end time adds the two shapes' spectrum times,
-        /// as if they were computed one after the other.
+        /// Compute both shapes' spectra for every pair, at the same time, as `shapecorr match`
+        /// does, and count that wall time end to end (and as the pair's spectra_seconds).
+        /// Otherwise each shape's spectrum is computed once, ahead of the pairs, and a pair's
+        /// end-to-end time adds the two shapes' spectrum times, as if they were computed one
+        /// after the other.
         #[arg(long)]
         spectra_per_pair: bool,
         #[command(flatten)]

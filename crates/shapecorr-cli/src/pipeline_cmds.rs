@@ -1158,9 +1158,14 @@ pub fn bench_cmd(dataset: PathBuf, pairs: Option<String>, out: PathBuf, limit: u
         }
     }
     if !quiet {
-        eprintln!("bench: spectra of {} shapes ({} eigenpairs each), then {} pairs", names.len(), p.eigenpairs(), list.len());
+        if spectra_per_pair {
+            eprintln!("bench: {} pairs, each computing both shapes' spectra ({} eigenpairs each)", list.len(), p.eigenpairs());
+        } else {
+            eprintln!("bench: spectra of {} shapes ({} eigenpairs each), then {} pairs", names.len(), p.eigenpairs(), list.len());
+        }
     }
-    let prepared = run_jobs(jobs, names.len(), |i| prepare(&ds.mesh(names[i]), p.eigenpairs()), |_, _: &Prepared| Ok(()))?;
+    // (None ahead with --spectra-per-pair: each pair computes its own.)
+    let prepared = if spectra_per_pair { Vec::new() } else { run_jobs(jobs, names.len(), |i| prepare(&ds.mesh(names[i]), p.eigenpairs()), |_, _: &Prepared| Ok(()))? };
     let cache: BTreeMap<&str, &Prepared> = names.iter().map(|n| n.as_str()).zip(&prepared).collect();
     let mut first_use = vec![0.0; list.len()];
     for (&n, s) in first.iter().zip(&prepared) {
@@ -1173,16 +1178,16 @@ pub fn bench_cmd(dataset: PathBuf, pairs: Option<String>, out: PathBuf, limit: u
         total,
         |n| {
             let (xa, xb) = (&list[n].0, &list[n].1);
-            let (a, b) = (cache[xa.as_str()], cache[xb.as_str()]);
             if !spectra_per_pair {
+                let (a, b) = (cache[xa.as_str()], cache[xb.as_str()]);
                 return bench_pair(&ds, xa, xb, a, b, &opts, p.sparse, first_use[n], a.seconds + b.seconds, &out.join("pairs"));
             }
-            // Both spectra again, at the same time, as `shapecorr match` computes them.
+            // Both spectra, at the same time, as `shapecorr match` computes them.
             let t = Instant::now();
             let (x, y) = rayon::join(|| prepare(&ds.mesh(xa), p.eigenpairs()), || prepare(&ds.mesh(xb), p.eigenpairs()));
             let (x, y) = (x?, y?);
             let both = t.elapsed().as_secs_f64();
-            bench_pair(&ds, xa, xb, &x, &y, &opts, p.sparse, first_use[n], both, &out.join("pairs"))
+            bench_pair(&ds, xa, xb, &x, &y, &opts, p.sparse, both, both, &out.join("pairs"))
         },
         |n, r: &BenchPair| -> Result<()> {
             let (xa, xb) = &list[n];

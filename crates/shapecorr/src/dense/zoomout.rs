@@ -266,16 +266,15 @@ fn zoomout_fmap(phi_a: MatRef<'_, f64>, mass_a: &[f64], phi_b: MatRef<'_, f64>, 
     while k < k_end {
         let knext = (k + step).min(k_end);
         let anchored = anchors.filter(|an| k < an.until);
-        c = match (&sub_a, anchored) {
-            (Some(sa), Some(an)) if sub_anchors.is_some() => {
-                let ea = sub_anchors.as_ref().expect("checked");
+        c = match (&sub_a, anchored, &sub_anchors) {
+            (Some(sa), Some(an), Some(ea)) => {
                 let images = pointwise_joined(sa.as_ref(), ea.as_ref(), phi_b, an.b, &c, opts.transport.as_ref());
                 least_squares_fmap(sa.as_ref(), phi_b, &images, knext, knext).unwrap_or_else(|| {
                     let full = pointwise_from_fmap_with(phi_a, phi_b, &c, None, opts.transport.as_ref());
                     fmap_from_pointwise(phi_a, mass_a, phi_b, &full, knext, knext)
                 })
             }
-            (None, Some(an)) => fmap_from_pointwise(phi_a, mass_a, phi_b, &pointwise_joined(phi_a, an.a, phi_b, an.b, &c, opts.transport.as_ref()), knext, knext),
+            (None, Some(an), _) => fmap_from_pointwise(phi_a, mass_a, phi_b, &pointwise_joined(phi_a, an.a, phi_b, an.b, &c, opts.transport.as_ref()), knext, knext),
             _ => next_fmap(phi_a, sub_a.as_ref(), mass_a, phi_b, &c, knext, opts.transport.as_ref()),
         };
         k = knext;
