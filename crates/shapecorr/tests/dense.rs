@@ -72,6 +72,41 @@ fn nearest_rows_is_exact() {
     }
 }
 
+/// The search equals a plain double-precision scan (ties to the lowest index, NaN points never
+/// chosen) for point and query counts around the screen's group (16 points), kernel (6
+/// queries) and task (60 queries) sizes, in dimensions around the vector width, with
+/// duplicated points.
+#[test]
+fn nearest_rows_equals_the_plain_scan_around_block_sizes() {
+    let mut rng = Rng::new(11);
+    for &(np, nq, d) in &[(1usize, 1usize, 1usize), (15, 5, 2), (16, 6, 8), (17, 7, 9), (33, 59, 16), (48, 60, 30), (49, 61, 33), (200, 130, 61), (97, 121, 100)] {
+        let mut p = faer::Mat::from_fn(np, d, |_, _| rng.normal());
+        // Duplicates (the lower index must win) and a NaN point (never chosen).
+        if np > 10 {
+            for c in 0..d {
+                p[(np - 1, c)] = p[(3, c)];
+                p[(np - 2, c)] = p[(7, c)];
+            }
+            p[(5, d - 1)] = f64::NAN;
+        }
+        let q = faer::Mat::from_fn(nq, d, |i, c| if np > 10 && i % 4 == 0 { p[((i / 4) % 2 * 4 + 3, c)] + 1e-3 } else { rng.normal() });
+        let got = nearest_rows(p.as_ref(), q.as_ref());
+        assert_eq!(got.len(), nq);
+        for (i, &g) in got.iter().enumerate() {
+            let dist = |j: usize| (0..d).map(|c| (p[(j, c)] - q[(i, c)]).powi(2)).sum::<f64>();
+            let mut best = (f64::INFINITY, 0usize);
+            for j in 0..np {
+                if dist(j) < best.0 {
+                    best = (dist(j), j);
+                }
+            }
+            assert!(np <= 10 || g != 5, "np {np} d {d} query {i}: the NaN point was chosen");
+            assert!((dist(g) - best.0).abs() <= 1e-12 * (1.0 + best.0), "np {np} nq {nq} d {d} query {i}: {g} at {} against {} at {}", dist(g), best.1, best.0);
+            assert!(np <= 10 || (g != np - 1 && g != np - 2), "np {np} d {d} query {i}: a duplicate's higher index won");
+        }
+    }
+}
+
 /// Points far closer together than single precision resolves at their distance from the
 /// origin: the double-precision check still picks the true nearest one.
 #[test]

@@ -15,6 +15,7 @@
 
 pub mod fmap;
 pub mod nn;
+mod nn_screen;
 pub mod operators;
 pub mod local_nn;
 pub mod repair;

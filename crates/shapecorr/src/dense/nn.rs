@@ -3,13 +3,16 @@
 //! weights of [`super::transport`]).
 //!
 //! Spectral embeddings have tens to hundreds of coordinates of similar spread, where kd-trees
-//! prune little; both are brute-force searches through blocked matrix products
-//! (`|q - p|^2 = |q|^2 + |p|^2 - 2 q.p`), parallel over blocks of queries. Memory stays
-//! `O(block * points)`.
+//! prune little; both are brute-force searches (`|q - p|^2 = |q|^2 + |p|^2 - 2 q.p`),
+//! parallel over blocks of queries. The exact search screens the points with a fused
+//! product-and-minimum kernel ([`super::nn_screen`]; memory `O(points + block * points /
+//! 16)`); the `k`-nearest search goes through blocked matrix products (memory
+//! `O(block * points)`).
 
 use faer::linalg::matmul::matmul;
 use faer::{Accum, Mat, MatRef, Par};
 use rayon::prelude::*;
+use super::nn_screen::{Tiles, GROUP, QUAD};
 
 /// Lanes of the branch-free minimum search (a multiple of the SIMD width).
 const LANES: usize = 16;
@@ -24,31 +27,16 @@ fn screen_tol(d: usize) -> f32 {
     2.0 * (4 + d) as f32 * f32::EPSILON
 }
 
-/// The smallest of `norms[j] - 2 col[j]` over each chunk of `CHUNK` consecutive points
-/// (written to `chunk_min`, one per chunk, the last one possibly partial), and over all
-/// (infinity when empty or all NaN): the minima of each chunk's lane groups
-/// ([`group_minima`], written to `groups`), reduced.
-fn min_shifted(norms: &[f32], col: &[f32], groups: &mut Vec<f32>, chunk_min: &mut Vec<f32>) -> f32 {
-    groups.resize(group_count(norms.len().min(col.len())), 0.0);
-    group_minima(norms, col, groups);
-    chunk_min.clear();
-    let mut out = f32::INFINITY;
-    for g in groups.chunks(LANES) {
-        let m = g.iter().fold(f32::INFINITY, |m, &x| if x < m { x } else { m });
-        chunk_min.push(m);
-        out = if m < out { m } else { out };
-    }
-    out
-}
-
 /// For each row of `queries` (`nq x d`), the index of the nearest row of `points` (`np x d`)
 /// in the Euclidean norm; ties go to the lowest index. Returns a vector of length `nq` with
 /// entries in `0..np` (empty when `np == 0`).
 ///
 /// Two passes per query: single-precision products (twice the throughput of double) screen
-/// the points, and every point whose single-precision distance is within a tolerance of the
-/// smallest (twice the worst-case rounding error of the screen, see `screen_tol`) is
-/// measured again in double precision, which decides. So the answer is the double-precision
+/// the points by groups of 16 (the smallest value of each group, see [`super::nn_screen`]),
+/// and in every group whose smallest value is within a tolerance of the overall smallest
+/// (twice the worst-case rounding error of the screen, see `screen_tol`), each point whose
+/// own single-precision value is within it too is measured again in double precision, which
+/// decides. So the answer is the double-precision
 /// nearest neighbour even where neighbours are closer than single precision resolves (fine
 /// meshes in few dimensions).
 ///
@@ -59,63 +47,56 @@ pub fn nearest_rows(points: MatRef<'_, f64>, queries: MatRef<'_, f64>) -> Vec<us
     if np == 0 {
         return Vec::new();
     }
-    // The single-precision points with their squared norms (summed over the coordinates in
-    // order, column by column: walking a row of a column-major matrix would touch a page per
-    // coordinate), and a row-major copy of the points for the double-precision checks.
-    let ((p32, norms), rows) = rayon::join(
-        || {
-            let p32 = Mat::<f32>::from_fn(np, d, |i, j| points[(i, j)] as f32);
-            let mut norms = vec![0.0f64; np];
-            for c in 0..d {
-                for (j, n) in norms.iter_mut().enumerate() {
-                    *n += points[(j, c)].powi(2);
-                }
-            }
-            (p32, norms)
-        },
-        || row_major(points),
-    );
-    let norms32: Vec<f32> = norms.iter().map(|&x| x as f32).collect();
-    let max_norm = norms.iter().copied().fold(0.0f64, f64::max) as f32;
+    if d == 0 {
+        return vec![0; nq];
+    }
+    // The single-precision tiles of the points with their squared norms, and a row-major copy
+    // of the points for the double-precision checks.
+    let (tiles, rows) = rayon::join(|| Tiles::new(points), || row_major(points));
+    let max_norm = tiles.norms.iter().copied().fold(0.0f64, f64::max) as f32;
     let rel_tol = screen_tol(d);
-    // Blocks of queries small enough that a block of products stays around 256K entries
-    // (1 MB: 32 MB blocks went to mmap and page faults every time).
-    let block = (262_144 / np).clamp(16, 1024);
-    let starts: Vec<usize> = (0..nq).step_by(block).collect();
-    // Each worker reuses one block of products (zeroed once, overwritten by each product).
+    let groups = tiles.groups;
+    let starts: Vec<usize> = (0..nq).step_by(QUERY_BLOCK).collect();
+    // Each worker reuses its buffers: the block's queries in single precision (row-major,
+    // padded with zero rows to a multiple of QUAD) and in double precision, and the minima.
     let parts: Vec<Vec<usize>> = starts
         .par_iter()
         .map_init(
-            || (Mat::<f32>::zeros(np, block.min(nq)), Mat::<f32>::zeros(block.min(nq), d), Vec::with_capacity(group_count(np)), Vec::with_capacity(np / CHUNK + 1), vec![0.0f64; block.min(nq) * d]),
-            |(g, qb, groups, chunks, qrows), &s| {
-                let e = (s + block).min(nq);
-                // The block of queries in single precision (column-major, for the product) and
-                // in double precision (row-major, for the checks).
+            || (vec![0.0f32; QUERY_BLOCK * d], vec![0.0f64; QUERY_BLOCK * d], vec![0.0f32; QUERY_BLOCK * groups]),
+            |(q32, qrows, mins), &s| {
+                let e = (s + QUERY_BLOCK).min(nq);
+                let padded = (e - s).div_ceil(QUAD) * QUAD;
                 for j in 0..d {
                     for i in 0..e - s {
                         let x = queries[(s + i, j)];
-                        qb[(i, j)] = x as f32;
+                        q32[i * d + j] = x as f32;
                         qrows[i * d + j] = x;
                     }
                 }
-                matmul(g.subcols_mut(0, e - s), Accum::Replace, p32.as_ref(), qb.subrows(0, e - s).transpose(), 1.0f32, Par::Seq);
+                q32[(e - s) * d..padded * d].fill(0.0);
+                tiles.screen(&q32[..padded * d], &mut mins[..padded * groups]);
                 (0..e - s)
                     .map(|q| {
-                        let col = g.col(q).try_as_col_major().expect("an owned matrix is column-major").as_slice();
-                        let lo = min_shifted(&norms32, col, groups, chunks);
+                        let gm = &mins[q * groups..(q + 1) * groups];
+                        let lo = gm.iter().fold(f32::INFINITY, |m, &x| if x < m { x } else { m });
                         let qv = &qrows[q * d..(q + 1) * d];
                         let qn: f64 = qv.iter().map(|x| x * x).sum();
                         let tol = rel_tol * (qn as f32 + max_norm) + f32::MIN_POSITIVE;
                         let mut best = (f64::INFINITY, 0usize);
-                        // Only chunks whose minimum passes hold candidates.
-                        let passing = chunks.iter().enumerate().filter(|(_, &m)| m <= lo + tol).map(|(c, _)| c);
-                        for j in passing.flat_map(|c| c * CHUNK..((c + 1) * CHUNK).min(np)) {
-                            // NaN distances never pass, as in a plain `<` scan.
-                            if norms32[j] - 2.0 * col[j] <= lo + tol {
-                                let dot: f64 = rows[j * d..(j + 1) * d].iter().zip(qv.iter()).map(|(a, b)| a * b).sum();
-                                let dj = norms[j] - 2.0 * dot;
-                                if dj < best.0 {
-                                    best = (dj, j);
+                        // Only groups whose minimum passes hold candidates: the points whose
+                        // single-precision value passes (NaN never does, as in a plain `<`
+                        // scan) are measured in double precision, in index order.
+                        let passing = gm.iter().enumerate().filter(|(_, &m)| m <= lo + tol).map(|(g, _)| g);
+                        for g in passing {
+                            let values = tiles.group_values(g, &q32[q * d..(q + 1) * d]);
+                            for (l, &v) in values.iter().enumerate() {
+                                let j = g * GROUP + l;
+                                if j < np && v <= lo + tol {
+                                    let dot: f64 = rows[j * d..(j + 1) * d].iter().zip(qv.iter()).map(|(a, b)| a * b).sum();
+                                    let dj = tiles.norms[j] - 2.0 * dot;
+                                    if dj < best.0 {
+                                        best = (dj, j);
+                                    }
                                 }
                             }
                         }
@@ -127,6 +108,9 @@ pub fn nearest_rows(points: MatRef<'_, f64>, queries: MatRef<'_, f64>) -> Vec<us
         .collect();
     parts.into_iter().flatten().collect()
 }
+
+/// Queries per parallel task of [`nearest_rows`].
+const QUERY_BLOCK: usize = 60;
 
 /// Lane groups of `n` points: `LANES` per chunk of `CHUNK` (fewer in a short last chunk).
 fn group_count(n: usize) -> usize {
@@ -298,7 +282,6 @@ fn row_major(m: MatRef<'_, f64>) -> Vec<f64> {
 
 #[cfg(test)]
 mod tests {
-    use super::min_shifted;
 
     /// The blocked copy equals a plain walk along the rows, for row counts around the block size.
     #[test]
@@ -308,35 +291,5 @@ mod tests {
             let plain: Vec<f64> = (0..n).flat_map(|i| (0..7).map(move |j| (i * 31 + j * 7) as f64 * 0.5 - 3.0)).collect();
             assert_eq!(super::row_major(m.as_ref()), plain, "n = {n}");
         }
-    }
-
-    /// The lane-wise minima (overall and per chunk) equal a plain scan's, for every length around the lane width,
-    /// with NaN and infinite entries.
-    #[test]
-    fn lane_minimum_equals_the_plain_scan() {
-        let mut x = 12345u64;
-        let mut next = || {
-            x ^= x << 13;
-            x ^= x >> 7;
-            x ^= x << 17;
-            (x % 1000) as f32 * 0.01 - 3.0
-        };
-        for n in (0..70).chain([127, 128, 129, 300, 383, 384, 385]) {
-            let norms: Vec<f32> = (0..n).map(|_| next()).collect();
-            let col: Vec<f32> = (0..n).map(|_| next()).collect();
-            let plain = (0..n).map(|j| norms[j] - 2.0 * col[j]).fold(f32::INFINITY, |a, b| if b < a { b } else { a });
-            let mut chunks = Vec::new();
-            assert_eq!(min_shifted(&norms, &col, &mut Vec::new(), &mut chunks), plain, "n = {n}");
-            assert_eq!(chunks.len(), n.div_ceil(super::CHUNK));
-            for (c, &m) in chunks.iter().enumerate() {
-                let lo = (c * super::CHUNK..((c + 1) * super::CHUNK).min(n)).map(|j| norms[j] - 2.0 * col[j]).fold(f32::INFINITY, |a, b| if b < a { b } else { a });
-                assert_eq!(m, lo, "n = {n}, chunk {c}");
-            }
-        }
-        assert_eq!(min_shifted(&[f32::NAN; 11], &[0.0; 11], &mut Vec::new(), &mut Vec::new()), f32::INFINITY);
-        let mut v = vec![f32::INFINITY; 19];
-        v[13] = 1.0;
-        v[5] = f32::NAN;
-        assert_eq!(min_shifted(&v, &[0.0; 19], &mut Vec::new(), &mut Vec::new()), 1.0);
     }
 }
