@@ -12,7 +12,7 @@
 use faer::linalg::matmul::matmul;
 use faer::{Accum, Mat, MatRef, Par};
 use rayon::prelude::*;
-use super::nn_screen::{Tiles, GROUP, QUAD};
+use super::nn_screen::{Tiles, GROUP, BATCH};
 
 /// Lanes of the branch-free minimum search (a multiple of the SIMD width).
 const LANES: usize = 16;
@@ -36,9 +36,8 @@ fn screen_tol(d: usize) -> f32 {
 /// and in every group whose smallest value is within a tolerance of the overall smallest
 /// (twice the worst-case rounding error of the screen, see `screen_tol`), each point whose
 /// own single-precision value is within it too is measured again in double precision, which
-/// decides. So the answer is the double-precision
-/// nearest neighbour even where neighbours are closer than single precision resolves (fine
-/// meshes in few dimensions).
+/// decides. So the answer is the double-precision nearest neighbour even where neighbours
+/// are closer than single precision resolves (fine meshes in few dimensions).
 ///
 /// Panics if the column counts differ (a programming error, not an input error).
 pub fn nearest_rows(points: MatRef<'_, f64>, queries: MatRef<'_, f64>) -> Vec<usize> {
@@ -58,14 +57,14 @@ pub fn nearest_rows(points: MatRef<'_, f64>, queries: MatRef<'_, f64>) -> Vec<us
     let groups = tiles.groups;
     let starts: Vec<usize> = (0..nq).step_by(QUERY_BLOCK).collect();
     // Each worker reuses its buffers: the block's queries in single precision (row-major,
-    // padded with zero rows to a multiple of QUAD) and in double precision, and the minima.
+    // padded with zero rows to a multiple of BATCH) and in double precision, and the minima.
     let parts: Vec<Vec<usize>> = starts
         .par_iter()
         .map_init(
             || (vec![0.0f32; QUERY_BLOCK * d], vec![0.0f64; QUERY_BLOCK * d], vec![0.0f32; QUERY_BLOCK * groups]),
             |(q32, qrows, mins), &s| {
                 let e = (s + QUERY_BLOCK).min(nq);
-                let padded = (e - s).div_ceil(QUAD) * QUAD;
+                let padded = (e - s).div_ceil(BATCH) * BATCH;
                 for j in 0..d {
                     for i in 0..e - s {
                         let x = queries[(s + i, j)];
@@ -109,7 +108,7 @@ pub fn nearest_rows(points: MatRef<'_, f64>, queries: MatRef<'_, f64>) -> Vec<us
     parts.into_iter().flatten().collect()
 }
 
-/// Queries per parallel task of [`nearest_rows`].
+/// Queries per parallel task of [`nearest_rows`] (a multiple of [`BATCH`]).
 const QUERY_BLOCK: usize = 60;
 
 /// Lane groups of `n` points: `LANES` per chunk of `CHUNK` (fewer in a short last chunk).

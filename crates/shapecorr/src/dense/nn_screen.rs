@@ -6,10 +6,10 @@
 //! The points are packed once into tiles (a group's coordinates, coordinate by coordinate:
 //! `GROUP` values per coordinate), and each kernel call takes six queries against one group:
 //! twelve 8-lane accumulators (with the two point vectors and a broadcast, 15 of the 16
-//! registers), so that on x86-64 with AVX2 and FMA (checked at run time) the
-//! loop is bound by the multiply-adds, not by memory. Groups are visited in blocks small enough
-//! to stay in the core's cache while every query of a block passes over them. Elsewhere a
-//! portable loop computes the same minima (up to the rounding of the sums' order).
+//! registers), so that on x86-64 with AVX2 and FMA (checked at run time) the loop is bound
+//! by the multiply-adds, not by memory. Groups are visited in blocks small enough to stay in
+//! the core's cache while every query of a block passes over them. Elsewhere a portable loop
+//! computes the same minima (up to the rounding of the sums' order).
 //!
 //! Conventions: points and queries are rows (`np x d`, `nq x d`); indices are 0-based; a NaN
 //! value never counts as a minimum (a group whose values are all NaN or padding gives
@@ -21,7 +21,7 @@ use faer::MatRef;
 pub(crate) const GROUP: usize = 16;
 
 /// Queries per kernel call; the query rows given to [`Tiles::screen`] are a multiple of it.
-pub(crate) const QUAD: usize = 6;
+pub(crate) const BATCH: usize = 6;
 
 /// The points in tiles of [`GROUP`], in single precision, with their squared norms.
 pub(crate) struct Tiles {
@@ -61,14 +61,14 @@ impl Tiles {
     }
 
     /// For the queries `q` (`q.len() / d` rows of `d` values, row-major, a multiple of
-    /// [`QUAD`] rows), writes `out[i * groups + g]` = the smallest `|p_j|^2 - 2 q_i . p_j`
+    /// [`BATCH`] rows), writes `out[i * groups + g]` = the smallest `|p_j|^2 - 2 q_i . p_j`
     /// over the points `j` of group `g` (NaN values ignored; `+inf` when none). `out` holds
     /// `rows * groups` values.
     ///
     /// Panics if the lengths do not fit (a programming error).
     pub fn screen(&self, q: &[f32], out: &mut [f32]) {
         let d = self.d;
-        assert!(d > 0 && q.len() % (d * QUAD) == 0, "Tiles::screen: query rows are not a multiple of {QUAD}");
+        assert!(d > 0 && q.len() % (d * BATCH) == 0, "Tiles::screen: query rows are not a multiple of {BATCH}");
         assert_eq!(out.len(), q.len() / d * self.groups, "Tiles::screen: output length");
         #[cfg(target_arch = "x86_64")]
         {
@@ -141,20 +141,20 @@ impl Tiles {
     unsafe fn screen_avx2(&self, q: &[f32], out: &mut [f32]) {
         use std::arch::x86_64::*;
         let (d, groups) = (self.d, self.groups);
-        let quads = q.len() / d / QUAD;
+        let batches = q.len() / d / BATCH;
         let block = self.block_groups();
         let two = _mm256_set1_ps(-2.0);
         let inf = _mm256_set1_ps(f32::INFINITY);
         for g0 in (0..groups).step_by(block) {
             let g1 = (g0 + block).min(groups);
-            for quad in 0..quads {
-                // SAFETY (all pointer reads below): `quad < quads` rows of `QUAD * d` values
+            for batch in 0..batches {
+                // SAFETY (all pointer reads below): `batch < batches` blocks of `BATCH * d` values
                 // in `q`; tile `g < groups` spans `d * GROUP` values of `data` and `GROUP`
-                // of `norms32`; `out` holds `quads * QUAD * groups` values.
-                let qp = q.as_ptr().add(quad * QUAD * d);
+                // of `norms32`; `out` holds `batches * BATCH * groups` values.
+                let qp = q.as_ptr().add(batch * BATCH * d);
                 for g in g0..g1 {
                     let t = self.data.as_ptr().add(g * d * GROUP);
-                    let mut acc = [[_mm256_setzero_ps(); 2]; QUAD];
+                    let mut acc = [[_mm256_setzero_ps(); 2]; BATCH];
                     for c in 0..d {
                         let p = [_mm256_loadu_ps(t.add(c * GROUP)), _mm256_loadu_ps(t.add(c * GROUP + 8))];
                         for (i, a) in acc.iter_mut().enumerate() {
@@ -176,7 +176,7 @@ impl Tiles {
                         let h = _mm_min_ps(_mm256_castps256_ps128(m), _mm256_extractf128_ps::<1>(m));
                         let h = _mm_min_ps(h, _mm_movehl_ps(h, h));
                         let h = _mm_min_ss(h, _mm_shuffle_ps::<1>(h, h));
-                        *out.get_unchecked_mut((quad * QUAD + i) * groups + g) = _mm_cvtss_f32(h);
+                        *out.get_unchecked_mut((batch * BATCH + i) * groups + g) = _mm_cvtss_f32(h);
                     }
                 }
             }
@@ -186,7 +186,7 @@ impl Tiles {
 
 #[cfg(test)]
 mod tests {
-    use super::{Tiles, GROUP, QUAD};
+    use super::{Tiles, GROUP, BATCH};
 
     /// The screen's minima match a plain double-precision scan to single-precision rounding,
     /// and the portable loop's, for point counts around the group size and dimensions around
@@ -205,7 +205,7 @@ mod tests {
             if np > 5 {
                 p[(5, 0)] = f64::NAN;
             }
-            let rows = 2 * QUAD;
+            let rows = 2 * BATCH;
             let q: Vec<f32> = (0..rows * d).map(|_| next() as f32).collect();
             let tiles = Tiles::new(p.as_ref());
             assert_eq!(tiles.groups, np.div_ceil(GROUP));
