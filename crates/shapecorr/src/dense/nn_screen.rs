@@ -106,27 +106,13 @@ impl Tiles {
         (131_072 / (GROUP * self.d * 4)).max(1)
     }
 
-    /// [`Tiles::screen`] without SIMD intrinsics.
+    /// [`Tiles::screen`] without SIMD intrinsics: the smallest of each group's
+    /// [`Tiles::group_values`].
     pub(crate) fn screen_portable(&self, q: &[f32], out: &mut [f32]) {
         let (d, groups) = (self.d, self.groups);
-        let rows = q.len() / d;
-        for g in 0..groups {
-            let tile = &self.data[g * d * GROUP..(g + 1) * d * GROUP];
-            let norms = &self.norms32[g * GROUP..(g + 1) * GROUP];
-            for i in 0..rows {
-                let qi = &q[i * d..(i + 1) * d];
-                let mut dots = [0.0f32; GROUP];
-                for (c, &x) in qi.iter().enumerate() {
-                    for (l, acc) in dots.iter_mut().enumerate() {
-                        *acc += x * tile[c * GROUP + l];
-                    }
-                }
-                let mut m = f32::INFINITY;
-                for l in 0..GROUP {
-                    let v = norms[l] - 2.0 * dots[l];
-                    m = if v < m { v } else { m };
-                }
-                out[i * groups + g] = m;
+        for (i, qi) in q.chunks_exact(d).enumerate() {
+            for g in 0..groups {
+                out[i * groups + g] = self.group_values(g, qi).iter().fold(f32::INFINITY, |m, &v| if v < m { v } else { m });
             }
         }
     }
