@@ -219,7 +219,7 @@ fn match_writes_its_files_and_protects_existing_output() {
     assert_eq!(s["parameters"]["second_look_ratio"].as_f64(), Some(0.0), "{s}");
     // Its light dense stage leaves out the transport polish, the reverse check and the kept
     // map's further repair round by default, and finishes at most 2 more starts for a torn
-    // map; given explicitly, they are honoured.
+    // map (the default of the whole pipeline too); given explicitly, they are honoured.
     assert_eq!((s["parameters"]["transport_iterations"].as_u64(), s["parameters"]["kept_repair_rounds"].as_u64()), (Some(0), Some(0)), "{s}");
     assert_eq!(s["parameters"]["finish_all_starts"].as_u64(), Some(2), "{s}");
     assert!(s["parameters"]["reverse_residual"].is_null() && s["parameters"]["reverse_seam"].is_null(), "{s}");
@@ -285,6 +285,10 @@ fn dense_match_eval_and_bench() {
     assert_eq!((rows, cols), (100, 100));
     let s: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
     assert!(s["dense"]["orientation_agreement"].as_f64().unwrap() > 0.9, "{s}");
+    // The whole pipeline keeps its last steps on and, like --sparse, finishes at most 2 more
+    // starts for a torn map by default.
+    assert_eq!(s["parameters"]["finish_all_starts"].as_u64(), Some(2), "{s}");
+    assert!(s["parameters"]["transport_iterations"].as_u64().unwrap() > 0, "{s}");
     let ev = |m: &str, extra: &[&str]| -> serde_json::Value {
         let o = bin()
             .args(["eval", "--map"])

@@ -158,8 +158,8 @@ pub struct CorrespondOptions {
     /// its right map, seam 0.055 against 0.61, scored 1.04 times the kept one; see the README).
     pub finish_all_slack: f64,
     /// See [`CorrespondOptions::finish_all_seam`]: at most this many of the starts not
-    /// finished yet, the lowest by their screened score (0: all of them, the default; see
-    /// [`LIGHT_FINISH_ALL_STARTS`]).
+    /// finished yet, the lowest by their screened score (0: all of them). Default
+    /// [`FINISH_ALL_STARTS`].
     pub finish_all_starts: usize,
     /// Let the sparse stage use its spectral start, spectral polish, repair and residual
     /// ranking (`sparse` as given); otherwise its candidates are the seed's (metric polish).
@@ -417,12 +417,16 @@ pub const FINISH_ALL_SEAM: f64 = 0.5;
 pub const FINISH_ALL_ORIENTATION: f64 = 0.92;
 pub const FINISH_ALL_SLACK: f64 = 1.05;
 
-/// [`CorrespondOptions::finish_all_starts`] of `shapecorr match --sparse` (its light dense
-/// stage; the whole pipeline finishes all of them). On the 50 TOSCA_r pairs that finish 3 or
-/// more maps, 2 starts kept the sparse error (4.882 -> 4.881 x100) with 3.48 maps finished a
-/// pair instead of 3.84; on the 17 FAUST_r pairs that finish 4 or more, 3.830 -> 3.868 with
-/// 4.00 instead of 4.76. One start: 4.882 -> 4.978 (michael16 -> michael8 2.96 -> 31.84).
-pub const LIGHT_FINISH_ALL_STARTS: usize = 2;
+/// Default of [`CorrespondOptions::finish_all_starts`] (the whole pipeline and `shapecorr
+/// match --sparse`). With `--sparse`, on the 50 TOSCA_r pairs that finish 3 or more maps, 2
+/// starts kept the sparse error (4.882 -> 4.881 x100) with 3.48 maps finished a pair instead
+/// of 3.84; on the 17 FAUST_r pairs that finish 4 or more, 3.830 -> 3.868 with 4.00 instead of
+/// 4.76. In the whole pipeline, on the 58 TOSCA_r and 42 FAUST_r pairs that finish 3 or more
+/// maps or run the reverse check, 3.692 -> 3.693 and 2.270 -> 2.271 with 3.22 and 3.02 maps
+/// a pair instead of 3.53 and 3.33. One start: 4.882 -> 4.978 with `--sparse` (michael16 ->
+/// michael8 2.96 -> 31.84) and 3.692 -> 4.311 in the whole pipeline (michael16 -> michael8
+/// 2.36 -> 30.68). See the README.
+pub const FINISH_ALL_STARTS: usize = 2;
 
 /// The start of the dense map.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
@@ -439,7 +443,7 @@ pub enum Start {
 
 impl Default for CorrespondOptions {
     fn default() -> Self {
-        CorrespondOptions { sparse: MatchOptions { second_look: None, ..MatchOptions::default() }, k_sparse: 50, dense: Some(DenseOptions::default()), screen_candidates: 4, screen_samples: 32, start: Start::Auto, landmark_ratio: LANDMARK_RATIO, repair: Some(RepairOptions::default()), repair_samples: 64, kept_repair_rounds: KEPT_REPAIR_ROUNDS, final_candidates: 1, free_final: true, choice: StartChoice::Ranks, final_orientation_power: 4, final_residual_power: 3.0, final_seam_power: FINAL_SEAM_POWER, final_seam_floor: FINAL_SEAM_FLOOR, retry_orientation: RETRY_ORIENTATION, retry_margin: RETRY_MARGIN, retry_seam: RETRY_SEAM, retry_turned: RETRY_TURNED, retry_residual_ratio: RETRY_RESIDUAL_RATIO, retry_starts: RETRY_STARTS, retry_screen_ratio: RETRY_SCREEN_RATIO, residual_gap: RESIDUAL_GAP, residual_gap_starts: RESIDUAL_GAP_STARTS, finish_all_seam: FINISH_ALL_SEAM, finish_all_orientation: FINISH_ALL_ORIENTATION, finish_all_slack: FINISH_ALL_SLACK, finish_all_starts: 0, spectral_sparse: false, refined_sparse: true, polish: Some(PolishOptions::default()), extension: None, loose_starts: LOOSE_STARTS, loose_time: LOOSE_TIME, loose_screen_ratio: LOOSE_SCREEN_RATIO, reverse_residual: REVERSE_RESIDUAL, reverse_seam: REVERSE_SEAM, rows: DistanceRowsMethod::Heat { time_factor: HEAT_TIME_FACTOR } }
+        CorrespondOptions { sparse: MatchOptions { second_look: None, ..MatchOptions::default() }, k_sparse: 50, dense: Some(DenseOptions::default()), screen_candidates: 4, screen_samples: 32, start: Start::Auto, landmark_ratio: LANDMARK_RATIO, repair: Some(RepairOptions::default()), repair_samples: 64, kept_repair_rounds: KEPT_REPAIR_ROUNDS, final_candidates: 1, free_final: true, choice: StartChoice::Ranks, final_orientation_power: 4, final_residual_power: 3.0, final_seam_power: FINAL_SEAM_POWER, final_seam_floor: FINAL_SEAM_FLOOR, retry_orientation: RETRY_ORIENTATION, retry_margin: RETRY_MARGIN, retry_seam: RETRY_SEAM, retry_turned: RETRY_TURNED, retry_residual_ratio: RETRY_RESIDUAL_RATIO, retry_starts: RETRY_STARTS, retry_screen_ratio: RETRY_SCREEN_RATIO, residual_gap: RESIDUAL_GAP, residual_gap_starts: RESIDUAL_GAP_STARTS, finish_all_seam: FINISH_ALL_SEAM, finish_all_orientation: FINISH_ALL_ORIENTATION, finish_all_slack: FINISH_ALL_SLACK, finish_all_starts: FINISH_ALL_STARTS, spectral_sparse: false, refined_sparse: true, polish: Some(PolishOptions::default()), extension: None, loose_starts: LOOSE_STARTS, loose_time: LOOSE_TIME, loose_screen_ratio: LOOSE_SCREEN_RATIO, reverse_residual: REVERSE_RESIDUAL, reverse_seam: REVERSE_SEAM, rows: DistanceRowsMethod::Heat { time_factor: HEAT_TIME_FACTOR } }
     }
 }
 
