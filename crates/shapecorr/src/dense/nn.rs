@@ -14,10 +14,10 @@ use faer::{Accum, Mat, MatRef, Par};
 use rayon::prelude::*;
 use super::nn_screen::{Tiles, GROUP, BATCH};
 
-/// Lanes of the branch-free minimum search (a multiple of the SIMD width).
+/// Lanes of the branch-free group minima of [`nearest_k_rows`] (a multiple of the SIMD width).
 const LANES: usize = 16;
 
-/// Points per chunk whose minimum the search records (a multiple of `LANES`).
+/// Points per chunk of those lane groups (a multiple of `LANES`; see `group_minima`).
 const CHUNK: usize = 128;
 
 /// The single-precision screen's tolerance in `d` dimensions, relative to `|q|^2 + max |p|^2`
@@ -281,6 +281,39 @@ fn row_major(m: MatRef<'_, f64>) -> Vec<f64> {
 
 #[cfg(test)]
 mod tests {
+    use super::{group_count, group_minima, CHUNK, LANES};
+
+    /// Each lane group's minimum equals a plain scan of its points (`c * CHUNK + l + LANES t`),
+    /// for every length around the lane width and the chunk size, with NaN and infinite
+    /// entries (NaN never counts; a group of NaN alone gives infinity).
+    #[test]
+    fn group_minima_equal_the_plain_scan() {
+        let mut x = 12345u64;
+        let mut next = || {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            (x % 1000) as f32 * 0.01 - 3.0
+        };
+        for n in (0..70).chain([127, 128, 129, 300, 383, 384, 385]) {
+            let mut norms: Vec<f32> = (0..n).map(|_| next()).collect();
+            let col: Vec<f32> = (0..n).map(|_| next()).collect();
+            if n > 20 {
+                norms[3] = f32::NAN;
+                norms[19] = f32::INFINITY;
+            }
+            let mut out = vec![0.0f32; group_count(n)];
+            group_minima(&norms, &col, &mut out);
+            for (g, &m) in out.iter().enumerate() {
+                let (c, l) = (g / LANES, g % LANES);
+                let plain = (c * CHUNK + l..((c + 1) * CHUNK).min(n)).step_by(LANES).map(|j| norms[j] - 2.0 * col[j]).fold(f32::INFINITY, |a, b| if b < a { b } else { a });
+                assert_eq!(m, plain, "n = {n}, group {g}");
+            }
+        }
+        let mut out = vec![0.0f32; group_count(11)];
+        group_minima(&[f32::NAN; 11], &[0.0; 11], &mut out);
+        assert!(out.iter().all(|&m| m == f32::INFINITY));
+    }
 
     /// The blocked copy equals a plain walk along the rows, for row counts around the block size.
     #[test]
