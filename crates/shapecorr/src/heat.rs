@@ -202,7 +202,21 @@ impl HeatDistanceSolver {
     fn solve(&self, mut u: Mat<f64>) -> Mat<f64> {
         let m = u.ncols();
         self.heat.solve_in_place(u.as_mut());
-        let mut phi = Mat::<f64>::zeros(self.n, m);
+        // The face loop works on the problems of a vertex together, in lanes of `LANES`:
+        // row-major copies padded to `mp` columns (vertex `v`, problem `j` at `v * mp + j`;
+        // padding is 0, whose gradient is 0 and adds nothing), so that a face reads and
+        // writes three short runs and the lanes' arithmetic vectorises. Each entry's sums are
+        // the same, in the same order, as one problem at a time.
+        const LANES: usize = 8;
+        let n = self.n;
+        let mp = m.div_ceil(LANES) * LANES;
+        let mut ut = vec![0.0f64; n * mp];
+        for j in 0..m {
+            for (v, &x) in u.col(j).iter().enumerate() {
+                ut[v * mp + j] = x;
+            }
+        }
+        let mut pt = vec![0.0f64; n * mp];
         for (fv, g) in self.faces.iter().zip(&self.geom) {
             // The face's gradient operator: grad u = sum_k u_k w_k (edge opposite corner k,
             // counter-clockwise, turned by +90 degrees, over twice the area).
@@ -215,26 +229,38 @@ impl HeatDistanceSolver {
                 let (pi, pj, pl) = (g.pos[k], g.pos[(k + 1) % 3], g.pos[(k + 2) % 3]);
                 ([pj[0] - pi[0], pj[1] - pi[1]], [pl[0] - pi[0], pl[1] - pi[1]])
             });
-            for j in 0..m {
-                let mut grad = [0.0; 2];
+            for j0 in (0..mp).step_by(LANES) {
+                let (mut gx, mut gy) = ([0.0f64; LANES], [0.0f64; LANES]);
                 for k in 0..3 {
-                    let uk = u[(fv[k], j)];
-                    grad[0] += uk * w[k][0];
-                    grad[1] += uk * w[k][1];
+                    let row = &ut[fv[k] * mp + j0..fv[k] * mp + j0 + LANES];
+                    for l in 0..LANES {
+                        gx[l] += row[l] * w[k][0];
+                        gy[l] += row[l] * w[k][1];
+                    }
                 }
-                let gl = (grad[0] * grad[0] + grad[1] * grad[1]).sqrt();
-                if !(gl > 0.0) {
-                    continue;
+                // The unit negative gradient; 0 where the gradient vanishes (or is NaN),
+                // which then adds nothing.
+                let (mut x0, mut x1) = ([0.0f64; LANES], [0.0f64; LANES]);
+                for l in 0..LANES {
+                    let gl = (gx[l] * gx[l] + gy[l] * gy[l]).sqrt();
+                    let ok = gl > 0.0;
+                    let d = if ok { gl } else { 1.0 };
+                    x0[l] = if ok { -gx[l] / d } else { 0.0 };
+                    x1[l] = if ok { -gy[l] / d } else { 0.0 };
                 }
-                let x = [-grad[0] / gl, -grad[1] / gl];
                 for k in 0..3 {
-                    let (eij, eil) = (e[k].0[0] * x[0] + e[k].0[1] * x[1], e[k].1[0] * x[0] + e[k].1[1] * x[1]);
                     // cot of the angle opposite edge (i, j) is at corner l, and vice versa.
                     // Poisson step: Delta phi = div X, i.e. L phi = -div with the PSD stiffness L.
-                    phi[(fv[k], j)] -= 0.5 * (g.cot[(k + 2) % 3] * eij + g.cot[(k + 1) % 3] * eil);
+                    let (ci, cl) = (g.cot[(k + 2) % 3], g.cot[(k + 1) % 3]);
+                    let out = &mut pt[fv[k] * mp + j0..fv[k] * mp + j0 + LANES];
+                    for l in 0..LANES {
+                        let (eij, eil) = (e[k].0[0] * x0[l] + e[k].0[1] * x1[l], e[k].1[0] * x0[l] + e[k].1[1] * x1[l]);
+                        out[l] -= 0.5 * (ci * eij + cl * eil);
+                    }
                 }
             }
         }
+        let mut phi = Mat::from_fn(n, m, |v, j| pt[v * mp + j]);
         self.poisson.solve_in_place(phi.as_mut());
         phi
     }

@@ -7,9 +7,13 @@
 //! `GROUP` values per coordinate), and each kernel call takes six queries against one group:
 //! twelve 8-lane accumulators (with the two point vectors and a broadcast, 15 of the 16
 //! registers), so that on x86-64 with AVX2 and FMA (checked at run time) the loop is bound
-//! by the multiply-adds, not by memory. Groups are visited in blocks small enough to stay in
-//! the core's cache while every query of a block passes over them. Elsewhere a portable loop
-//! computes the same minima (up to the rounding of the sums' order).
+//! by the multiply-adds, not by memory. With AVX-512F (checked first) a group is one 16-lane
+//! vector and each call takes six queries against four groups (24 accumulators of the 32
+//! registers): half the instructions for the same products (0.51 of the AVX2 kernel's
+//! samples under `perf` on dog2 -> dog3, an AMD EPYC with AVX-512). Groups are visited in
+//! blocks small enough to stay in the core's cache while every query of a block passes over
+//! them. Elsewhere a portable loop computes the same minima (up to the rounding of the sums'
+//! order, which the callers' tolerance covers).
 //!
 //! Conventions: points and queries are rows (`np x d`, `nq x d`); indices are 0-based; a NaN
 //! value never counts as a minimum (a group whose values are all NaN or padding gives
@@ -17,8 +21,9 @@
 
 use faer::MatRef;
 
-/// Points per group (two 8-lane vectors).
+/// Points per group (two 8-lane vectors, one 16-lane vector).
 pub(crate) const GROUP: usize = 16;
+const _: () = assert!(GROUP == 16, "the AVX2 and AVX-512 kernels hold a group in 16 lanes");
 
 /// Queries per kernel call; the query rows given to [`Tiles::screen`] are a multiple of it.
 pub(crate) const BATCH: usize = 6;
@@ -72,6 +77,11 @@ impl Tiles {
         assert_eq!(out.len(), q.len() / d * self.groups, "Tiles::screen: output length");
         #[cfg(target_arch = "x86_64")]
         {
+            if std::arch::is_x86_feature_detected!("avx512f") {
+                // SAFETY: the CPU supports AVX-512F (checked just above), and the lengths were
+                // checked against the tiles' layout.
+                return unsafe { self.screen_avx512(q, out) };
+            }
             if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
                 // SAFETY: the CPU supports AVX2 and FMA (checked just above), and the lengths
                 // were checked against the tiles' layout.
@@ -170,6 +180,86 @@ impl Tiles {
     }
 }
 
+impl Tiles {
+    /// [`Tiles::screen`] with AVX-512F: a group is one 16-lane vector, and each kernel call
+    /// takes [`BATCH`] queries against [`WIDE`] consecutive groups (24 accumulators, with the
+    /// group vectors and a broadcast 29 of the 32 registers), then against the block's last
+    /// groups one at a time.
+    ///
+    /// # Safety
+    /// The CPU must support AVX-512F, and `q` and `out` must have the lengths that
+    /// [`Tiles::screen`] checks.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx512f")]
+    unsafe fn screen_avx512(&self, q: &[f32], out: &mut [f32]) {
+        use std::arch::x86_64::*;
+        let (d, groups) = (self.d, self.groups);
+        let batches = q.len() / d / BATCH;
+        let block = self.block_groups();
+        let two = _mm512_set1_ps(-2.0);
+        let inf = _mm512_set1_ps(f32::INFINITY);
+        // norm - 2 dot, NaN lanes replaced by +inf, then the smallest lane.
+        let finish = |acc: __m512, n: __m512| -> f32 {
+            let v = _mm512_fmadd_ps(two, acc, n);
+            let v = _mm512_mask_blend_ps(_mm512_cmp_ps_mask::<_CMP_UNORD_Q>(v, v), v, inf);
+            _mm512_reduce_min_ps(v)
+        };
+        for g0 in (0..groups).step_by(block) {
+            let g1 = (g0 + block).min(groups);
+            for batch in 0..batches {
+                // SAFETY (all pointer reads below): `batch < batches` blocks of `BATCH * d` values
+                // in `q`; tile `g < groups` spans `d * GROUP` values of `data` and `GROUP`
+                // of `norms32`; `out` holds `batches * BATCH * groups` values.
+                let qp = q.as_ptr().add(batch * BATCH * d);
+                let o = out.as_mut_ptr().add(batch * BATCH * groups);
+                let mut g = g0;
+                while g + WIDE <= g1 {
+                    let t = self.data.as_ptr().add(g * d * GROUP);
+                    let mut acc = [[_mm512_setzero_ps(); WIDE]; BATCH];
+                    for c in 0..d {
+                        let mut p = [_mm512_setzero_ps(); WIDE];
+                        for (w, pw) in p.iter_mut().enumerate() {
+                            *pw = _mm512_loadu_ps(t.add((w * d + c) * GROUP));
+                        }
+                        for (i, a) in acc.iter_mut().enumerate() {
+                            let b = _mm512_set1_ps(*qp.add(i * d + c));
+                            for (aw, &pw) in a.iter_mut().zip(&p) {
+                                *aw = _mm512_fmadd_ps(b, pw, *aw);
+                            }
+                        }
+                    }
+                    for w in 0..WIDE {
+                        let n = _mm512_loadu_ps(self.norms32.as_ptr().add((g + w) * GROUP));
+                        for (i, a) in acc.iter().enumerate() {
+                            *o.add(i * groups + g + w) = finish(a[w], n);
+                        }
+                    }
+                    g += WIDE;
+                }
+                while g < g1 {
+                    let t = self.data.as_ptr().add(g * d * GROUP);
+                    let mut acc = [_mm512_setzero_ps(); BATCH];
+                    for c in 0..d {
+                        let p = _mm512_loadu_ps(t.add(c * GROUP));
+                        for (i, a) in acc.iter_mut().enumerate() {
+                            *a = _mm512_fmadd_ps(_mm512_set1_ps(*qp.add(i * d + c)), p, *a);
+                        }
+                    }
+                    let n = _mm512_loadu_ps(self.norms32.as_ptr().add(g * GROUP));
+                    for (i, &a) in acc.iter().enumerate() {
+                        *o.add(i * groups + g) = finish(a, n);
+                    }
+                    g += 1;
+                }
+            }
+        }
+    }
+}
+
+/// Consecutive groups per call of the AVX-512 kernel.
+#[cfg(target_arch = "x86_64")]
+const WIDE: usize = 4;
+
 #[cfg(test)]
 mod tests {
     use super::{Tiles, GROUP, BATCH};
@@ -186,7 +276,7 @@ mod tests {
             x ^= x << 17;
             (x % 2000) as f64 * 0.001 - 1.0
         };
-        for &(np, d) in &[(1usize, 1usize), (23, 3), (24, 8), (25, 9), (47, 17), (48, 30), (100, 61), (130, 100)] {
+        for &(np, d) in &[(1usize, 1usize), (23, 3), (24, 8), (25, 9), (47, 17), (48, 30), (100, 61), (130, 100), (200, 300), (700, 64)] {
             let mut p = faer::Mat::<f64>::from_fn(np, d, |_, _| next());
             if np > 5 {
                 p[(5, 0)] = f64::NAN;
@@ -195,9 +285,25 @@ mod tests {
             let q: Vec<f32> = (0..rows * d).map(|_| next() as f32).collect();
             let tiles = Tiles::new(p.as_ref());
             assert_eq!(tiles.groups, np.div_ceil(GROUP));
-            let (mut fast, mut slow) = (vec![0.0f32; rows * tiles.groups], vec![0.0f32; rows * tiles.groups]);
-            tiles.screen(&q, &mut fast);
-            tiles.screen_portable(&q, &mut slow);
+            let mut results: Vec<(&str, Vec<f32>)> = Vec::new();
+            let mut run = |name, f: &dyn Fn(&[f32], &mut [f32])| {
+                let mut v = vec![0.0f32; rows * tiles.groups];
+                f(&q, &mut v);
+                results.push((name, v));
+            };
+            run("screen", &|q, o| tiles.screen(q, o));
+            run("portable", &|q, o| tiles.screen_portable(q, o));
+            #[cfg(target_arch = "x86_64")]
+            {
+                if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
+                    // SAFETY: the features were checked just above; the lengths are the screen's.
+                    run("avx2", &|q, o| unsafe { tiles.screen_avx2(q, o) });
+                }
+                if std::arch::is_x86_feature_detected!("avx512f") {
+                    // SAFETY: as above.
+                    run("avx512", &|q, o| unsafe { tiles.screen_avx512(q, o) });
+                }
+            }
             for i in 0..rows {
                 for g in 0..tiles.groups {
                     let plain = (g * GROUP..((g + 1) * GROUP).min(np))
@@ -205,7 +311,7 @@ mod tests {
                         .filter(|v| !v.is_nan())
                         .fold(f64::INFINITY, f64::min);
                     let tol = 1e-4 * (1.0 + d as f64);
-                    for (name, v) in [("screen", fast[i * tiles.groups + g]), ("portable", slow[i * tiles.groups + g])] {
+                    for (name, v) in results.iter().map(|(n, r)| (*n, r[i * tiles.groups + g])) {
                         assert!(v.is_finite() == plain.is_finite(), "{name}: np {np} d {d} query {i} group {g}: {v} against {plain}");
                         if plain.is_finite() {
                             assert!((v as f64 - plain).abs() <= tol, "{name}: np {np} d {d} query {i} group {g}: {v} against {plain}");
