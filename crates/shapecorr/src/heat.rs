@@ -239,7 +239,8 @@ impl HeatDistanceSolver {
                     }
                 }
                 // The unit negative gradient; 0 where the gradient vanishes (or is NaN),
-                // which then adds nothing.
+                // which then adds nothing (the face's edges and cotangents are finite: `new`
+                // refuses degenerate faces).
                 let (mut x0, mut x1) = ([0.0f64; LANES], [0.0f64; LANES]);
                 for l in 0..LANES {
                     let gl = (gx[l] * gx[l] + gy[l] * gy[l]).sqrt();

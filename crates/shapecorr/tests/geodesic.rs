@@ -200,16 +200,17 @@ mod heat_and_sampling {
         assert!((d[far] - std::f64::consts::PI).abs() < 0.1, "antipode at {}", d[far]);
     }
 
-    /// Heat-method rows (the solver's `DistanceRows`, solved in blocks of 16 sources): each row
-    /// is its source's own distance (clamped at 0), 0 at the source, and close to fast
-    /// marching away from it; rows cached over the solver are the same rows.
+    /// Heat-method rows (the solver's `DistanceRows`, solved in blocks of 16 sources, the last
+    /// of 11, which the face loop's lanes of 8 pad): each row is its source's own distance
+    /// (clamped at 0), 0 at the source, and close to fast marching away from it; rows cached
+    /// over the solver are the same rows.
     #[test]
     fn heat_rows_are_single_source_distances_near_fast_marching() {
         use shapecorr::geodesic::{CachedRows, DistanceRows};
         let m = shapes::bumpy_sphere(3, 0.25);
         let n = m.num_vertices();
         let h = HeatDistanceSolver::new(&m, &HeatOptions::default()).unwrap();
-        let sources: Vec<usize> = (0..40).map(|i| (i * 37) % n).collect();
+        let sources: Vec<usize> = (0..43).map(|i| (i * 37) % n).collect();
         let rows = h.rows_each(&sources).unwrap();
         assert_eq!(rows.len(), sources.len());
         let marched = FastMarching::new(&m).distances_each(&sources).unwrap();
