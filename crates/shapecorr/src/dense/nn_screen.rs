@@ -9,7 +9,7 @@
 //! registers), so that on x86-64 with AVX2 and FMA (checked at run time) the loop is bound
 //! by the multiply-adds, not by memory. With AVX-512F (checked first) a group is one 16-lane
 //! vector and each call takes six queries against four groups (24 accumulators of the 32
-//! registers): half the instructions for the same products (0.51 of the AVX2 kernel's
+//! registers): each multiply-add covers 16 points instead of 8 (0.52 of the AVX2 kernel's
 //! samples under `perf` on dog2 -> dog3, an AMD EPYC with AVX-512). Groups are visited in
 //! blocks small enough to stay in the core's cache while every query of a block passes over
 //! them. Elsewhere a portable loop computes the same minima (up to the rounding of the sums'
@@ -27,6 +27,10 @@ const _: () = assert!(GROUP == 16, "the AVX2 and AVX-512 kernels hold a group in
 
 /// Queries per kernel call; the query rows given to [`Tiles::screen`] are a multiple of it.
 pub(crate) const BATCH: usize = 6;
+
+/// Consecutive groups per call of the AVX-512 kernel.
+#[cfg(target_arch = "x86_64")]
+const WIDE: usize = 4;
 
 /// The points in tiles of [`GROUP`], in single precision, with their squared norms.
 pub(crate) struct Tiles {
@@ -178,9 +182,7 @@ impl Tiles {
             }
         }
     }
-}
 
-impl Tiles {
     /// [`Tiles::screen`] with AVX-512F: a group is one 16-lane vector, and each kernel call
     /// takes [`BATCH`] queries against [`WIDE`] consecutive groups (24 accumulators, with the
     /// group vectors and a broadcast 29 of the 32 registers), then against the block's last
@@ -255,10 +257,6 @@ impl Tiles {
         }
     }
 }
-
-/// Consecutive groups per call of the AVX-512 kernel.
-#[cfg(target_arch = "x86_64")]
-const WIDE: usize = 4;
 
 #[cfg(test)]
 mod tests {
