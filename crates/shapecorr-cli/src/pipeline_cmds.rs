@@ -4,6 +4,7 @@
 use anyhow::{bail, Context, Result};
 use serde_json::json;
 use shapecorr::correspond::{correspond, CorrespondOptions, Correspondence, DistanceRowsMethod, ExtensionOptions, PolishOptions, Prepared, Start, HEAT_TIME_FACTOR};
+use shapecorr::dense::snap::SnapOptions;
 use shapecorr::dense::transport::TransportOptions;
 use shapecorr::dense::{DenseOptions, ZoomOutOptions};
 use shapecorr::eval::{self, ErrorStats, Evaluation, GroundTruth, MapFile};
@@ -384,6 +385,19 @@ pub struct PipelineArgs {
     /// time). Pairs above --exact-nn-max always take exact steps on the ZoomOut subsample.
     #[arg(long)]
     pub extend_exact: bool,
+    /// The last step: rounds of local rigid snapping in space (each vertex's patch of A placed
+    /// rigidly onto its images, the vertex moved to the nearest vertex of B near its image;
+    /// see "Dense map", step 11, in the README). Default 8 (0 with --sparse); 0: off.
+    #[arg(long)]
+    pub snap_rounds: Option<usize>,
+    /// The snap's patches on A: edges around each vertex, at 5,000 vertices (scaled by the
+    /// square root of the vertex count).
+    #[arg(long, default_value_t = SnapOptions::default().patch_rings)]
+    pub snap_patch_rings: usize,
+    /// The snap's search on B: edges around each current image, at 5,000 vertices (scaled by
+    /// the square root of the vertex count).
+    #[arg(long, default_value_t = SnapOptions::default().search_rings)]
+    pub snap_search_rings: usize,
     /// Pairs whose vertex counts multiply to more than this take the maps of every vertex from
     /// a search in mesh neighbourhoods (cells of A, balls on B around the cells' images)
     /// instead of the exact search over all of B; see "Meshes of more than 100k vertices" in the
@@ -558,7 +572,7 @@ impl PipelineArgs {
             o => bail!("unknown --repair-start '{o}': embedding or fit"),
         };
         let repair = Some(shapecorr::dense::repair::RepairOptions { rounds: self.repair_rounds, outlier_factor: self.repair_factor, k_start: self.repair_k_start, start: repair_start, anchor_weight: self.repair_anchor_weight, anchor_until: self.repair_anchor_until, anchor_trigger: self.repair_anchor_trigger, residual_ratio: self.repair_residual_ratio, residual_seam: !self.repair_residual_any_seam, ..Default::default() });
-        let mut opts = CorrespondOptions { sparse, k_sparse: self.k_sparse, dense, start, landmark_ratio: self.landmark_ratio, repair, kept_repair_rounds: self.kept_repair_rounds(), final_candidates: self.final_candidates, free_final: !self.no_free_final, choice, final_orientation_power: self.final_power, final_residual_power: self.final_residual_power, final_seam_power: self.final_seam_power, final_seam_floor: self.final_seam_floor, retry_seam: self.retry_seam, retry_turned: self.retry_turned, retry_residual_ratio: self.retry_residual_ratio, retry_orientation: self.retry_orientation, retry_margin: self.retry_margin, retry_starts: self.retry_starts, retry_screen_ratio: self.retry_screen_ratio, residual_gap: self.residual_gap, residual_gap_starts: self.residual_gap_starts, finish_all_seam: self.finish_all_seam, finish_all_orientation: self.finish_all_orientation, finish_all_slack: self.finish_all_slack, finish_all_starts: self.finish_all_starts, loose_starts: self.loose_starts, loose_time: self.loose_time, loose_screen_ratio: self.loose_screen_ratio, reverse_residual: self.reverse_residual(), reverse_seam: self.reverse_seam(), rows, spectral_sparse: self.spectral_sparse, refined_sparse: !self.no_refined_sparse, polish: (self.transport_iterations() > 0).then_some(PolishOptions { transport: TransportOptions { neighbours: self.transport_neighbours, epsilon: self.transport_epsilon, iterations: self.transport_iterations(), relax: self.transport_relax }, from: self.polish_from, step: self.polish_step, bidirectional: !self.polish_one_sided, ..Default::default() }), extension: (self.extend_to > 0).then_some(ExtensionOptions { to: self.extend_to, step: self.extend_step, subsample: self.extend_subsample, exact: self.extend_exact }), ..Default::default() };
+        let mut opts = CorrespondOptions { sparse, k_sparse: self.k_sparse, dense, start, landmark_ratio: self.landmark_ratio, repair, kept_repair_rounds: self.kept_repair_rounds(), final_candidates: self.final_candidates, free_final: !self.no_free_final, choice, final_orientation_power: self.final_power, final_residual_power: self.final_residual_power, final_seam_power: self.final_seam_power, final_seam_floor: self.final_seam_floor, retry_seam: self.retry_seam, retry_turned: self.retry_turned, retry_residual_ratio: self.retry_residual_ratio, retry_orientation: self.retry_orientation, retry_margin: self.retry_margin, retry_starts: self.retry_starts, retry_screen_ratio: self.retry_screen_ratio, residual_gap: self.residual_gap, residual_gap_starts: self.residual_gap_starts, finish_all_seam: self.finish_all_seam, finish_all_orientation: self.finish_all_orientation, finish_all_slack: self.finish_all_slack, finish_all_starts: self.finish_all_starts, loose_starts: self.loose_starts, loose_time: self.loose_time, loose_screen_ratio: self.loose_screen_ratio, reverse_residual: self.reverse_residual(), reverse_seam: self.reverse_seam(), rows, spectral_sparse: self.spectral_sparse, refined_sparse: !self.no_refined_sparse, polish: (self.transport_iterations() > 0).then_some(PolishOptions { transport: TransportOptions { neighbours: self.transport_neighbours, epsilon: self.transport_epsilon, iterations: self.transport_iterations(), relax: self.transport_relax }, from: self.polish_from, step: self.polish_step, bidirectional: !self.polish_one_sided, ..Default::default() }), extension: (self.extend_to > 0).then_some(ExtensionOptions { to: self.extend_to, step: self.extend_step, subsample: self.extend_subsample, exact: self.extend_exact }), snap: (self.snap_rounds() > 0).then(|| SnapOptions { rounds: self.snap_rounds(), patch_rings: self.snap_patch_rings, search_rings: self.snap_search_rings, ..SnapOptions::default() }), ..Default::default() };
         if self.light_dense() {
             // `--sparse --sparse-refine dense`: the dense map is sampled at the --fine points.
             opts.repair_samples = self.fine();
@@ -609,6 +623,10 @@ impl PipelineArgs {
         self.transport_iterations.unwrap_or(if self.light_dense() { 0 } else { TransportOptions::default().iterations })
     }
 
+    fn snap_rounds(&self) -> usize {
+        self.snap_rounds.unwrap_or(if self.light_dense() { 0 } else { SnapOptions::default().rounds })
+    }
+
     fn reverse_residual(&self) -> f64 {
         self.reverse_residual.unwrap_or(if self.light_dense() { f64::INFINITY } else { CorrespondOptions::default().reverse_residual })
     }
@@ -623,14 +641,19 @@ impl PipelineArgs {
     }
 
     fn parameters(&self) -> serde_json::Value {
-        json!({
+        let mut p = json!({
             "descriptor": self.descriptor, "metric": self.metric, "alpha": self.alpha, "coarse": self.coarse,
             "fine": self.fine(), "hierarchy_points": self.hierarchy_points(), "constraint": self.constraint, "candidates": self.candidates, "spectral_start": !self.no_spectral_start, "oriented_start": !self.no_oriented_start,
             "second_look_ratio": self.second_look_ratio(), "second_look_starts": self.second_look_starts, "second_look_oriented": self.second_look_oriented, "second_look_repair_rounds": self.second_look_repair_rounds,
             "second_look_loose": self.second_look_loose, "second_look_loose_time": self.second_look_loose_time, "second_look_loose_ratio": self.second_look_loose_ratio,
             "k_sparse": self.k_sparse, "k": self.k, "dense": !self.sparse, "k_fit": self.k_fit, "mu_lap": self.mu_lap, "mu_orient": self.mu_orient, "mu_dcomm": self.mu_dcomm, "repair_rounds": self.repair_rounds, "kept_repair_rounds": self.kept_repair_rounds(), "final_candidates": self.final_candidates, "free_final": !self.no_free_final, "repair_factor": self.repair_factor, "repair_k_start": self.repair_k_start, "repair_anchor_weight": self.repair_anchor_weight, "repair_anchor_until": self.repair_anchor_until, "repair_anchor_trigger": self.repair_anchor_trigger, "repair_residual_ratio": self.repair_residual_ratio, "repair_residual_any_seam": self.repair_residual_any_seam,
             "wks": self.wks, "landmark_times": self.landmark_times, "landmark_weight": self.landmark_weight, "zoomout": !self.no_zoomout, "zoomout_step": self.zoomout_step, "start": self.start, "start_choice": self.start_choice, "final_power": self.final_power, "final_residual_power": self.final_residual_power, "final_seam_power": self.final_seam_power, "final_seam_floor": self.final_seam_floor, "retry_seam": self.retry_seam, "retry_turned": self.retry_turned, "retry_residual_ratio": self.retry_residual_ratio, "repair_start": self.repair_start, "retry_orientation": self.retry_orientation, "retry_margin": self.retry_margin, "retry_starts": self.retry_starts, "retry_screen_ratio": self.retry_screen_ratio, "residual_gap": self.residual_gap, "residual_gap_starts": self.residual_gap_starts, "finish_all_seam": self.finish_all_seam, "finish_all_orientation": self.finish_all_orientation, "finish_all_slack": self.finish_all_slack, "finish_all_starts": self.finish_all_starts, "loose_starts": self.loose_starts, "loose_time": self.loose_time, "loose_screen_ratio": self.loose_screen_ratio, "reverse_residual": self.reverse_residual(), "reverse_seam": self.reverse_seam(), "sparse_refine": self.sparse.then_some(&self.sparse_refine), "refined_sparse": !self.sparse_alone() && (self.sparse || !self.no_refined_sparse), "landmark_ratio": self.landmark_ratio, "zoomout_subsample": self.zoomout_subsample, "transport_iterations": self.transport_iterations(), "transport_neighbours": self.transport_neighbours, "transport_epsilon": self.transport_epsilon, "transport_relax": self.transport_relax, "polish_from": self.polish_from, "polish_step": self.polish_step, "polish_bidirectional": !self.polish_one_sided, "extend_to": self.extend_to, "extend_step": self.extend_step, "extend_subsample": self.extend_subsample, "extend_exact": self.extend_exact, "rows": self.rows(), "heat_time_factor": self.heat_time_factor, "exact_nn_max": self.exact_nn_max,
-        })
+        });
+        // (Apart: one more key would pass `json!`'s recursion limit.)
+        p["snap_rounds"] = json!(self.snap_rounds());
+        p["snap_patch_rings"] = json!(self.snap_patch_rings);
+        p["snap_search_rings"] = json!(self.snap_search_rings);
+        p
     }
 }
 
@@ -767,6 +790,13 @@ fn polish_json(c: &Correspondence) -> serde_json::Value {
 fn reverse_json(c: &Correspondence) -> serde_json::Value {
     match &c.reverse {
         Some(r) => json!({"accepted": r.accepted, "residual_kept": r.residual_kept, "residual_reversed": r.residual_reversed, "orientation_kept": r.orientation_kept, "orientation_reversed": r.orientation_reversed, "distortion_kept": r.distortion_kept, "distortion_reversed": r.distortion_reversed, "seam_kept": r.seam_kept, "seam_reversed": r.seam_reversed, "by_residual": r.by_residual, "by_seam": r.by_seam, "score_kept": r.score_kept, "score_reversed": r.score_reversed, "seconds": r.seconds}),
+        None => serde_json::Value::Null,
+    }
+}
+
+fn snap_json(c: &Correspondence) -> serde_json::Value {
+    match &c.snap {
+        Some(r) => json!({"changed": r.changed, "patch_rings": r.rings.0, "search_rings": r.rings.1, "seconds": r.seconds}),
         None => serde_json::Value::Null,
     }
 }
@@ -932,6 +962,7 @@ pub fn run_match(x: &Prepared, y: &Prepared, names: (&str, &str), out: &Path, p:
             "repair": repair_json(&c),
             "polish": polish_json(&c),
             "reverse": reverse_json(&c),
+            "snap": snap_json(&c),
             "orientation_agreement": d.orientation_agreement,
             "zoomout_iterations": d.zoomout_iterations,
             "basis": [d.c_ab.nrows(), d.c_ab.ncols()],
@@ -1353,6 +1384,7 @@ fn bench_pair(ds: &Dataset, xa: &str, xb: &str, a: &Prepared, b: &Prepared, opts
         "repair": repair_json(&c),
         "polish": polish_json(&c),
         "reverse": reverse,
+        "snap": snap_json(&c),
         "finals": finals,
     });
     write_text(&pairs_dir.join(format!("{xa}-{xb}.json")), &serde_json::to_string_pretty(&json)?)?;

@@ -6,6 +6,7 @@
 //! Map direction: A to B throughout (see [`crate::dense`]).
 
 use crate::dense::repair::{mean_distortion, oriented_distortion, repair, RepairOptions, RepairRound, SampleMetric};
+use crate::dense::snap::SnapOptions;
 use crate::dense::transport::TransportOptions;
 use crate::dense::{orientation_agreement, DenseMap, DenseOptions, DenseShape, DenseSolver, VertexMap, ZoomOutOptions};
 use crate::sampling::{farthest_point_sampling, FpsOptions};
@@ -174,6 +175,14 @@ pub struct CorrespondOptions {
     /// After the reverse check, ZoomOut on to a larger basis ([`ExtensionOptions`]); None
     /// (the default): off. It needs the final ZoomOut ([`DenseOptions::zoomout`]).
     pub extension: Option<ExtensionOptions>,
+    /// The very last step: the kept map refined by local rigid snapping in space
+    /// ([`crate::dense::snap`]: each vertex's patch of A placed rigidly onto its images, the
+    /// vertex moved to the nearest vertex of B near its image), after the reverse check and the
+    /// extension, which compare and grow the maps without it. The dense map's functional maps
+    /// are then refitted to the snapped map (the M-weighted projection onto the solver's
+    /// bases; kept as they are after the extension, whose bases are larger). None: off.
+    /// Default: [`SnapOptions::default`].
+    pub snap: Option<SnapOptions>,
     /// Loose starts: the `loose_starts` cheapest sparse candidates labelled reversing are also
     /// screened with their matches as landmarks only through heat kernel maps at
     /// `loose_time` (units of area; the fit's orientation term then decides front from back).
@@ -443,7 +452,7 @@ pub enum Start {
 
 impl Default for CorrespondOptions {
     fn default() -> Self {
-        CorrespondOptions { sparse: MatchOptions { second_look: None, ..MatchOptions::default() }, k_sparse: 50, dense: Some(DenseOptions::default()), screen_candidates: 4, screen_samples: 32, start: Start::Auto, landmark_ratio: LANDMARK_RATIO, repair: Some(RepairOptions::default()), repair_samples: 64, kept_repair_rounds: KEPT_REPAIR_ROUNDS, final_candidates: 1, free_final: true, choice: StartChoice::Ranks, final_orientation_power: 4, final_residual_power: 3.0, final_seam_power: FINAL_SEAM_POWER, final_seam_floor: FINAL_SEAM_FLOOR, retry_orientation: RETRY_ORIENTATION, retry_margin: RETRY_MARGIN, retry_seam: RETRY_SEAM, retry_turned: RETRY_TURNED, retry_residual_ratio: RETRY_RESIDUAL_RATIO, retry_starts: RETRY_STARTS, retry_screen_ratio: RETRY_SCREEN_RATIO, residual_gap: RESIDUAL_GAP, residual_gap_starts: RESIDUAL_GAP_STARTS, finish_all_seam: FINISH_ALL_SEAM, finish_all_orientation: FINISH_ALL_ORIENTATION, finish_all_slack: FINISH_ALL_SLACK, finish_all_starts: FINISH_ALL_STARTS, spectral_sparse: false, refined_sparse: true, polish: Some(PolishOptions::default()), extension: None, loose_starts: LOOSE_STARTS, loose_time: LOOSE_TIME, loose_screen_ratio: LOOSE_SCREEN_RATIO, reverse_residual: REVERSE_RESIDUAL, reverse_seam: REVERSE_SEAM, rows: DistanceRowsMethod::Heat { time_factor: HEAT_TIME_FACTOR } }
+        CorrespondOptions { sparse: MatchOptions { second_look: None, ..MatchOptions::default() }, k_sparse: 50, dense: Some(DenseOptions::default()), screen_candidates: 4, screen_samples: 32, start: Start::Auto, landmark_ratio: LANDMARK_RATIO, repair: Some(RepairOptions::default()), repair_samples: 64, kept_repair_rounds: KEPT_REPAIR_ROUNDS, final_candidates: 1, free_final: true, choice: StartChoice::Ranks, final_orientation_power: 4, final_residual_power: 3.0, final_seam_power: FINAL_SEAM_POWER, final_seam_floor: FINAL_SEAM_FLOOR, retry_orientation: RETRY_ORIENTATION, retry_margin: RETRY_MARGIN, retry_seam: RETRY_SEAM, retry_turned: RETRY_TURNED, retry_residual_ratio: RETRY_RESIDUAL_RATIO, retry_starts: RETRY_STARTS, retry_screen_ratio: RETRY_SCREEN_RATIO, residual_gap: RESIDUAL_GAP, residual_gap_starts: RESIDUAL_GAP_STARTS, finish_all_seam: FINISH_ALL_SEAM, finish_all_orientation: FINISH_ALL_ORIENTATION, finish_all_slack: FINISH_ALL_SLACK, finish_all_starts: FINISH_ALL_STARTS, spectral_sparse: false, refined_sparse: true, polish: Some(PolishOptions::default()), extension: None, snap: Some(SnapOptions::default()), loose_starts: LOOSE_STARTS, loose_time: LOOSE_TIME, loose_screen_ratio: LOOSE_SCREEN_RATIO, reverse_residual: REVERSE_RESIDUAL, reverse_seam: REVERSE_SEAM, rows: DistanceRowsMethod::Heat { time_factor: HEAT_TIME_FACTOR } }
     }
 }
 
@@ -503,8 +512,20 @@ pub struct Correspondence {
     pub polish: Option<PolishReport>,
     /// What the reverse check did (None when it did not run).
     pub reverse: Option<ReverseReport>,
+    /// What the snap did ([`CorrespondOptions::snap`]; None when off or without a dense map).
+    pub snap: Option<SnapReport>,
     /// `(stage, seconds)`.
     pub timings: Vec<(String, f64)>,
+}
+
+/// What the snap did ([`CorrespondOptions::snap`], [`crate::dense::snap::snap`]).
+#[derive(Clone, Debug)]
+pub struct SnapReport {
+    /// Images changed in each round that ran.
+    pub changed: Vec<usize>,
+    /// The ring counts used: patches on A, searches on B.
+    pub rings: (usize, usize),
+    pub seconds: f64,
 }
 
 /// One start taken to the full dense map (see [`Correspondence::finals`]).
@@ -680,6 +701,7 @@ fn correspond_with(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progres
     let mut chosen = None;
     let mut polish = None;
     let mut reverse = None;
+    let mut snap_report = None;
     let mut repair_rounds = Vec::new();
     let mut finals: Vec<FinalMap> = Vec::new();
     if let Some(d) = &opts.dense {
@@ -1006,7 +1028,7 @@ fn correspond_with(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progres
                     if by_residual || by_seam {
                         let t = Instant::now();
                         progress(&format!("dense stage: WKS residual {kept_residual:.3}, seam {kept_seam:.2}: matching B to A too"));
-                        let ropts = CorrespondOptions { reverse_residual: f64::INFINITY, reverse_seam: f64::INFINITY, refined_sparse: false, extension: None, ..opts.clone() };
+                        let ropts = CorrespondOptions { reverse_residual: f64::INFINITY, reverse_seam: f64::INFINITY, refined_sparse: false, extension: None, snap: None, ..opts.clone() };
                         let rc = correspond_with(b, a, &ropts, &mut |m: &str| progress(&format!("reverse (B to A): {m}")), rows_b, rows_a)?;
                         if let Some(rd) = rc.dense {
                             let map = VertexMap { images: invert_map(&a.pairs, &rd.map.images, REVERSE_BASIS) };
@@ -1056,6 +1078,30 @@ fn correspond_with(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progres
                         timings.push(("extension".to_string(), t.elapsed().as_secs_f64()));
                     }
                 }
+                // The snap: local rigid snapping in space, last (after the reverse check and
+                // the extension, which compare and grow the maps without it).
+                if let Some(so) = opts.snap.as_ref().filter(|so| so.rounds > 0) {
+                    let t = Instant::now();
+                    progress("dense stage: local rigid snapping");
+                    let snapped = crate::dense::snap::snap(&a.mesh, &b.mesh, &dm.map.images, so)?;
+                    if snapped.changed.first().is_some_and(|&c| c > 0) {
+                        if let Some(c_ba) = solver.pullback_fmap(&snapped.images, dm.c_ba.nrows(), dm.c_ba.ncols()) {
+                            dm.c_ab = c_ba.transpose().to_owned();
+                            dm.c_ba = c_ba;
+                        }
+                        dm.orientation_agreement = orientation_agreement(&a.mesh, &b.mesh, &snapped.images);
+                        dm.map = VertexMap { images: snapped.images };
+                        // (The refined candidate reads the distortion and the residual.)
+                        if opts.refined_sparse && distortion.is_finite() {
+                            distortion = mean_distortion(&repair_metric.distortion(rows_b, b.area(), &dm.map.images)?.1);
+                        }
+                        if let Some(w) = wks_residual.as_ref() {
+                            res = w.of(&dm.map.images);
+                        }
+                    }
+                    snap_report = Some(SnapReport { changed: snapped.changed, rings: snapped.rings, seconds: t.elapsed().as_secs_f64() });
+                    timings.push(("snap".to_string(), t.elapsed().as_secs_f64()));
+                }
                 if opts.refined_sparse {
                     let t = Instant::now();
                     let cand = refined_candidate(a, b, &pa, &pb, &repair_metric.samples, &dm, distortion, opts.sparse.alpha, res, screening[ci].source.is_none())?;
@@ -1070,7 +1116,7 @@ fn correspond_with(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progres
             Ok(())
         })?;
     }
-    Ok(Correspondence { sparse, screening, dense, chosen, repair: repair_rounds, finals, polish, reverse, timings })
+    Ok(Correspondence { sparse, screening, dense, chosen, repair: repair_rounds, finals, polish, reverse, snap: snap_report, timings })
 }
 
 /// Of the maps `(score, seam)`, the one with the shortest seam among those that score below

@@ -3,6 +3,7 @@
 
 use shapecorr::correspond::{correspond, CorrespondOptions, DistanceRowsMethod, ExtensionOptions, Prepared, StartChoice, WksResidual};
 use shapecorr::dense::nn::nearest_rows;
+use shapecorr::dense::snap::{snap, SnapOptions};
 use shapecorr::dense::{dense_map, orientation_agreement, DenseMap, DenseOptions, DenseShape, VertexMap};
 use shapecorr::eval::{self, ErrorStats, GroundTruth, MapFile};
 use shapecorr::geodesic::FastMarching;
@@ -1070,4 +1071,29 @@ fn the_kept_maps_further_repair_round_is_its_second_round() {
         }
     }
     assert!(exercised > 0, "no fixture accepted its first repair round");
+}
+
+/// The snap (`CorrespondOptions::snap`) is the pipeline's last step: its map is the library's
+/// snap of the map the pipeline keeps without it (nothing before it changes), it is reported,
+/// and the functional maps are refitted to the snapped map (`c_ab = c_ba^T`, `k x k`).
+#[test]
+fn the_snap_is_the_last_step_of_the_pipeline() {
+    // A bumpy sphere and its permuted copy with every coordinate jittered: the spectral map is
+    // close to the truth but not exact.
+    let (pa, pb) = perturbed_sphere(3, 0.05);
+    let with = correspond(&pa, &pb, &quick_options(), &mut |_| {}).unwrap();
+    let without = correspond(&pa, &pb, &CorrespondOptions { snap: None, ..quick_options() }, &mut |_| {}).unwrap();
+    assert!(without.snap.is_none());
+    let report = with.snap.as_ref().expect("the snap ran");
+    let (dw, d0) = (with.dense.as_ref().unwrap(), without.dense.as_ref().unwrap());
+    let expected = snap(&pa.mesh, &pb.mesh, &d0.map.images, &SnapOptions::default()).unwrap();
+    assert_eq!(dw.map.images, expected.images);
+    assert_eq!(report.changed, expected.changed);
+    assert!(report.changed[0] > 0, "the jittered copy's map moved: {:?}", report.changed);
+    // The same finished maps before it.
+    assert_eq!(with.finals.iter().map(|f| &f.map.images).collect::<Vec<_>>(), without.finals.iter().map(|f| &f.map.images).collect::<Vec<_>>());
+    let k = d0.c_ba.nrows();
+    assert_eq!((dw.c_ba.nrows(), dw.c_ba.ncols()), (k, k));
+    assert!((0..k).all(|i| (0..k).all(|j| dw.c_ab[(j, i)] == dw.c_ba[(i, j)])));
+    assert!(dw.c_ba != d0.c_ba, "the functional map is refitted to the snapped map");
 }

@@ -20,6 +20,7 @@ pub mod operators;
 pub mod local_nn;
 pub mod repair;
 pub mod seam;
+pub mod snap;
 pub mod symmetry;
 pub mod transport;
 pub mod zoomout;
@@ -513,6 +514,28 @@ impl<'a> DenseSolver<'a> {
             }
         };
         self.dense_map_of(c_ba, images, iterations, t.elapsed().as_secs_f64())
+    }
+
+    /// The functional map (`ka x kb`, B to A coefficients) of the pull-back by `images` (A to
+    /// B) in the solver's area-normalised bases: the M-weighted projection
+    /// `phi_a[:, :ka]^T (M_a / area) phi_b[images, :kb]`. None when `ka` or `kb` exceeds the
+    /// solver's basis, or `images` is not a map of A's vertices into B's.
+    pub fn pullback_fmap(&self, images: &[usize], ka: usize, kb: usize) -> Option<Mat<f64>> {
+        let ok = ka <= self.pa.ncols() && kb <= self.pb.ncols() && images.len() == self.pa.nrows() && images.iter().all(|&j| j < self.pb.nrows());
+        if !ok {
+            return None;
+        }
+        // In blocks of rows, so that no `nA x k` copy is made.
+        let block = 4096;
+        let n = images.len();
+        let mut c = Mat::<f64>::zeros(ka, kb);
+        for lo in (0..n).step_by(block) {
+            let hi = (lo + block).min(n);
+            let wa = Mat::from_fn(hi - lo, ka, |r, i| self.pa[(lo + r, i)] * self.ma[lo + r]);
+            let pb = Mat::from_fn(hi - lo, kb, |r, j| self.pb[(images[lo + r], j)]);
+            faer::linalg::matmul::matmul(c.as_mut(), faer::Accum::Add, wa.transpose(), pb.as_ref(), 1.0, faer::Par::Seq);
+        }
+        Some(c)
     }
 
     /// The dense map of `images` (A to B) and `c_ba` after `iterations` ZoomOut steps that
