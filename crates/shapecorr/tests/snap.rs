@@ -50,9 +50,15 @@ fn the_true_map_of_a_moved_scaled_permuted_copy_is_a_fixed_point() {
     let perm = Rng::new(3).permutation(a.num_vertices());
     // B: the copy with its vertices permuted, rotated, moved and twice as large.
     let b = moved(&a.permuted(&perm), 2.0);
-    let s = snap(&a, &b, &perm, &rings_at(a.num_vertices(), 2, 4)).unwrap();
+    let s = snap(&a, &b, &perm, &rings_at(a.num_vertices(), 3, 4)).unwrap();
     assert_eq!(s.images, perm);
     assert_eq!(s.changed, vec![0]);
+    // The same with B's faces turned the other way (its normals inward): the normal term
+    // follows B's orientation.
+    let mut flipped = b.clone();
+    flipped.faces.iter_mut().for_each(|f| f.swap(1, 2));
+    let s = snap(&a, &flipped, &perm, &SnapOptions { normal_weight: 0.05, ..rings_at(a.num_vertices(), 3, 4) }).unwrap();
+    assert_eq!(s.images, perm);
 }
 
 #[test]
@@ -101,6 +107,10 @@ fn bad_maps_are_refused() {
     out[5] = n + 3;
     let range = snap(&a, &a, &out, &SnapOptions::default()).unwrap_err().to_string();
     assert!(range.contains("vertex 5") && range.contains(&(n + 3).to_string()), "{range}");
+    for w in [f64::NAN, -1.0, f64::INFINITY] {
+        let e = snap(&a, &a, &id, &SnapOptions { normal_weight: w, ..SnapOptions::default() }).unwrap_err().to_string();
+        assert!(e.contains("normal weight"), "{e}");
+    }
     // 0 rounds: unchanged.
     let s = snap(&a, &a, &id, &SnapOptions { rounds: 0, ..SnapOptions::default() }).unwrap();
     assert_eq!((s.images, s.changed.len()), (id, 0));

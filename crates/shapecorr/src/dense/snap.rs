@@ -8,13 +8,23 @@
 //!    the images of its vertices by the best rigid motion (rotation `R_i`, translation `t_i`,
 //!    least squares over the patch with equal weights; Horn's unit-quaternion solution, so
 //!    `R_i` is a proper rotation): `x'_i = R_i x_i + t_i`;
-//! 2. its new image is the vertex of B nearest to `x'_i` in space among those within
-//!    `search_rings` edges of its current image (the current image wins ties).
+//! 2. its new image is the vertex `j` of B with the lowest score `|x'_i - y_j|^2 +
+//!    normal_weight * area_B * |R_i n_i - n_j|^2` (unit vertex normals; B's are flipped when
+//!    they face away from A's turned normals over the first round's placements) among those
+//!    within `search_rings` edges of its current image, which stays when none scores lower.
 //!
 //! Both steps of a round use the images of the round before. The rounds stop early when no
 //! image changes. A's positions are first scaled by `sqrt(area_B / area_A)` (a rigid motion
-//! cannot absorb a difference of scale). The neighbourhoods are breadth-first searches on the
-//! edge graphs, made per query, so memory is `O(V)` besides the meshes.
+//! cannot absorb a difference of scale).
+//!
+//! Cost: the patches are kept (`O(V p)` memory for patches of `p` vertices; patches of more
+//! than `max_patch` vertices are thinned to that many, evenly spaced in breadth-first order,
+//! which large meshes need: 3 rings become 14 at 111,500 vertices, about 630 vertices); a round
+//! recomputes only the vertices whose patch holds an image that changed in the round before;
+//! the search takes the vertices of B within the current image's score of `x'_i` in space (a
+//! uniform grid), best first, and the first that a breadth-first search from the image
+//! reaches within `search_rings` edges is the answer (the ball's best, up to exact ties of
+//! score), so a ball is rarely searched whole.
 //!
 //! Conventions: the map goes **from A to B** (`images[i]` is the 0-based vertex of B matched to
 //! vertex `i` of A; length `nA`); positions are in each mesh's units; ring counts are edges
@@ -36,15 +46,23 @@ pub struct SnapOptions {
     pub patch_rings: usize,
     /// Radius of the search on B around the current image, in edges (at `reference_vertices`).
     pub search_rings: usize,
+    /// Weight of the normals in the search, in units of B's area: a vertex `j` of B scores
+    /// `|x'_i - y_j|^2 + normal_weight * area_B * |R_i n_i - n_j|^2` (unit vertex normals,
+    /// `n_i` of A turned by its patch's rotation). 0: positions only.
+    pub normal_weight: f64,
     /// Vertex count at which the ring counts apply as given.
     pub reference_vertices: usize,
+    /// Patches of more vertices are thinned to this many, evenly spaced in breadth-first
+    /// order (the vertex itself first), which keeps their spread over the rings (at least 4).
+    pub max_patch: usize,
 }
 
 impl Default for SnapOptions {
-    /// 8 rounds, patches of 2 rings, searches of 4 rings at 5,000 vertices (measured on the
-    /// benchmark meshes; see the README's "Dense map", step 11).
+    /// 8 rounds, patches of 3 rings (about 37 vertices: never thinned at 5,000 vertices),
+    /// searches of 4 rings at 5,000 vertices, normal weight 0.002, patches of at most 64
+    /// vertices (measured on the benchmark meshes; see the README's "Dense map", step 11).
     fn default() -> Self {
-        SnapOptions { rounds: 8, patch_rings: 2, search_rings: 4, reference_vertices: 5000 }
+        SnapOptions { rounds: 8, patch_rings: 3, search_rings: 4, normal_weight: 0.002, reference_vertices: 5000, max_patch: 64 }
     }
 }
 
@@ -69,7 +87,8 @@ pub fn scaled_rings(rings: usize, n: usize, reference: usize) -> usize {
 }
 
 /// Refines `images` (A to B) by local rigid snapping (see the module documentation).
-/// Errors: `images` not of length `nA`, or holding a vertex outside B.
+/// Errors: `images` not of length `nA`, or holding a vertex outside B; a normal weight that is
+/// negative, infinite or NaN.
 pub fn snap(a: &Mesh, b: &Mesh, images: &[usize], opts: &SnapOptions) -> Result<Snapped> {
     let (na, nb) = (a.num_vertices(), b.num_vertices());
     if images.len() != na {
@@ -84,39 +103,58 @@ pub fn snap(a: &Mesh, b: &Mesh, images: &[usize], opts: &SnapOptions) -> Result<
     if opts.rounds == 0 || na == 0 {
         return Ok(Snapped { images: current, changed, rings });
     }
+    if !(opts.normal_weight >= 0.0 && opts.normal_weight.is_finite()) {
+        return Err(Error::InvalidArgument(format!("snap: normal weight {} (must be a finite number >= 0)", opts.normal_weight)));
+    }
     let scale = (b.area() / a.area()).sqrt();
     let scale = if scale.is_finite() && scale > 0.0 { scale } else { 1.0 };
     let xa: Vec<[f64; 3]> = a.positions.iter().map(|p| [p[0] * scale, p[1] * scale, p[2] * scale]).collect();
     let yb = &b.positions;
+    let (na_normals, mut nb_normals) = (unit_normals(a), unit_normals(b));
+    let wn = opts.normal_weight * b.area();
     let ((na_nbrs, nb_nbrs), grid) = rayon::join(|| rayon::join(|| vertex_neighbors(na, &a.faces), || vertex_neighbors(nb, &b.faces)), || Grid::new(yb));
-    let patches = Patches::new(&na_nbrs, rings.0);
+    let patches = Patches::new(&na_nbrs, rings.0, opts.max_patch.max(4));
+    let owners = patches.owners();
     // Vertices whose patch holds an image changed in the round before (every vertex in the
-    // first round): the others would find the same placement and the same image again, since
-    // a patch's vertices are those within its rings (a symmetric relation).
+    // first round): the others would find the same placement and the same image again.
     let mut active: Vec<usize> = (0..na).collect();
-    for _ in 0..opts.rounds {
+    for round in 0..opts.rounds {
         let prev = &current;
+        let placements: Vec<([f64; 3], [f64; 3])> = active.par_iter().map(|&i| placed(&xa, &na_normals, yb, prev, patches.of(i), i)).collect();
+        if round == 0 && wn > 0.0 {
+            // B's normals are flipped when they face away from A's turned normals where the
+            // map puts them (a mesh oriented the other way).
+            let agreement: f64 = active.iter().zip(&placements).map(|(&i, (_, n))| dot(n, &nb_normals[prev[i]])).sum();
+            if agreement < 0.0 {
+                nb_normals.iter_mut().for_each(|n| *n = [-n[0], -n[1], -n[2]]);
+            }
+        }
+        let nb_normals = &nb_normals;
         let moved: Vec<(usize, usize)> = active
             .par_iter()
+            .zip(placements.par_iter())
             .map_init(
-                || Ball::new(nb),
-                |ball_b, &i| {
-                    let target = placed(&xa, yb, prev, patches.of(i), i);
-                    // The nearest vertex of B in space is the ball's nearest when the ball
-                    // holds it (the usual case, found by a search that stops there);
-                    // otherwise the whole ball is scanned.
-                    let nearest = grid.nearest(yb, &target);
-                    if nearest == prev[i] || ball_b.reaches(&nb_nbrs, prev[i], rings.1, nearest) {
-                        return (i, nearest);
+                || (Ball::new(nb), Vec::new()),
+                |(ball, near), (&i, (x, n))| {
+                    let score = |j: usize| dist2(x, &yb[j]) + wn * dist2(n, &nb_normals[j]);
+                    // The ball's best vertex scores below the current image, so it lies within
+                    // that score of the placed point in space (a grid query). The best of
+                    // those is the answer when the ball holds it (a search from the image that
+                    // stops there); otherwise that search has covered the whole ball, and the
+                    // best of those it marked is.
+                    let here = score(prev[i]);
+                    near.clear();
+                    grid.within(yb, x, here, near);
+                    let better = |p: &(f64, usize), q: &(f64, usize)| p.0 < q.0 || (p.0 == q.0 && p.1 < q.1);
+                    near.retain(|&j| score(j) < here);
+                    let Some(first) = near.iter().map(|&j| (score(j), j)).reduce(|p, q| if better(&q, &p) { q } else { p }) else {
+                        return (i, prev[i]);
+                    };
+                    if ball.reaches(&nb_nbrs, prev[i], rings.1, first.1) {
+                        return (i, first.1);
                     }
-                    let mut best = (dist2(&target, &yb[prev[i]]), prev[i]);
-                    for &j in ball_b.order() {
-                        let d = dist2(&target, &yb[j]);
-                        if d < best.0 {
-                            best = (d, j);
-                        }
-                    }
-                    (i, best.1)
+                    let held = near.iter().filter(|&&j| ball.holds(j)).map(|&j| (score(j), j)).reduce(|p, q| if better(&q, &p) { q } else { p });
+                    (i, held.map_or(prev[i], |h| h.1))
                 },
             )
             .filter(|&(i, j)| j != prev[i])
@@ -128,7 +166,7 @@ pub fn snap(a: &Mesh, b: &Mesh, images: &[usize], opts: &SnapOptions) -> Result<
         let mut flag = vec![false; na];
         for &(i, j) in &moved {
             current[i] = j;
-            for &v in patches.of(i) {
+            for &v in owners.of(i) {
                 flag[v as usize] = true;
             }
         }
@@ -138,19 +176,20 @@ pub fn snap(a: &Mesh, b: &Mesh, images: &[usize], opts: &SnapOptions) -> Result<
 }
 
 /// Every vertex's patch (the vertices within `rings` edges, itself first, in breadth-first
-/// order), kept for all rounds: `O(V p)` memory for patches of `p` vertices (19 on average
-/// for 2 rings at 5,000 vertices, about 270 for the 9 rings of 111,500 vertices).
+/// order; thinned to `max` evenly spaced ones when larger), kept for all rounds: `O(V p)`
+/// memory for patches of `p` vertices (37 on average for 3 rings at 5,000 vertices; at most
+/// `max`).
 struct Patches {
     starts: Vec<usize>,
     members: Vec<u32>,
 }
 
 impl Patches {
-    fn new(nbrs: &[Vec<usize>], rings: usize) -> Patches {
+    fn new(nbrs: &[Vec<usize>], rings: usize, max: usize) -> Patches {
         let n = nbrs.len();
         // Two passes (the sizes, then the members written in place), so that the members are
         // held once.
-        let lens: Vec<usize> = (0..n).into_par_iter().map_init(|| Ball::new(n), |ball, v| ball.around(nbrs, v, rings).len()).collect();
+        let lens: Vec<usize> = (0..n).into_par_iter().map_init(|| Ball::new(n), |ball, v| ball.around(nbrs, v, rings).len().min(max)).collect();
         let mut starts = Vec::with_capacity(n + 1);
         starts.push(0);
         for l in &lens {
@@ -171,8 +210,10 @@ impl Patches {
             |ball, (range, out)| {
                 let mut k = 0;
                 for v in range {
-                    for &w in ball.around(nbrs, v, rings) {
-                        out[k] = w as u32;
+                    let all = ball.around(nbrs, v, rings);
+                    let m = all.len().min(max);
+                    for t in 0..m {
+                        out[k] = all[t * all.len() / m] as u32;
                         k += 1;
                     }
                 }
@@ -181,14 +222,35 @@ impl Patches {
         Patches { starts, members }
     }
 
+    /// The transposed relation: for each vertex, the vertices whose patch holds it.
+    fn owners(&self) -> Patches {
+        let n = self.starts.len() - 1;
+        let mut starts = vec![0usize; n + 1];
+        for &m in &self.members {
+            starts[m as usize + 1] += 1;
+        }
+        for v in 0..n {
+            starts[v + 1] += starts[v];
+        }
+        let mut fill = starts.clone();
+        let mut members = vec![0u32; self.members.len()];
+        for v in 0..n {
+            for &m in self.of(v) {
+                members[fill[m as usize]] = v as u32;
+                fill[m as usize] += 1;
+            }
+        }
+        Patches { starts, members }
+    }
+
     fn of(&self, v: usize) -> &[u32] {
         &self.members[self.starts[v]..self.starts[v + 1]]
     }
 }
 
-/// The position of vertex `i` of A (positions `xa`) after the best rigid motion of its patch
-/// onto the patch's images (`yb[images[v]]`).
-fn placed(xa: &[[f64; 3]], yb: &[[f64; 3]], images: &[usize], patch: &[u32], i: usize) -> [f64; 3] {
+/// The position of vertex `i` of A (positions `xa`, unit normals `na`) after the best rigid
+/// motion of its patch onto the patch's images (`yb[images[v]]`), and its normal turned by it.
+fn placed(xa: &[[f64; 3]], na: &[[f64; 3]], yb: &[[f64; 3]], images: &[usize], patch: &[u32], i: usize) -> ([f64; 3], [f64; 3]) {
     let n = patch.len() as f64;
     let (mut mx, mut my) = ([0.0; 3], [0.0; 3]);
     for &v in patch {
@@ -216,13 +278,29 @@ fn placed(xa: &[[f64; 3]], yb: &[[f64; 3]], images: &[usize], patch: &[u32], i: 
     }
     let rot = best_rotation(&h);
     let d = [xa[i][0] - mx[0], xa[i][1] - mx[1], xa[i][2] - mx[2]];
-    let mut out = my;
+    let (mut out, mut normal) = (my, [0.0; 3]);
     for r in 0..3 {
         for c in 0..3 {
             out[r] += rot[r][c] * d[c];
+            normal[r] += rot[r][c] * na[i][c];
         }
     }
-    out
+    (out, normal)
+}
+
+/// Unit vertex normals (area-weighted face normals; zero where they vanish).
+fn unit_normals(m: &Mesh) -> Vec<[f64; 3]> {
+    m.vertex_normals()
+        .into_iter()
+        .map(|n| {
+            let l = dot(&n, &n).sqrt();
+            if l > 0.0 && l.is_finite() { [n[0] / l, n[1] / l, n[2] / l] } else { [0.0; 3] }
+        })
+        .collect()
+}
+
+fn dot(p: &[f64; 3], q: &[f64; 3]) -> f64 {
+    p[0] * q[0] + p[1] * q[1] + p[2] * q[2]
 }
 
 /// The rotation `R` maximising `sum (y - my) . R (x - mx)` for the cross-covariance
@@ -326,12 +404,14 @@ impl Grid {
         if p.is_empty() {
             return Grid { origin: [0.0; 3], cell: 1.0, dims: [1; 3], starts: vec![0, 0], points: Vec::new() };
         }
-        let extent: Vec<f64> = (0..3).map(|c| (hi[c] - lo[c]).max(0.0)).collect();
-        let volume = extent.iter().map(|e| e.max(1e-12)).product::<f64>();
-        // About one point per cell, at least 1e-12 of the largest extent.
-        let largest = extent.iter().cloned().fold(0.0, f64::max);
-        let cell = (volume / p.len() as f64).cbrt().max(largest * 1e-6).max(f64::MIN_POSITIVE);
-        let dims = [0, 1, 2].map(|c| ((extent[c] / cell).floor() as usize + 1).min(1 << 10));
+        let mut extent: Vec<f64> = (0..3).map(|c| (hi[c] - lo[c]).max(0.0)).collect();
+        let n = p.len() as f64;
+        // About one point per cell for points filling the box or a face of it (a surface can
+        // be flat), and at most 1,024 cells along an axis.
+        let volume = extent.iter().product::<f64>();
+        extent.sort_by(f64::total_cmp);
+        let cell = (volume / n).cbrt().max((extent[1] * extent[2] / n).sqrt()).max(extent[2] / 1024.0).max(f64::MIN_POSITIVE);
+        let dims = [0, 1, 2].map(|c| ((hi[c] - lo[c]).max(0.0) / cell).floor() as usize + 1);
         let mut g = Grid { origin: lo, cell, dims, starts: Vec::new(), points: Vec::new() };
         let cells = dims[0] * dims[1] * dims[2];
         let of: Vec<usize> = p.iter().map(|q| g.index(g.cell_of(q))).collect();
@@ -363,45 +443,33 @@ impl Grid {
         (c[2] * self.dims[1] + c[1]) * self.dims[0] + c[0]
     }
 
-    /// The point of `p` (the points the grid was built from) nearest to `q` (the first in the
-    /// grid's order among equals). Shells of cells around `q`'s cell are searched until no
-    /// further cell can hold a nearer point: a cell `r + 1` cells away along an axis is at
-    /// least `r` cell sizes away, also for `q` outside the grid.
-    fn nearest(&self, p: &[[f64; 3]], q: &[f64; 3]) -> usize {
-        let c = self.cell_of(q);
-        let mut best = (f64::INFINITY, usize::MAX);
-        let max_r = self.dims.iter().copied().max().unwrap_or(1);
-        for r in 0..=max_r {
-            let (x0, x1) = (c[0].saturating_sub(r), (c[0] + r).min(self.dims[0] - 1));
-            let (y0, y1) = (c[1].saturating_sub(r), (c[1] + r).min(self.dims[1] - 1));
-            let (z0, z1) = (c[2].saturating_sub(r), (c[2] + r).min(self.dims[2] - 1));
-            for z in z0..=z1 {
-                for y in y0..=y1 {
-                    let on_shell_yz = z.abs_diff(c[2]) == r || y.abs_diff(c[1]) == r;
-                    let mut x = x0;
-                    while x <= x1 {
-                        if on_shell_yz || x.abs_diff(c[0]) == r {
-                            let cell = self.index([x, y, z]);
-                            for &v in &self.points[self.starts[cell]..self.starts[cell + 1]] {
-                                let d = dist2(q, &p[v]);
-                                if d < best.0 || (d == best.0 && v < best.1) {
-                                    best = (d, v);
-                                }
-                            }
-                            x += 1;
-                        } else {
-                            // Inside the shell: jump to its far side.
-                            x = c[0] + r;
-                        }
-                    }
+    /// Appends to `out` the points of `p` (the points the grid was built from) closer to `q`
+    /// than `sqrt(r2)`, in the grid's order: the cells that the cube of that half-width
+    /// around `q` overlaps are scanned.
+    fn within(&self, p: &[[f64; 3]], q: &[f64; 3], r2: f64, out: &mut Vec<usize>) {
+        if !(r2 > 0.0) {
+            return;
+        }
+        let r = r2.sqrt();
+        let mut lo = [0usize; 3];
+        let mut hi = [0usize; 3];
+        for c in 0..3 {
+            let a = ((q[c] - r - self.origin[c]) / self.cell).floor();
+            let b = ((q[c] + r - self.origin[c]) / self.cell).floor();
+            if !(b >= 0.0) || !(a <= (self.dims[c] - 1) as f64) {
+                return;
+            }
+            lo[c] = if a > 0.0 { a as usize } else { 0 };
+            hi[c] = (b as usize).min(self.dims[c] - 1);
+        }
+        for z in lo[2]..=hi[2] {
+            for y in lo[1]..=hi[1] {
+                for x in lo[0]..=hi[0] {
+                    let cell = self.index([x, y, z]);
+                    out.extend(self.points[self.starts[cell]..self.starts[cell + 1]].iter().filter(|&&v| dist2(q, &p[v]) < r2));
                 }
             }
-            let reach = r as f64 * self.cell;
-            if best.1 != usize::MAX && best.0 <= reach * reach {
-                break;
-            }
         }
-        best.1
     }
 }
 
@@ -423,9 +491,10 @@ impl Ball {
         self.search(nbrs, start, rings, Some(goal))
     }
 
-    /// The vertices of the last complete search, in breadth-first order.
-    fn order(&self) -> &[usize] {
-        &self.order
+    /// Whether `v` was reached by the last search (after a search that did not stop early:
+    /// whether `v` lies in its ball).
+    fn holds(&self, v: usize) -> bool {
+        self.stamp[v] == self.current
     }
 
     /// The vertices within `rings` edges of `start` (itself first), in breadth-first order.
@@ -514,7 +583,7 @@ mod tests {
     }
 
     #[test]
-    fn grid_nearest_is_the_plain_scan_inside_and_outside_the_points_box() {
+    fn grid_query_is_the_plain_scan_inside_and_outside_the_points_box() {
         let mut rng = crate::util::Rng::new(4);
         // Points on a sphere (a surface, as the grid is used for) and on a flat square (a box
         // of zero depth).
@@ -524,14 +593,22 @@ mod tests {
             [v[0] / n, v[1] / n, v[2] / n]
         }).collect();
         let flat: Vec<[f64; 3]> = (0..500).map(|_| [rng.uniform(), rng.uniform(), 0.0]).collect();
+        let mut out = Vec::new();
         for pts in [sphere, flat] {
             let g = Grid::new(&pts);
+            let mut found = 0;
             for k in 0..400 {
                 let s = if k % 4 == 0 { 3.0 } else { 1.1 };
                 let q = [s * (rng.uniform() - 0.5) * 2.0, s * (rng.uniform() - 0.5) * 2.0, s * (rng.uniform() - 0.5) * 2.0];
-                let plain = (0..pts.len()).min_by(|&x, &y| dist2(&q, &pts[x]).total_cmp(&dist2(&q, &pts[y]))).unwrap();
-                assert_eq!(g.nearest(&pts, &q), plain, "query {q:?}");
+                let r2 = [0.0001, 0.01, 0.3, 4.0][k % 4];
+                out.clear();
+                g.within(&pts, &q, r2, &mut out);
+                out.sort_unstable();
+                let plain: Vec<usize> = (0..pts.len()).filter(|&v| dist2(&q, &pts[v]) < r2).collect();
+                assert_eq!(out, plain, "query {q:?}, r2 {r2}");
+                found += plain.len();
             }
+            assert!(found > 1000, "the queries found points: {found}");
         }
     }
 
@@ -543,7 +620,68 @@ mod tests {
         assert_eq!(ball.around(&nbrs, 4, 2), &[4, 3, 5, 2, 6]);
         assert!(ball.reaches(&nbrs, 4, 2, 6) && ball.reaches(&nbrs, 4, 0, 4));
         assert!(!ball.reaches(&nbrs, 4, 2, 7));
-        assert_eq!(ball.order(), &[4, 3, 5, 2, 6]);
+        // After a search that did not stop early, its marks are the ball.
+        assert_eq!((0..10).filter(|&v| ball.holds(v)).collect::<Vec<_>>(), vec![2, 3, 4, 5, 6]);
+    }
+
+    /// The snap without its shortcuts: every vertex every round, every ball scanned whole.
+    fn snap_plain(a: &Mesh, b: &Mesh, images: &[usize], opts: &SnapOptions) -> Vec<usize> {
+        let (na, nb) = (a.num_vertices(), b.num_vertices());
+        let rings = (scaled_rings(opts.patch_rings, na, opts.reference_vertices), scaled_rings(opts.search_rings, nb, opts.reference_vertices));
+        let scale = (b.area() / a.area()).sqrt();
+        let xa: Vec<[f64; 3]> = a.positions.iter().map(|p| [p[0] * scale, p[1] * scale, p[2] * scale]).collect();
+        let (nan, mut nbn) = (unit_normals(a), unit_normals(b));
+        let (an, bn) = (vertex_neighbors(na, &a.faces), vertex_neighbors(nb, &b.faces));
+        let (mut ball_a, mut ball_b) = (Ball::new(na), Ball::new(nb));
+        let wn = opts.normal_weight * b.area();
+        let mut cur = images.to_vec();
+        for round in 0..opts.rounds {
+            let pl: Vec<_> = (0..na).map(|i| {
+                let all = ball_a.around(&an, i, rings.0);
+                let m = all.len().min(opts.max_patch.max(4));
+                let p: Vec<u32> = (0..m).map(|t| all[t * all.len() / m] as u32).collect();
+                placed(&xa, &nan, &b.positions, &cur, &p, i)
+            }).collect();
+            if round == 0 && (0..na).map(|i| dot(&pl[i].1, &nbn[cur[i]])).sum::<f64>() < 0.0 {
+                nbn.iter_mut().for_each(|n| *n = [-n[0], -n[1], -n[2]]);
+            }
+            let next: Vec<usize> = (0..na).map(|i| {
+                let score = |j: usize| dist2(&pl[i].0, &b.positions[j]) + wn * dist2(&pl[i].1, &nbn[j]);
+                let mut best = (score(cur[i]), cur[i]);
+                for &j in ball_b.around(&bn, cur[i], rings.1) {
+                    if score(j) < best.0 {
+                        best = (score(j), j);
+                    }
+                }
+                best.1
+            }).collect();
+            if next == cur {
+                break;
+            }
+            cur = next;
+        }
+        cur
+    }
+
+    #[test]
+    fn snap_equals_its_plain_form() {
+        // A bumpy sphere against a rotated, stretched copy with its faces turned the other way
+        // (normals inward), from a map with a third of its images moved two edges away.
+        let a = crate::shapes::bumpy_sphere(3, 0.25);
+        let mut b = a.clone();
+        for p in &mut b.positions {
+            *p = [1.3 * p[1] + 0.2, -p[0], 0.8 * p[2]];
+        }
+        b.faces.iter_mut().for_each(|f| f.swap(1, 2));
+        let nbrs = vertex_neighbors(b.num_vertices(), &b.faces);
+        let mut rng = crate::util::Rng::new(12);
+        let start: Vec<usize> = (0..a.num_vertices()).map(|i| if rng.uniform() < 0.33 { let j = nbrs[i][rng.below(nbrs[i].len())]; nbrs[j][rng.below(nbrs[j].len())] } else { i }).collect();
+        for (normal_weight, max_patch) in [(0.0, 64), (0.002, 64), (0.05, 64), (0.002, 12), (0.0, 5)] {
+            let opts = SnapOptions { normal_weight, max_patch, reference_vertices: a.num_vertices(), ..SnapOptions::default() };
+            let fast = snap(&a, &b, &start, &opts).unwrap();
+            assert_eq!(fast.images, snap_plain(&a, &b, &start, &opts), "normal weight {normal_weight}, patches of at most {max_patch}");
+            assert!(fast.changed[0] > 100, "{:?}", fast.changed);
+        }
     }
 
     #[test]
