@@ -386,8 +386,9 @@ pub struct PipelineArgs {
     #[arg(long)]
     pub extend_exact: bool,
     /// The last step: rounds of local rigid snapping in space (each vertex's patch of A placed
-    /// rigidly onto its images, the vertex moved to the nearest vertex of B near its image;
-    /// see "Dense map", step 11, in the README). Default 8 (0 with --sparse); 0: off.
+    /// rigidly onto its images, the vertex moved to the vertex of B near its image that best
+    /// fits that placement, in position and normal; see "Dense map", step 11, in the README).
+    /// Default 8 (0 with --sparse); 0: off.
     #[arg(long)]
     pub snap_rounds: Option<usize>,
     /// The snap's patches on A: edges around each vertex, at 5,000 vertices (scaled by the

@@ -177,7 +177,8 @@ pub struct CorrespondOptions {
     pub extension: Option<ExtensionOptions>,
     /// The very last step: the kept map refined by local rigid snapping in space
     /// ([`crate::dense::snap`]: each vertex's patch of A placed rigidly onto its images, the
-    /// vertex moved to the nearest vertex of B near its image), after the reverse check and the
+    /// vertex moved to the vertex of B near its image that best fits that placement, in
+    /// position and normal), after the reverse check and the
     /// extension, which compare and grow the maps without it. The dense map's functional maps
     /// are then refitted to the snapped map (the M-weighted projection onto the solver's
     /// bases; kept as they are after the extension, whose bases are larger). None: off.

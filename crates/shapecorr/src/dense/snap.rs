@@ -58,9 +58,10 @@ pub struct SnapOptions {
 }
 
 impl Default for SnapOptions {
-    /// 8 rounds, patches of 3 rings (about 37 vertices: never thinned at 5,000 vertices),
-    /// searches of 4 rings at 5,000 vertices, normal weight 0.002, patches of at most 64
-    /// vertices (measured on the benchmark meshes; see the README's "Dense map", step 11).
+    /// 8 rounds, patches of 3 rings (about 37 vertices at 5,000 vertices; 0.27% of TOSCA_r's
+    /// vertices have more than 64, at most 92), searches of 4 rings at 5,000 vertices, normal
+    /// weight 0.002, patches of at most 64 vertices (measured on the benchmark meshes; see the
+    /// README's "Dense map", step 11).
     fn default() -> Self {
         SnapOptions { rounds: 8, patch_rings: 3, search_rings: 4, normal_weight: 0.002, reference_vertices: 5000, max_patch: 64 }
     }
