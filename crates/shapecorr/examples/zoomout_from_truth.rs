@@ -10,7 +10,9 @@
 //!   intermediate maps on 1000 farthest vertices of A);
 //! - `one_sided` and `bidirectional`: the transport polish from that ZoomOut's map cut to 50
 //!   functions, one-sided in steps of 5 (the default before the seventh session of
-//!   2026-12-18) or both ways in steps of 10 (the default since).
+//!   2026-12-18) or both ways in steps of 10 (the default since);
+//! - `snapped`: the local rigid snap of `correspond`'s last step (`dense::snap`, default
+//!   options) from the `bidirectional` map.
 //!
 //! Each is scored by the standard protocol (mean direct error x100 over the ground-truth rows,
 //! geodesic on B by fast marching over sqrt(area of B)).
@@ -74,8 +76,8 @@ fn run() -> Result<(), String> {
         let stride = list.len() / limit;
         list = list.into_iter().step_by(stride).take(limit).collect();
     }
-    let names = ["proj100", "zoomout", "one_sided", "bidirectional"];
-    let mut sums = [0.0; 4];
+    let names = ["proj100", "zoomout", "one_sided", "bidirectional", "snapped"];
+    let mut sums = [0.0; 5];
     let mut out = std::io::stdout().lock();
     for (an, bn) in &list {
         let errs = pair(&meshes, an, bn)?;
@@ -89,8 +91,8 @@ fn run() -> Result<(), String> {
     Ok(())
 }
 
-/// The four errors (x100) of one pair.
-fn pair(meshes: &Path, an: &str, bn: &str) -> Result<[f64; 4], String> {
+/// The five errors (x100) of one pair.
+fn pair(meshes: &Path, an: &str, bn: &str) -> Result<[f64; 5], String> {
     let load = |name: &str| -> Result<(Prepared, Vec<usize>), String> {
         let mesh = shapecorr::io::read_mesh(meshes.join(format!("{name}.off"))).map_err(|e| e.to_string())?;
         let p = Prepared::new(mesh, 100).map_err(|e| e.to_string())?;
@@ -118,7 +120,8 @@ fn pair(meshes: &Path, an: &str, bn: &str) -> Result<[f64; 4], String> {
     let t = Some(p.transport);
     let one_sided = solver.dense_map_from_with(cut.clone(), &ZoomOutOptions { transport: t, ..Default::default() });
     let both = solver.dense_map_bidirectional(cut, &ZoomOutOptions { transport: t, step: p.step, ..Default::default() });
-    Ok([ev(&proj100)?, ev(&z.map.images)?, ev(&one_sided.map.images)?, ev(&both.map.images)?])
+    let snapped = shapecorr::dense::snap::snap(&a.mesh, &b.mesh, &both.map.images, &Default::default()).map_err(|e| e.to_string())?;
+    Ok([ev(&proj100)?, ev(&z.map.images)?, ev(&one_sided.map.images)?, ev(&both.map.images)?, ev(&snapped.images)?])
 }
 
 /// The true map from A to B (length `nA`): ground-truth row `k` sends `va[k]` to `vb[k]` (the
