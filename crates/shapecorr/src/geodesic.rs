@@ -563,6 +563,87 @@ pub(crate) fn vertex_neighbors(n: usize, faces: &[[usize; 3]]) -> Vec<Vec<usize>
     neighbors
 }
 
+/// Breadth-first balls on an edge graph (`nbrs` as [`vertex_neighbors`] gives it), reusing one
+/// visit stamp per vertex across searches.
+pub(crate) struct Ball {
+    stamp: Vec<u32>,
+    current: u32,
+    order: Vec<usize>,
+    /// After [`Ball::around`]: how many of its vertices lie within `rings - 1` edges.
+    inner: usize,
+}
+
+impl Ball {
+    /// For a graph of `n` vertices.
+    pub(crate) fn new(n: usize) -> Ball {
+        Ball { stamp: vec![0; n], current: 0, order: Vec::new(), inner: 0 }
+    }
+
+    /// Whether `goal` lies within `rings` edges of `start`, by a breadth-first search that
+    /// stops there; when it does not, [`Ball::holds`] then tells which vertices the ball holds.
+    pub(crate) fn reaches(&mut self, nbrs: &[Vec<usize>], start: usize, rings: usize, goal: usize) -> bool {
+        self.search(nbrs, start, rings, Some(goal))
+    }
+
+    /// Whether `v` was reached by the last search (after a search that did not stop early:
+    /// whether `v` lies in its ball).
+    pub(crate) fn holds(&self, v: usize) -> bool {
+        self.stamp[v] == self.current
+    }
+
+    /// The vertices within `rings` edges of `start` (itself first), in breadth-first order
+    /// (each vertex's neighbours in the order of `nbrs`).
+    pub(crate) fn around(&mut self, nbrs: &[Vec<usize>], start: usize, rings: usize) -> &[usize] {
+        self.search(nbrs, start, rings, None);
+        &self.order
+    }
+
+    /// After [`Ball::around`] with `rings` of at least 1: how many of its vertices (the first
+    /// ones) lie within `rings - 1` edges of its start.
+    pub(crate) fn inner(&self) -> usize {
+        self.inner
+    }
+
+    /// Breadth-first search from `start` to `rings` edges; true (stopping at once) when it
+    /// meets `goal`.
+    fn search(&mut self, nbrs: &[Vec<usize>], start: usize, rings: usize, goal: Option<usize>) -> bool {
+        self.current = self.current.wrapping_add(1);
+        if self.current == 0 {
+            self.stamp.iter_mut().for_each(|s| *s = 0);
+            self.current = 1;
+        }
+        self.order.clear();
+        self.order.push(start);
+        self.stamp[start] = self.current;
+        self.inner = 1;
+        let (mut lo, mut hi) = (0, 1);
+        for ring in 0..rings {
+            if ring + 1 == rings {
+                self.inner = hi;
+            }
+            for k in lo..hi {
+                let v = self.order[k];
+                for &w in &nbrs[v] {
+                    if self.stamp[w] != self.current {
+                        if Some(w) == goal {
+                            return true;
+                        }
+                        self.stamp[w] = self.current;
+                        self.order.push(w);
+                    }
+                }
+            }
+            (lo, hi) = (hi, self.order.len());
+            if lo == hi {
+                // The ball is whole: every vertex lies within any further ring.
+                self.inner = hi;
+                break;
+            }
+        }
+        Some(start) == goal
+    }
+}
+
 /// The front propagation shared by fast marching and Dijkstra. `seeds` are initial
 /// (vertex, distance) values; when vertex `u` is accepted, every vertex `v` that
 /// `targets(u, ..)` visits gets the candidate `relax(u, v, t, accepted)`. Vertices never
@@ -852,5 +933,22 @@ mod tests {
             got.push(item);
         }
         assert_eq!(got, expected);
+    }
+
+    #[test]
+    fn ball_search_reaches_exactly_the_vertices_within_its_rings() {
+        // A path graph 0 - 1 - ... - 9.
+        let nbrs: Vec<Vec<usize>> = (0..10).map(|v: usize| [v.checked_sub(1), (v + 1 < 10).then_some(v + 1)].into_iter().flatten().collect()).collect();
+        let mut ball = super::Ball::new(10);
+        assert_eq!(ball.around(&nbrs, 4, 2), &[4, 3, 5, 2, 6]);
+        assert!(ball.reaches(&nbrs, 4, 2, 6) && ball.reaches(&nbrs, 4, 0, 4));
+        assert!(!ball.reaches(&nbrs, 4, 2, 7));
+        // After a search that did not stop early, its marks are the ball.
+        assert_eq!((0..10).filter(|&v| ball.holds(v)).collect::<Vec<_>>(), vec![2, 3, 4, 5, 6]);
+        // Within one edge fewer: the first three; a ball that runs out is whole within it.
+        ball.around(&nbrs, 4, 2);
+        assert_eq!(ball.inner(), 3);
+        ball.around(&nbrs, 0, 20);
+        assert_eq!((ball.inner(), ball.around(&nbrs, 0, 20).len()), (10, 10));
     }
 }

@@ -1,4 +1,5 @@
-//! Small shared helpers: a seeded random generator (deterministic across runs and platforms).
+//! Small shared helpers: a seeded random generator (deterministic across runs and platforms)
+//! and a grouping of values by key (a counting sort into CSR form).
 
 /// SplitMix64: a tiny, fast, seedable generator. Same seed, same sequence, everywhere.
 #[derive(Clone, Debug)]
@@ -54,4 +55,36 @@ pub(crate) fn dot(a: &[f64], b: &[f64]) -> f64 {
     }
     let tail: f64 = ra.iter().zip(rb).map(|(x, y)| x * y).sum();
     (acc[0] + acc[1]) + (acc[2] + acc[3]) + tail
+}
+
+/// Groups `pairs` `(key, value)` by key, keys in `0..buckets`: returns `starts` (length
+/// `buckets + 1`) and `values`, where `values[starts[k]..starts[k + 1]]` are the values of key
+/// `k` in the order given (a stable counting sort). `pairs` is walked twice. Panics on a key
+/// outside `0..buckets` (a programming error).
+pub(crate) fn group_by_key<T: Copy + Default>(buckets: usize, pairs: impl Iterator<Item = (usize, T)> + Clone) -> (Vec<usize>, Vec<T>) {
+    let mut starts = vec![0usize; buckets + 1];
+    for (k, _) in pairs.clone() {
+        starts[k + 1] += 1;
+    }
+    for k in 0..buckets {
+        starts[k + 1] += starts[k];
+    }
+    let mut fill = starts.clone();
+    let mut values = vec![T::default(); starts[buckets]];
+    for (k, v) in pairs {
+        values[fill[k]] = v;
+        fill[k] += 1;
+    }
+    (starts, values)
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn group_by_key_is_a_stable_counting_sort() {
+        let pairs = [(2, 'a'), (0, 'b'), (2, 'c'), (3, 'd'), (0, 'e')];
+        let (starts, values) = super::group_by_key(5, pairs.iter().copied());
+        assert_eq!(starts, vec![0, 2, 2, 4, 5, 5]);
+        assert_eq!(values, vec!['b', 'e', 'a', 'c', 'd']);
+    }
 }

@@ -21,7 +21,7 @@
 //! before, its cell seed's image), moving while the best lies on a ball's outer ring.
 
 use super::nn::nearest_rows;
-use crate::geodesic::vertex_neighbors;
+use crate::geodesic::{vertex_neighbors, Ball};
 use crate::mesh::Mesh;
 use faer::{Mat, MatRef};
 use rayon::prelude::*;
@@ -180,35 +180,14 @@ impl Rings {
     pub fn new(b: &Mesh, hops: usize) -> Rings {
         let nb = b.num_vertices();
         let adj = vertex_neighbors(nb, &b.faces);
-        let hops = hops.max(1) as u32;
+        let hops = hops.max(1);
         let balls: Vec<(Vec<u32>, u32)> = (0..nb)
             .into_par_iter()
             .map_init(
-                || vec![u32::MAX; nb],
-                |seen, v| {
-                    let mut ball = vec![v as u32];
-                    seen[v] = 0;
-                    // The interior: the vertex alone for balls of one edge.
-                    let (mut start, mut interior) = (0, 1u32);
-                    for h in 1..=hops {
-                        let end = ball.len();
-                        for i in start..end {
-                            for &w in &adj[ball[i] as usize] {
-                                if seen[w] == u32::MAX {
-                                    seen[w] = h;
-                                    ball.push(w as u32);
-                                }
-                            }
-                        }
-                        start = end;
-                        if h + 1 == hops {
-                            interior = ball.len() as u32;
-                        }
-                    }
-                    for &w in &ball {
-                        seen[w as usize] = u32::MAX;
-                    }
-                    (ball, interior)
+                || Ball::new(nb),
+                |ball, v| {
+                    let members = ball.around(&adj, v, hops).iter().map(|&w| w as u32).collect();
+                    (members, ball.inner() as u32)
                 },
             )
             .collect();

@@ -33,8 +33,9 @@
 //! neighbourhoods keep about the same size on the surface at other resolutions.
 
 use crate::error::{Error, Result};
-use crate::geodesic::vertex_neighbors;
-use crate::mesh::Mesh;
+use crate::geodesic::{vertex_neighbors, Ball};
+use crate::mesh::{dot, sub, Mesh};
+use crate::util::group_by_key;
 use rayon::prelude::*;
 
 /// Options of [`snap`].
@@ -125,7 +126,7 @@ pub fn snap(a: &Mesh, b: &Mesh, images: &[usize], opts: &SnapOptions) -> Result<
         if round == 0 && wn > 0.0 {
             // B's normals are flipped when they face away from A's turned normals where the
             // map puts them (a mesh oriented the other way).
-            let agreement: f64 = active.iter().zip(&placements).map(|(&i, (_, n))| dot(n, &nb_normals[prev[i]])).sum();
+            let agreement: f64 = active.iter().zip(&placements).map(|(&i, (_, n))| dot(*n, nb_normals[prev[i]])).sum();
             if agreement < 0.0 {
                 nb_normals.iter_mut().for_each(|n| *n = [-n[0], -n[1], -n[2]]);
             }
@@ -135,8 +136,8 @@ pub fn snap(a: &Mesh, b: &Mesh, images: &[usize], opts: &SnapOptions) -> Result<
             .par_iter()
             .zip(placements.par_iter())
             .map_init(
-                || (Ball::new(nb), Vec::new()),
-                |(ball, near), (&i, (x, n))| {
+                || (Ball::new(nb), Vec::new(), Vec::new()),
+                |(ball, near, scored), (&i, (x, n))| {
                     let score = |j: usize| dist2(x, &yb[j]) + wn * dist2(n, &nb_normals[j]);
                     // The ball's best vertex scores below the current image, so it lies within
                     // that score of the placed point in space (a grid query). The best of
@@ -146,16 +147,15 @@ pub fn snap(a: &Mesh, b: &Mesh, images: &[usize], opts: &SnapOptions) -> Result<
                     let here = score(prev[i]);
                     near.clear();
                     grid.within(yb, x, here, near);
-                    let better = |p: &(f64, usize), q: &(f64, usize)| p.0 < q.0 || (p.0 == q.0 && p.1 < q.1);
-                    near.retain(|&j| score(j) < here);
-                    let Some(first) = near.iter().map(|&j| (score(j), j)).reduce(|p, q| if better(&q, &p) { q } else { p }) else {
+                    scored.clear();
+                    scored.extend(near.iter().map(|&j| (score(j), j)).filter(|&(f, _)| f < here));
+                    let Some(first) = lowest(scored.iter().copied()) else {
                         return (i, prev[i]);
                     };
-                    if ball.reaches(&nb_nbrs, prev[i], rings.1, first.1) {
-                        return (i, first.1);
+                    if ball.reaches(&nb_nbrs, prev[i], rings.1, first) {
+                        return (i, first);
                     }
-                    let held = near.iter().filter(|&&j| ball.holds(j)).map(|&j| (score(j), j)).reduce(|p, q| if better(&q, &p) { q } else { p });
-                    (i, held.map_or(prev[i], |h| h.1))
+                    (i, lowest(scored.iter().copied().filter(|&(_, j)| ball.holds(j))).unwrap_or(prev[i]))
                 },
             )
             .filter(|&(i, j)| j != prev[i])
@@ -174,6 +174,11 @@ pub fn snap(a: &Mesh, b: &Mesh, images: &[usize], opts: &SnapOptions) -> Result<
         active = (0..na).filter(|&i| flag[i]).collect();
     }
     Ok(Snapped { images: current, changed, rings })
+}
+
+/// The vertex of the lowest score among `(score, vertex)` (ties: the lower vertex).
+fn lowest(scored: impl Iterator<Item = (f64, usize)>) -> Option<usize> {
+    scored.reduce(|p, q| if q.0 < p.0 || (q.0 == p.0 && q.1 < p.1) { q } else { p }).map(|(_, j)| j)
 }
 
 /// Every vertex's patch (the vertices within `rings` edges, itself first, in breadth-first
@@ -226,21 +231,7 @@ impl Patches {
     /// The transposed relation: for each vertex, the vertices whose patch holds it.
     fn owners(&self) -> Patches {
         let n = self.starts.len() - 1;
-        let mut starts = vec![0usize; n + 1];
-        for &m in &self.members {
-            starts[m as usize + 1] += 1;
-        }
-        for v in 0..n {
-            starts[v + 1] += starts[v];
-        }
-        let mut fill = starts.clone();
-        let mut members = vec![0u32; self.members.len()];
-        for v in 0..n {
-            for &m in self.of(v) {
-                members[fill[m as usize]] = v as u32;
-                fill[m as usize] += 1;
-            }
-        }
+        let (starts, members) = group_by_key(n, (0..n).flat_map(|v| self.of(v).iter().map(move |&m| (m as usize, v as u32))));
         Patches { starts, members }
     }
 
@@ -294,15 +285,12 @@ fn unit_normals(m: &Mesh) -> Vec<[f64; 3]> {
     m.vertex_normals()
         .into_iter()
         .map(|n| {
-            let l = dot(&n, &n).sqrt();
+            let l = dot(n, n).sqrt();
             if l > 0.0 && l.is_finite() { [n[0] / l, n[1] / l, n[2] / l] } else { [0.0; 3] }
         })
         .collect()
 }
 
-fn dot(p: &[f64; 3], q: &[f64; 3]) -> f64 {
-    p[0] * q[0] + p[1] * q[1] + p[2] * q[2]
-}
 
 /// The rotation `R` maximising `sum (y - my) . R (x - mx)` for the cross-covariance
 /// `h[r][c] = sum (x - mx)_r (y - my)_c` (Horn 1987: the unit quaternion is the eigenvector of
@@ -378,8 +366,8 @@ fn jacobi4(a: &mut [[f64; 4]; 4]) -> ([f64; 4], [[f64; 4]; 4]) {
 }
 
 fn dist2(p: &[f64; 3], q: &[f64; 3]) -> f64 {
-    let d = [p[0] - q[0], p[1] - q[1], p[2] - q[2]];
-    d[0] * d[0] + d[1] * d[1] + d[2] * d[2]
+    let d = sub(*p, *q);
+    dot(d, d)
 }
 
 /// A uniform grid of points in space for exact nearest-neighbour queries (about one point per
@@ -414,22 +402,8 @@ impl Grid {
         let cell = (volume / n).cbrt().max((extent[1] * extent[2] / n).sqrt()).max(extent[2] / 1024.0).max(f64::MIN_POSITIVE);
         let dims = [0, 1, 2].map(|c| ((hi[c] - lo[c]).max(0.0) / cell).floor() as usize + 1);
         let mut g = Grid { origin: lo, cell, dims, starts: Vec::new(), points: Vec::new() };
-        let cells = dims[0] * dims[1] * dims[2];
         let of: Vec<usize> = p.iter().map(|q| g.index(g.cell_of(q))).collect();
-        let mut starts = vec![0usize; cells + 1];
-        for &c in &of {
-            starts[c + 1] += 1;
-        }
-        for c in 0..cells {
-            starts[c + 1] += starts[c];
-        }
-        let mut fill = starts.clone();
-        let mut points = vec![0; p.len()];
-        for (v, &c) in of.iter().enumerate() {
-            points[fill[c]] = v;
-            fill[c] += 1;
-        }
-        (g.starts, g.points) = (starts, points);
+        (g.starts, g.points) = group_by_key(dims[0] * dims[1] * dims[2], of.iter().enumerate().map(|(v, &c)| (c, v)));
         g
     }
 
@@ -471,70 +445,6 @@ impl Grid {
                 }
             }
         }
-    }
-}
-
-/// Breadth-first balls on an edge graph, reusing one visit stamp per vertex.
-struct Ball {
-    stamp: Vec<u32>,
-    current: u32,
-    order: Vec<usize>,
-}
-
-impl Ball {
-    fn new(n: usize) -> Ball {
-        Ball { stamp: vec![0; n], current: 0, order: Vec::new() }
-    }
-
-    /// Whether `goal` lies within `rings` edges of `start`, by a breadth-first search that
-    /// stops there; when it does not, [`Ball::order`] is then the whole ball.
-    fn reaches(&mut self, nbrs: &[Vec<usize>], start: usize, rings: usize, goal: usize) -> bool {
-        self.search(nbrs, start, rings, Some(goal))
-    }
-
-    /// Whether `v` was reached by the last search (after a search that did not stop early:
-    /// whether `v` lies in its ball).
-    fn holds(&self, v: usize) -> bool {
-        self.stamp[v] == self.current
-    }
-
-    /// The vertices within `rings` edges of `start` (itself first), in breadth-first order.
-    fn around(&mut self, nbrs: &[Vec<usize>], start: usize, rings: usize) -> &[usize] {
-        self.search(nbrs, start, rings, None);
-        &self.order
-    }
-
-    /// Breadth-first search from `start` to `rings` edges; true (stopping at once) when it
-    /// meets `goal`.
-    fn search(&mut self, nbrs: &[Vec<usize>], start: usize, rings: usize, goal: Option<usize>) -> bool {
-        self.current = self.current.wrapping_add(1);
-        if self.current == 0 {
-            self.stamp.iter_mut().for_each(|s| *s = 0);
-            self.current = 1;
-        }
-        self.order.clear();
-        self.order.push(start);
-        self.stamp[start] = self.current;
-        let (mut lo, mut hi) = (0, 1);
-        for _ in 0..rings {
-            for k in lo..hi {
-                let v = self.order[k];
-                for &w in &nbrs[v] {
-                    if self.stamp[w] != self.current {
-                        if Some(w) == goal {
-                            return true;
-                        }
-                        self.stamp[w] = self.current;
-                        self.order.push(w);
-                    }
-                }
-            }
-            (lo, hi) = (hi, self.order.len());
-            if lo == hi {
-                break;
-            }
-        }
-        Some(start) == goal
     }
 }
 
@@ -613,18 +523,6 @@ mod tests {
         }
     }
 
-    #[test]
-    fn ball_search_reaches_exactly_the_vertices_within_its_rings() {
-        // A path graph 0 - 1 - ... - 9.
-        let nbrs: Vec<Vec<usize>> = (0..10).map(|v: usize| [v.checked_sub(1), (v + 1 < 10).then_some(v + 1)].into_iter().flatten().collect()).collect();
-        let mut ball = Ball::new(10);
-        assert_eq!(ball.around(&nbrs, 4, 2), &[4, 3, 5, 2, 6]);
-        assert!(ball.reaches(&nbrs, 4, 2, 6) && ball.reaches(&nbrs, 4, 0, 4));
-        assert!(!ball.reaches(&nbrs, 4, 2, 7));
-        // After a search that did not stop early, its marks are the ball.
-        assert_eq!((0..10).filter(|&v| ball.holds(v)).collect::<Vec<_>>(), vec![2, 3, 4, 5, 6]);
-    }
-
     /// The snap without its shortcuts: every vertex every round, every ball scanned whole.
     fn snap_plain(a: &Mesh, b: &Mesh, images: &[usize], opts: &SnapOptions) -> Vec<usize> {
         let (na, nb) = (a.num_vertices(), b.num_vertices());
@@ -643,7 +541,7 @@ mod tests {
                 let p: Vec<u32> = (0..m).map(|t| all[t * all.len() / m] as u32).collect();
                 placed(&xa, &nan, &b.positions, &cur, &p, i)
             }).collect();
-            if round == 0 && (0..na).map(|i| dot(&pl[i].1, &nbn[cur[i]])).sum::<f64>() < 0.0 {
+            if round == 0 && (0..na).map(|i| dot(pl[i].1, nbn[cur[i]])).sum::<f64>() < 0.0 {
                 nbn.iter_mut().for_each(|n| *n = [-n[0], -n[1], -n[2]]);
             }
             let next: Vec<usize> = (0..na).map(|i| {

@@ -61,20 +61,9 @@ pub fn transport_map(points: MatRef<'_, f64>, queries: MatRef<'_, f64>, o: &Tran
     let rj: Vec<usize> = idx.iter().map(|&j| j as usize).collect();
     let rc: Vec<f64> = (0..nq * k).map(|e| (dis[e] - dis[e / k * k]) as f64 / eps).collect();
     // Columns: for each point, its queries and costs, contiguous.
-    let mut cstart = vec![0usize; np + 1];
-    for &j in &rj {
-        cstart[j + 1] += 1;
-    }
-    for j in 0..np {
-        cstart[j + 1] += cstart[j];
-    }
-    let mut fill = cstart.clone();
-    let (mut cq, mut cc) = (vec![0u32; rj.len()], vec![0.0f64; rj.len()]);
-    for (e, &j) in rj.iter().enumerate() {
-        cq[fill[j]] = (e / k) as u32;
-        cc[fill[j]] = rc[e];
-        fill[j] += 1;
-    }
+    let (cstart, entries) = crate::util::group_by_key(np, rj.iter().enumerate().map(|(e, &j)| (j, e)));
+    let cq: Vec<u32> = entries.iter().map(|&e| (e / k) as u32).collect();
+    let cc: Vec<f64> = entries.iter().map(|&e| rc[e]).collect();
     let (la, lb) = (-(nq as f64).ln(), -(np as f64).ln());
     let (mut f, mut g) = (vec![0.0f64; nq], vec![0.0f64; np]);
     let sk = Scaling { k, rj: &rj, rc: &rc, cstart: &cstart, cq: &cq, cc: &cc, la, lb, relax: o.relax };
