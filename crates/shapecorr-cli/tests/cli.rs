@@ -289,6 +289,10 @@ fn dense_match_eval_and_bench() {
     // starts for a torn map by default.
     assert_eq!(s["parameters"]["finish_all_starts"].as_u64(), Some(2), "{s}");
     assert!(s["parameters"]["transport_iterations"].as_u64().unwrap() > 0, "{s}");
+    // The snap and its one re-projection by default.
+    assert_eq!(s["parameters"]["snap_rounds"].as_u64(), Some(8), "{s}");
+    assert_eq!(s["parameters"]["snap_reprojections"].as_u64(), Some(1), "{s}");
+    assert_eq!(s["dense"]["snap"]["reprojected"].as_array().map(|r| r.len()), Some(1), "{s}");
     let ev = |m: &str, extra: &[&str]| -> serde_json::Value {
         let o = bin()
             .args(["eval", "--map"])

@@ -12,7 +12,10 @@
 //!   functions, one-sided in steps of 5 (the default before the seventh session of
 //!   2026-12-18) or both ways in steps of 10 (the default since);
 //! - `snapped`: the local rigid snap of `correspond`'s last step (`dense::snap`, default
-//!   options) from the `bidirectional` map.
+//!   options) from the `bidirectional` map;
+//! - `reprojected`: that snapped map's functional map in the solver's 100-function bases, its
+//!   pointwise map, snapped again (`correspond`'s default, one re-projection);
+//! - `snap_truth`: the snap from the true map itself (how far the snap moves the truth).
 //!
 //! Each is scored by the standard protocol (mean direct error x100 over the ground-truth rows,
 //! geodesic on B by fast marching over sqrt(area of B)).
@@ -76,8 +79,8 @@ fn run() -> Result<(), String> {
         let stride = list.len() / limit;
         list = list.into_iter().step_by(stride).take(limit).collect();
     }
-    let names = ["proj100", "zoomout", "one_sided", "bidirectional", "snapped"];
-    let mut sums = [0.0; 5];
+    let names = ["proj100", "zoomout", "one_sided", "bidirectional", "snapped", "reprojected", "snap_truth"];
+    let mut sums = [0.0; 7];
     let mut out = std::io::stdout().lock();
     for (an, bn) in &list {
         let errs = pair(&meshes, an, bn)?;
@@ -91,8 +94,8 @@ fn run() -> Result<(), String> {
     Ok(())
 }
 
-/// The five errors (x100) of one pair.
-fn pair(meshes: &Path, an: &str, bn: &str) -> Result<[f64; 5], String> {
+/// The seven errors (x100) of one pair.
+fn pair(meshes: &Path, an: &str, bn: &str) -> Result<[f64; 7], String> {
     let load = |name: &str| -> Result<(Prepared, Vec<usize>), String> {
         let mesh = shapecorr::io::read_mesh(meshes.join(format!("{name}.off"))).map_err(|e| e.to_string())?;
         let p = Prepared::new(mesh, 100).map_err(|e| e.to_string())?;
@@ -120,8 +123,12 @@ fn pair(meshes: &Path, an: &str, bn: &str) -> Result<[f64; 5], String> {
     let t = Some(p.transport);
     let one_sided = solver.dense_map_from_with(cut.clone(), &ZoomOutOptions { transport: t, ..Default::default() });
     let both = solver.dense_map_bidirectional(cut, &ZoomOutOptions { transport: t, step: p.step, ..Default::default() });
-    let snapped = shapecorr::dense::snap::snap(&a.mesh, &b.mesh, &both.map.images, &Default::default()).map_err(|e| e.to_string())?;
-    Ok([ev(&proj100)?, ev(&z.map.images)?, ev(&one_sided.map.images)?, ev(&both.map.images)?, ev(&snapped.images)?])
+    let snap = |m: &[usize]| shapecorr::dense::snap::snap(&a.mesh, &b.mesh, m, &Default::default()).map(|s| s.images).map_err(|e| e.to_string());
+    let snapped = snap(&both.map.images)?;
+    let c = solver.pullback_fmap(&snapped, 100, 100).ok_or("the solver's bases hold fewer than 100 functions")?;
+    let reprojected = snap(&solver.pointwise(&c))?;
+    let snap_truth = snap(&truth)?;
+    Ok([ev(&proj100)?, ev(&z.map.images)?, ev(&one_sided.map.images)?, ev(&both.map.images)?, ev(&snapped)?, ev(&reprojected)?, ev(&snap_truth)?])
 }
 
 /// The true map from A to B (length `nA`): ground-truth row `k` sends `va[k]` to `vb[k]` (the

@@ -184,6 +184,14 @@ pub struct CorrespondOptions {
     /// bases; kept as they are after the extension, whose bases are larger). None: off.
     /// Default: [`SnapOptions::default`].
     pub snap: Option<SnapOptions>,
+    /// Re-projections after the snap (with [`CorrespondOptions::snap`] only): each takes the
+    /// snapped map's functional map in the solver's bases (the M-weighted projection, `k x k`
+    /// with `k` the smaller basis, 100 by default), its pointwise map (nearest neighbours in
+    /// the spectral embedding, as ZoomOut's) and snaps that again with the same options. The
+    /// spectral map undoes part of the snap's drift along the surface (the snap moves even the
+    /// ground truth's own map; see the README's "Dense map", step 12), and the second snap
+    /// restores the local fit. 0: the snap alone. Default [`SNAP_REPROJECTIONS`].
+    pub snap_reprojections: usize,
     /// Loose starts: the `loose_starts` cheapest sparse candidates labelled reversing are also
     /// screened with their matches as landmarks only through heat kernel maps at
     /// `loose_time` (units of area; the fit's orientation term then decides front from back).
@@ -417,6 +425,10 @@ pub const LOOSE_SCREEN_RATIO: f64 = 1.0;
 pub const REVERSE_RESIDUAL: f64 = 0.5;
 /// Default of [`CorrespondOptions::reverse_seam`] (see the README for the measurements).
 pub const REVERSE_SEAM: f64 = 0.5;
+/// Default of [`CorrespondOptions::snap_reprojections`]: one (on every 14th TOSCA_r pair and
+/// every 10th FAUST_r pair, mean error x100 1.934 -> 1.884 and 1.482 -> 1.448 with one, 1.867
+/// and 1.451 with two, at about 0.05 s each; see the README).
+pub const SNAP_REPROJECTIONS: usize = 1;
 /// Default of [`CorrespondOptions::kept_repair_rounds`] (see the README for the measurements).
 pub const KEPT_REPAIR_ROUNDS: usize = 1;
 /// Default of [`CorrespondOptions::retry_screen_ratio`].
@@ -453,7 +465,7 @@ pub enum Start {
 
 impl Default for CorrespondOptions {
     fn default() -> Self {
-        CorrespondOptions { sparse: MatchOptions { second_look: None, ..MatchOptions::default() }, k_sparse: 50, dense: Some(DenseOptions::default()), screen_candidates: 4, screen_samples: 32, start: Start::Auto, landmark_ratio: LANDMARK_RATIO, repair: Some(RepairOptions::default()), repair_samples: 64, kept_repair_rounds: KEPT_REPAIR_ROUNDS, final_candidates: 1, free_final: true, choice: StartChoice::Ranks, final_orientation_power: 4, final_residual_power: 3.0, final_seam_power: FINAL_SEAM_POWER, final_seam_floor: FINAL_SEAM_FLOOR, retry_orientation: RETRY_ORIENTATION, retry_margin: RETRY_MARGIN, retry_seam: RETRY_SEAM, retry_turned: RETRY_TURNED, retry_residual_ratio: RETRY_RESIDUAL_RATIO, retry_starts: RETRY_STARTS, retry_screen_ratio: RETRY_SCREEN_RATIO, residual_gap: RESIDUAL_GAP, residual_gap_starts: RESIDUAL_GAP_STARTS, finish_all_seam: FINISH_ALL_SEAM, finish_all_orientation: FINISH_ALL_ORIENTATION, finish_all_slack: FINISH_ALL_SLACK, finish_all_starts: FINISH_ALL_STARTS, spectral_sparse: false, refined_sparse: true, polish: Some(PolishOptions::default()), extension: None, snap: Some(SnapOptions::default()), loose_starts: LOOSE_STARTS, loose_time: LOOSE_TIME, loose_screen_ratio: LOOSE_SCREEN_RATIO, reverse_residual: REVERSE_RESIDUAL, reverse_seam: REVERSE_SEAM, rows: DistanceRowsMethod::Heat { time_factor: HEAT_TIME_FACTOR } }
+        CorrespondOptions { sparse: MatchOptions { second_look: None, ..MatchOptions::default() }, k_sparse: 50, dense: Some(DenseOptions::default()), screen_candidates: 4, screen_samples: 32, start: Start::Auto, landmark_ratio: LANDMARK_RATIO, repair: Some(RepairOptions::default()), repair_samples: 64, kept_repair_rounds: KEPT_REPAIR_ROUNDS, final_candidates: 1, free_final: true, choice: StartChoice::Ranks, final_orientation_power: 4, final_residual_power: 3.0, final_seam_power: FINAL_SEAM_POWER, final_seam_floor: FINAL_SEAM_FLOOR, retry_orientation: RETRY_ORIENTATION, retry_margin: RETRY_MARGIN, retry_seam: RETRY_SEAM, retry_turned: RETRY_TURNED, retry_residual_ratio: RETRY_RESIDUAL_RATIO, retry_starts: RETRY_STARTS, retry_screen_ratio: RETRY_SCREEN_RATIO, residual_gap: RESIDUAL_GAP, residual_gap_starts: RESIDUAL_GAP_STARTS, finish_all_seam: FINISH_ALL_SEAM, finish_all_orientation: FINISH_ALL_ORIENTATION, finish_all_slack: FINISH_ALL_SLACK, finish_all_starts: FINISH_ALL_STARTS, spectral_sparse: false, refined_sparse: true, polish: Some(PolishOptions::default()), extension: None, snap: Some(SnapOptions::default()), snap_reprojections: SNAP_REPROJECTIONS, loose_starts: LOOSE_STARTS, loose_time: LOOSE_TIME, loose_screen_ratio: LOOSE_SCREEN_RATIO, reverse_residual: REVERSE_RESIDUAL, reverse_seam: REVERSE_SEAM, rows: DistanceRowsMethod::Heat { time_factor: HEAT_TIME_FACTOR } }
     }
 }
 
@@ -526,6 +538,9 @@ pub struct SnapReport {
     pub changed: Vec<usize>,
     /// The ring counts used: patches on A, searches on B.
     pub rings: (usize, usize),
+    /// Images changed by each re-projection ([`CorrespondOptions::snap_reprojections`]),
+    /// against the map before it.
+    pub reprojected: Vec<usize>,
     pub seconds: f64,
 }
 
@@ -1085,13 +1100,23 @@ fn correspond_with(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progres
                     let t = Instant::now();
                     progress("dense stage: local rigid snapping");
                     let snapped = crate::dense::snap::snap(&a.mesh, &b.mesh, &dm.map.images, so)?;
-                    if snapped.changed.first().is_some_and(|&c| c > 0) {
-                        if let Some(c_ba) = solver.pullback_fmap(&snapped.images, dm.c_ba.nrows(), dm.c_ba.ncols()) {
+                    // Re-projections: the snapped map's pointwise map in the solver's bases,
+                    // snapped again.
+                    let (mut images, mut reprojected) = (snapped.images, Vec::new());
+                    let k = { let (ka, kb) = solver.basis_sizes(); ka.min(kb) };
+                    for _ in 0..opts.snap_reprojections {
+                        let Some(c) = solver.pullback_fmap(&images, k, k) else { break };
+                        let again = crate::dense::snap::snap(&a.mesh, &b.mesh, &solver.pointwise(&c), so)?.images;
+                        reprojected.push(again.iter().zip(&images).filter(|(x, y)| x != y).count());
+                        images = again;
+                    }
+                    if snapped.changed.first().is_some_and(|&c| c > 0) || reprojected.iter().any(|&c| c > 0) {
+                        if let Some(c_ba) = solver.pullback_fmap(&images, dm.c_ba.nrows(), dm.c_ba.ncols()) {
                             dm.c_ab = c_ba.transpose().to_owned();
                             dm.c_ba = c_ba;
                         }
-                        dm.orientation_agreement = orientation_agreement(&a.mesh, &b.mesh, &snapped.images);
-                        dm.map = VertexMap { images: snapped.images };
+                        dm.orientation_agreement = orientation_agreement(&a.mesh, &b.mesh, &images);
+                        dm.map = VertexMap { images };
                         // (The refined candidate reads the distortion and the residual.)
                         if opts.refined_sparse && distortion.is_finite() {
                             distortion = mean_distortion(&repair_metric.distortion(rows_b, b.area(), &dm.map.images)?.1);
@@ -1100,7 +1125,7 @@ fn correspond_with(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progres
                             res = w.of(&dm.map.images);
                         }
                     }
-                    snap_report = Some(SnapReport { changed: snapped.changed, rings: snapped.rings, seconds: t.elapsed().as_secs_f64() });
+                    snap_report = Some(SnapReport { changed: snapped.changed, rings: snapped.rings, reprojected, seconds: t.elapsed().as_secs_f64() });
                     timings.push(("snap".to_string(), t.elapsed().as_secs_f64()));
                 }
                 if opts.refined_sparse {

@@ -4,7 +4,7 @@
 use shapecorr::correspond::{correspond, CorrespondOptions, DistanceRowsMethod, ExtensionOptions, Prepared, StartChoice, WksResidual};
 use shapecorr::dense::nn::nearest_rows;
 use shapecorr::dense::snap::{snap, SnapOptions};
-use shapecorr::dense::{dense_map, orientation_agreement, DenseMap, DenseOptions, DenseShape, VertexMap};
+use shapecorr::dense::{dense_map, orientation_agreement, DenseMap, DenseOptions, DenseShape, DenseSolver, VertexMap};
 use shapecorr::eval::{self, ErrorStats, GroundTruth, MapFile};
 use shapecorr::geodesic::FastMarching;
 use shapecorr::util::Rng;
@@ -1082,18 +1082,37 @@ fn the_snap_is_the_last_step_of_the_pipeline() {
     // close to the truth but not exact.
     let (pa, pb) = perturbed_sphere(3, 0.05);
     let with = correspond(&pa, &pb, &quick_options(), &mut |_| {}).unwrap();
+    let alone = correspond(&pa, &pb, &CorrespondOptions { snap_reprojections: 0, ..quick_options() }, &mut |_| {}).unwrap();
     let without = correspond(&pa, &pb, &CorrespondOptions { snap: None, ..quick_options() }, &mut |_| {}).unwrap();
     assert!(without.snap.is_none());
-    let report = with.snap.as_ref().expect("the snap ran");
-    let (dw, d0) = (with.dense.as_ref().unwrap(), without.dense.as_ref().unwrap());
+    let (dw, da, d0) = (with.dense.as_ref().unwrap(), alone.dense.as_ref().unwrap(), without.dense.as_ref().unwrap());
+    // The snap alone, from the map without it.
     let expected = snap(&pa.mesh, &pb.mesh, &d0.map.images, &SnapOptions::default()).unwrap();
-    assert_eq!(dw.map.images, expected.images);
+    let report = alone.snap.as_ref().expect("the snap ran");
+    assert_eq!(da.map.images, expected.images);
     assert_eq!(report.changed, expected.changed);
+    assert!(report.reprojected.is_empty());
     assert!(report.changed[0] > 0, "the jittered copy's map moved: {:?}", report.changed);
+    // The default re-projection: the snapped map's functional map in the solver's bases (all
+    // 60 eigenpairs here), its pointwise map, snapped again.
+    let (sa, sb) = (
+        DenseShape { mesh: &pa.mesh, mass: &pa.lb.mass, pairs: &pa.pairs },
+        DenseShape { mesh: &pb.mesh, mass: &pb.lb.mass, pairs: &pb.pairs },
+    );
+    let solver = DenseSolver::new(&sa, &sb, &DenseOptions::default()).unwrap();
+    assert_eq!(solver.basis_sizes(), (60, 60));
+    let c = solver.pullback_fmap(&expected.images, 60, 60).unwrap();
+    let again = snap(&pa.mesh, &pb.mesh, &solver.pointwise(&c), &SnapOptions::default()).unwrap().images;
+    let report = with.snap.as_ref().expect("the snap ran");
+    assert_eq!(dw.map.images, again);
+    assert_eq!(report.changed, expected.changed);
+    assert_eq!(report.reprojected, vec![again.iter().zip(&expected.images).filter(|(x, y)| x != y).count()]);
+    assert!(report.reprojected[0] > 0, "the re-projection moved images here");
     // The same finished maps before it.
     assert_eq!(with.finals.iter().map(|f| &f.map.images).collect::<Vec<_>>(), without.finals.iter().map(|f| &f.map.images).collect::<Vec<_>>());
     let k = d0.c_ba.nrows();
     assert_eq!((dw.c_ba.nrows(), dw.c_ba.ncols()), (k, k));
     assert!((0..k).all(|i| (0..k).all(|j| dw.c_ab[(j, i)] == dw.c_ba[(i, j)])));
     assert!(dw.c_ba != d0.c_ba, "the functional map is refitted to the snapped map");
+    assert_eq!(Some(&dw.c_ba), solver.pullback_fmap(&dw.map.images, k, k).as_ref());
 }

@@ -183,6 +183,11 @@ impl<'a> DenseSolver<'a> {
         (self.a, self.b)
     }
 
+    /// The solver's basis sizes on A and on B (the columns of its area-normalised bases).
+    pub fn basis_sizes(&self) -> (usize, usize) {
+        (self.pa.ncols(), self.pb.ncols())
+    }
+
     pub fn new(a: &'a DenseShape<'a>, b: &'a DenseShape<'a>, opts: &DenseOptions) -> Result<DenseSolver<'a>> {
         let t = Instant::now();
         let (na, nb) = (a.mesh.num_vertices(), b.mesh.num_vertices());
