@@ -125,10 +125,8 @@ fn pair(meshes: &Path, an: &str, bn: &str) -> Result<[f64; 7], String> {
     let both = solver.dense_map_bidirectional(cut, &ZoomOutOptions { transport: t, step: p.step, ..Default::default() });
     let snap = |m: &[usize]| shapecorr::dense::snap::snap(&a.mesh, &b.mesh, m, &Default::default()).map(|s| s.images).map_err(|e| e.to_string());
     let snapped = snap(&both.map.images)?;
-    // As `correspond`: the projection in the solver's bases (100 functions here).
-    let k = { let (ka, kb) = solver.basis_sizes(); ka.min(kb) };
-    let c = solver.pullback_fmap(&snapped, k, k).ok_or("the snapped map does not fit the solver's bases")?;
-    let reprojected = snap(&solver.pointwise(&c))?;
+    // As `correspond`: in the solver's bases (100 functions here).
+    let reprojected = solver.reproject_snapped(&snapped, &Default::default()).map_err(|e| e.to_string())?.ok_or("the snapped map does not fit the solver's bases")?;
     let snap_truth = snap(&truth)?;
     Ok([ev(&proj100)?, ev(&z.map.images)?, ev(&one_sided.map.images)?, ev(&both.map.images)?, ev(&snapped)?, ev(&reprojected)?, ev(&snap_truth)?])
 }

@@ -1103,10 +1103,8 @@ fn correspond_with(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progres
                     // Re-projections: the snapped map's pointwise map in the solver's bases,
                     // snapped again.
                     let (mut images, mut reprojected) = (snapped.images, Vec::new());
-                    let k = { let (ka, kb) = solver.basis_sizes(); ka.min(kb) };
                     for _ in 0..opts.snap_reprojections {
-                        let Some(c) = solver.pullback_fmap(&images, k, k) else { break };
-                        let again = crate::dense::snap::snap(&a.mesh, &b.mesh, &solver.pointwise(&c), so)?.images;
+                        let Some(again) = solver.reproject_snapped(&images, so)? else { break };
                         reprojected.push(again.iter().zip(&images).filter(|(x, y)| x != y).count());
                         images = again;
                     }

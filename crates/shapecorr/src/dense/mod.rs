@@ -521,6 +521,17 @@ impl<'a> DenseSolver<'a> {
         self.dense_map_of(c_ba, images, iterations, t.elapsed().as_secs_f64())
     }
 
+    /// One re-projection of a snapped map `images` (A to B; the whole pipeline's step 12, see
+    /// `correspond::CorrespondOptions::snap_reprojections`): its functional map in the solver's
+    /// bases ([`DenseSolver::pullback_fmap`], `k x k` with `k` the smaller basis), that map's
+    /// pointwise map ([`DenseSolver::pointwise`]), snapped again with `opts`. None when
+    /// `images` is not a map of A's vertices into B's; errors as [`snap::snap`].
+    pub fn reproject_snapped(&self, images: &[usize], opts: &snap::SnapOptions) -> Result<Option<Vec<usize>>> {
+        let k = self.pa.ncols().min(self.pb.ncols());
+        let Some(c) = self.pullback_fmap(images, k, k) else { return Ok(None) };
+        Ok(Some(snap::snap(self.a.mesh, self.b.mesh, &self.pointwise(&c), opts)?.images))
+    }
+
     /// The functional map (`ka x kb`, B to A coefficients) of the pull-back by `images` (A to
     /// B) in the solver's area-normalised bases: the M-weighted projection
     /// `phi_a[:, :ka]^T (M_a / area) phi_b[images, :kb]`. None when `ka` or `kb` exceeds the
@@ -530,7 +541,9 @@ impl<'a> DenseSolver<'a> {
         if !ok {
             return None;
         }
-        // In blocks of rows, so that no `nA x k` copy is made.
+        // [`zoomout::fmap_from_pointwise`] in blocks of rows, accumulated in place, so that no
+        // `nA x k` copy is made. (Summing that function's per-block results instead rounds
+        // differently: fmap.npy changed in its last bits on cat4 -> cat7, so it is not reused.)
         let block = 4096;
         let n = images.len();
         let mut c = Mat::<f64>::zeros(ka, kb);
