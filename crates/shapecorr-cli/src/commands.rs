@@ -251,6 +251,12 @@ pub enum Command {
         /// after the other.
         #[arg(long)]
         spectra_per_pair: bool,
+        /// Also write each pair's map as OUT/maps/A-B.txt: the dense map in `match`'s map.txt
+        /// format (line i: the 0-based vertex of B matched to vertex i of A), or with --sparse
+        /// the first candidate's "i j" lines as in sparse.txt. Written after the match, so not
+        /// timed.
+        #[arg(long)]
+        save_maps: bool,
         #[command(flatten)]
         pipeline: crate::pipeline_cmds::PipelineArgs,
         #[command(flatten)]
@@ -294,7 +300,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Eval { map, target, source, source_vts, target_vts, target_sym, json, plot } => {
             crate::pipeline_cmds::eval_cmd(map, target, source, source_vts, target_vts, target_sym, json, plot)
         }
-        Command::Bench { dataset, pairs, out, limit, jobs, spectra_per_pair, pipeline, flags } => crate::pipeline_cmds::bench_cmd(dataset, pairs, out, limit, jobs, spectra_per_pair, pipeline, flags),
+        Command::Bench { dataset, pairs, out, limit, jobs, spectra_per_pair, save_maps, pipeline, flags } => crate::pipeline_cmds::bench_cmd(dataset, pairs, out, limit, jobs, spectra_per_pair, save_maps, pipeline, flags),
         Command::Descriptors { mesh, kind, k, times, count, no_scale, sources, samples, bins, dmax, diffusion_time, out } => {
             descriptors(DescriptorArgs { mesh, kind, k, times, count, scaled: !no_scale, sources, samples, bins, dmax, diffusion_time, out })
         }

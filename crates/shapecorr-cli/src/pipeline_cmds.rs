@@ -1122,7 +1122,7 @@ pub fn progress_bar(done: usize, total: usize, width: usize) -> String {
 
 /// `shapecorr bench`.
 #[allow(clippy::too_many_arguments)]
-pub fn bench_cmd(dataset: PathBuf, pairs: Option<String>, out: PathBuf, limit: usize, jobs: usize, spectra_per_pair: bool, p: PipelineArgs, flags: RunFlags) -> Result<()> {
+pub fn bench_cmd(dataset: PathBuf, pairs: Option<String>, out: PathBuf, limit: usize, jobs: usize, spectra_per_pair: bool, save_maps: bool, p: PipelineArgs, flags: RunFlags) -> Result<()> {
     let RunFlags { force, quiet, json: as_json } = flags;
     if jobs == 0 {
         bail!("--jobs must be at least 1");
@@ -1189,6 +1189,10 @@ pub fn bench_cmd(dataset: PathBuf, pairs: Option<String>, out: PathBuf, limit: u
     }
     prepare_output_dir(&out, force)?;
     std::fs::create_dir_all(out.join("pairs")).with_context(|| out.display().to_string())?;
+    let maps_dir = save_maps.then(|| out.join("maps"));
+    if let Some(m) = &maps_dir {
+        std::fs::create_dir_all(m).with_context(|| m.display().to_string())?;
+    }
     let t0 = Instant::now();
     // Each shape's spectrum once, before the matches; a pair reports the spectra of the shapes
     // it is the first to use (`spectra_seconds`), as if they were computed on the way.
@@ -1226,14 +1230,14 @@ pub fn bench_cmd(dataset: PathBuf, pairs: Option<String>, out: PathBuf, limit: u
             let (xa, xb) = (&list[n].0, &list[n].1);
             if !spectra_per_pair {
                 let (a, b) = (cache[xa.as_str()], cache[xb.as_str()]);
-                return bench_pair(&ds, xa, xb, a, b, &opts, p.sparse, first_use[n], a.seconds + b.seconds, &out.join("pairs"));
+                return bench_pair(&ds, xa, xb, a, b, &opts, p.sparse, first_use[n], a.seconds + b.seconds, &out.join("pairs"), maps_dir.as_deref());
             }
             // Both spectra, at the same time, as `shapecorr match` computes them.
             let t = Instant::now();
             let (x, y) = rayon::join(|| prepare(&ds.mesh(xa), p.eigenpairs()), || prepare(&ds.mesh(xb), p.eigenpairs()));
             let (x, y) = (x?, y?);
             let both = t.elapsed().as_secs_f64();
-            bench_pair(&ds, xa, xb, &x, &y, &opts, p.sparse, both, both, &out.join("pairs"))
+            bench_pair(&ds, xa, xb, &x, &y, &opts, p.sparse, both, both, &out.join("pairs"), maps_dir.as_deref())
         },
         |n, r: &BenchPair| -> Result<()> {
             let (xa, xb) = &list[n];
@@ -1338,10 +1342,18 @@ struct BenchPair {
 /// interrupted run keeps it); `spectra` is the spectrum time charged to this pair and
 /// `spectra_end_to_end` the spectrum time its end-to-end time counts (see `--spectra-per-pair`).
 #[allow(clippy::too_many_arguments)]
-fn bench_pair(ds: &Dataset, xa: &str, xb: &str, a: &Prepared, b: &Prepared, opts: &CorrespondOptions, sparse: bool, spectra: f64, spectra_end_to_end: f64, pairs_dir: &Path) -> Result<BenchPair> {
+#[allow(clippy::too_many_arguments)]
+fn bench_pair(ds: &Dataset, xa: &str, xb: &str, a: &Prepared, b: &Prepared, opts: &CorrespondOptions, sparse: bool, spectra: f64, spectra_end_to_end: f64, pairs_dir: &Path, maps_dir: Option<&Path>) -> Result<BenchPair> {
     let t = Instant::now();
     let c = as_written(sparse, correspond(a, b, opts, &mut |_| {}).with_context(|| format!("{xa} -> {xb}"))?);
     let secs = t.elapsed().as_secs_f64();
+    if let Some(dir) = maps_dir {
+        let text: String = match c.dense.as_ref() {
+            Some(d) => d.map.images.iter().map(|j| format!("{j}\n")).collect(),
+            None => c.sparse.candidates[0].pairs.iter().map(|(i, j)| format!("{i} {j}\n")).collect(),
+        };
+        write_text(&dir.join(format!("{xa}-{xb}.txt")), &text)?;
+    }
     let sv = eval::read_vts(&ds.corres.join(format!("{xa}.vts")), a.mesh.num_vertices())?;
     let tv = eval::read_vts(&ds.corres.join(format!("{xb}.vts")), b.mesh.num_vertices())?;
     let symf = ds.corres.join(format!("{xb}.sym.vts"));

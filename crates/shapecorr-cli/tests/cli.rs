@@ -364,12 +364,16 @@ fn dense_match_eval_and_bench() {
     }
     // The spectra again for every pair (timed as `match` computes them): the same matches, and
     // an end-to-end time above the match alone.
-    let o = bin().arg("bench").arg("--dataset").arg(&data).arg("--pairs").arg(data.join("pairs.txt")).arg("--out").arg(d.join("bench3")).args(["--fine", "20", "--quiet", "--spectra-per-pair"]).output().unwrap();
+    let o = bin().arg("bench").arg("--dataset").arg(&data).arg("--pairs").arg(data.join("pairs.txt")).arg("--out").arg(d.join("bench3")).args(["--fine", "20", "--quiet", "--spectra-per-pair", "--save-maps"]).output().unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let three: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(d.join("bench3/pairs/flat-bent.json")).unwrap()).unwrap();
     assert_eq!(three["dense"], one.0["dense"]);
     assert_eq!(three["candidates"], one.0["candidates"]);
     assert!(three["end_to_end_seconds"].as_f64().unwrap() > three["seconds"].as_f64().unwrap(), "{three}");
+    // --save-maps: each pair's map in map.txt's format, the same map as `match` wrote.
+    assert_eq!(std::fs::read_to_string(d.join("bench3/maps/flat-bent.txt")).unwrap(), map);
+    assert_eq!(std::fs::read_to_string(d.join("bench3/maps/bent-flat.txt")).unwrap().lines().count(), n);
+    assert!(!d.join("bench/maps").exists());
     let o = bin().arg("bench").arg("--dataset").arg(&data).arg("--out").arg(d.join("b0")).args(["--jobs", "0"]).output().unwrap();
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("--jobs"));
