@@ -374,6 +374,13 @@ fn dense_match_eval_and_bench() {
     assert_eq!(std::fs::read_to_string(d.join("bench3/maps/flat-bent.txt")).unwrap(), map);
     assert_eq!(std::fs::read_to_string(d.join("bench3/maps/bent-flat.txt")).unwrap().lines().count(), n);
     assert!(!d.join("bench/maps").exists());
+    // With --sparse, the first candidate's "i j" lines (as many as its points).
+    let o = bin().arg("bench").arg("--dataset").arg(&data).arg("--pairs").arg(data.join("pairs.txt")).arg("--out").arg(d.join("bench4")).args(["--sparse", "--fine", "20", "--quiet", "--save-maps"]).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let four: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(d.join("bench4/pairs/flat-bent.json")).unwrap()).unwrap();
+    let lines: Vec<Vec<usize>> = std::fs::read_to_string(d.join("bench4/maps/flat-bent.txt")).unwrap().lines().map(|l| l.split(' ').map(|x| x.parse().unwrap()).collect()).collect();
+    assert_eq!(lines.len() as u64, four["candidates"][0]["points"].as_u64().unwrap());
+    assert!(lines.iter().all(|l| l.len() == 2 && l[0] < n && l[1] < n));
     let o = bin().arg("bench").arg("--dataset").arg(&data).arg("--out").arg(d.join("b0")).args(["--jobs", "0"]).output().unwrap();
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("--jobs"));
