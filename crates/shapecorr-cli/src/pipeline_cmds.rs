@@ -1341,7 +1341,8 @@ struct BenchPair {
 /// ground truth and writes the pair's JSON to `pairs_dir/xa-xb.json` at once (so an
 /// interrupted run keeps it); `spectra` is the spectrum time charged to this pair and
 /// `spectra_end_to_end` the spectrum time its end-to-end time counts (see `--spectra-per-pair`).
-#[allow(clippy::too_many_arguments)]
+/// With `maps_dir`, the pair's map is written there too (`xa-xb.txt`, see `--save-maps`), after
+/// the timed match.
 #[allow(clippy::too_many_arguments)]
 fn bench_pair(ds: &Dataset, xa: &str, xb: &str, a: &Prepared, b: &Prepared, opts: &CorrespondOptions, sparse: bool, spectra: f64, spectra_end_to_end: f64, pairs_dir: &Path, maps_dir: Option<&Path>) -> Result<BenchPair> {
     let t = Instant::now();

@@ -18,7 +18,7 @@
 //! digits; a class needs at least 3 shapes.
 //!
 //! With `--maps DIR` (the layout of `shapecorr bench --save-maps`: `DIR/A-B.txt`, one line per
-//! vertex of A holding its 0-based vertex of B), each listed pair's map is scored by the
+//! vertex of A holding its 0-based vertex of B; shape names without `-`), each listed pair's map is scored by the
 //! standard protocol on all rows, and again on the rows flagged on neither A nor B, with the
 //! means per class. The first is the benchmark's number; the second says how much of it the
 //! flagged rows carry. It is a diagnosis, not a replacement for the protocol.
@@ -117,7 +117,6 @@ fn run() -> Result<(), String> {
             return Err(format!("{class}: {n}.vts has {} rows, {}.vts {rows}", s.vts.len(), members[0]));
         }
         let picks = row_fps(&list[0].mesh, &list[0].vts, landmarks.min(rows));
-        // g[s][k * L + l]: distance from landmark l to row k on shape s, over sqrt(area).
         for s in list.iter_mut() {
             let scale = 1.0 / s.area.sqrt();
             s.from_landmarks = picks
@@ -125,16 +124,16 @@ fn run() -> Result<(), String> {
                 .map(|&l| s.fm.distances(&[Source::Vertex(s.vts[l])], f64::INFINITY).map(|d| d.iter().map(|x| x * scale).collect()).map_err(|e| e.to_string()))
                 .collect::<Result<_, _>>()?;
         }
+        // g[s][k * L + l]: distance from landmark l to row k on shape s, over sqrt(area).
         let g: Vec<Vec<f64>> = list.iter().map(|s| (0..rows).flat_map(|k| s.from_landmarks.iter().map(move |d| d[s.vts[k]])).collect()).collect();
         let nl = picks.len();
         for (x, n) in members.iter().enumerate() {
             let c: Vec<f64> = (0..rows)
                 .map(|k| {
-                    let mut per_y: Vec<f64> = (0..members.len())
+                    let per_y: Vec<f64> = (0..members.len())
                         .filter(|&y| y != x)
                         .map(|y| median((0..nl).map(|l| (g[x][k * nl + l] - g[y][k * nl + l]).abs()).collect()))
                         .collect();
-                    per_y.sort_by(f64::total_cmp);
                     median(per_y)
                 })
                 .collect();
