@@ -1276,8 +1276,10 @@ pub fn bench_cmd(dataset: PathBuf, pairs: Option<String>, out: PathBuf, limit: u
         classes.entry(r.class.clone()).or_default().push(r);
     }
     let stage = if p.sparse { "sparse" } else { "dense" };
+    // The targets per class too: pairs above 5 (x100), and the end-to-end time per
+    // pair (median, most, pairs above 2 s).
     let mut md = format!(
-        "| class | pairs | mean x100 ({stage}) | max pair x100 | mean x100 (sym) | sparse mean x100 | s/pair |\n|---|---|---|---|---|---|---|\n"
+        "| class | pairs | mean x100 ({stage}) | max pair x100 | mean x100 (sym) | sparse mean x100 | s/pair | pairs > 5 | median pair x100 | median s end to end | max s end to end | pairs > 2 s end to end |\n|---|---|---|---|---|---|---|---|---|---|---|---|\n"
     );
     let mut table = Vec::new();
     let line = |name: &str, rs: &[&BenchRow]| -> (String, serde_json::Value) {
@@ -1285,9 +1287,26 @@ pub fn bench_cmd(dataset: PathBuf, pairs: Option<String>, out: PathBuf, limit: u
         let mean = |f: &dyn Fn(&BenchRow) -> f64| rs.iter().map(|r| f(r)).sum::<f64>() / n;
         let (d, s, sp, t) = (mean(&|r| r.direct), mean(&|r| r.sym), mean(&|r| r.sparse_direct), mean(&|r| r.seconds));
         let mx = rs.iter().map(|r| r.direct).fold(0.0, f64::max);
+        let above_5 = rs.iter().filter(|r| r.direct > 0.05).count();
+        let median_pair = ErrorStats::new(&rs.iter().map(|r| r.direct).collect::<Vec<_>>()).median;
+        let e2e = ErrorStats::new(&rs.iter().map(|r| r.end_to_end).collect::<Vec<_>>());
+        let max_e2e = rs.iter().map(|r| r.end_to_end).fold(0.0, f64::max);
+        let above_2s = rs.iter().filter(|r| r.end_to_end > 2.0).count();
         (
-            format!("| {name} | {} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} |\n", rs.len(), 100.0 * d, 100.0 * mx, 100.0 * s, 100.0 * sp, t),
-            json!({"class": name, "pairs": rs.len(), "mean": d, "max_pair": mx, "mean_sym": s, "sparse_mean": sp, "seconds_per_pair": t}),
+            format!(
+                "| {name} | {} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {above_5} | {:.2} | {:.2} | {:.2} | {above_2s} |\n",
+                rs.len(),
+                100.0 * d,
+                100.0 * mx,
+                100.0 * s,
+                100.0 * sp,
+                t,
+                100.0 * median_pair,
+                e2e.median,
+                max_e2e
+            ),
+            json!({"class": name, "pairs": rs.len(), "mean": d, "max_pair": mx, "mean_sym": s, "sparse_mean": sp, "seconds_per_pair": t,
+                "pairs_above_5": above_5, "median_pair": median_pair, "median_end_to_end_seconds": e2e.median, "max_end_to_end_seconds": max_e2e, "pairs_above_2s": above_2s}),
         )
     };
     for (k, v) in &classes {
@@ -1320,13 +1339,15 @@ pub fn bench_cmd(dataset: PathBuf, pairs: Option<String>, out: PathBuf, limit: u
     Ok(())
 }
 
-/// One pair's figures in `shapecorr bench`'s summary.
+/// One pair's figures in `shapecorr bench`'s summary (`seconds`: the match alone;
+/// `end_to_end`: with the spectra, as the pair's JSON `end_to_end_seconds`).
 struct BenchRow {
     class: String,
     direct: f64,
     sym: f64,
     sparse_direct: f64,
     seconds: f64,
+    end_to_end: f64,
 }
 
 /// What `shapecorr bench` keeps of one pair for its summary: its row and its per-point errors
@@ -1421,6 +1442,7 @@ fn bench_pair(ds: &Dataset, xa: &str, xb: &str, a: &Prepared, b: &Prepared, opts
         sym: e.symmetric.as_ref().map(|s| s.mean).unwrap_or(f64::NAN),
         sparse_direct,
         seconds: secs,
+        end_to_end: secs + spectra_end_to_end,
     };
     Ok(BenchPair { row, errors: e.errors, sym_errors: e.sym_errors })
 }

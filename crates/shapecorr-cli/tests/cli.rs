@@ -347,6 +347,16 @@ fn dense_match_eval_and_bench() {
     assert!(bo.join("curve.png").is_file());
     let table = std::fs::read_to_string(bo.join("summary.md")).unwrap();
     assert!(table.contains("| all | 2 |"), "{table}");
+    // The targets per class: pairs above 5 (none: the strip is matched almost
+    // exactly), the median pair and the end-to-end times.
+    assert!(table.contains("| pairs > 5 | median pair x100 | median s end to end | max s end to end | pairs > 2 s end to end |"), "{table}");
+    let summary: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(bo.join("summary.json")).unwrap()).unwrap();
+    let all = summary["table"].as_array().unwrap().iter().find(|r| r["class"] == "all").unwrap().clone();
+    assert_eq!(all["pairs_above_5"].as_u64(), Some(0), "{all}");
+    let times = [one.0["end_to_end_seconds"].as_f64().unwrap(), one.1["end_to_end_seconds"].as_f64().unwrap()];
+    assert_eq!(all["max_end_to_end_seconds"].as_f64().unwrap(), times[0].max(times[1]), "{all}");
+    assert!((all["median_end_to_end_seconds"].as_f64().unwrap() - 0.5 * (times[0] + times[1])).abs() < 1e-12, "{all}");
+    assert_eq!(all["pairs_above_2s"].as_u64().unwrap() as usize, times.iter().filter(|&&t| t > 2.0).count(), "{all}");
     // Each candidate's errors: direct, and with symmetric credit (never above the direct one);
     // the first candidate's are the sparse evaluation's.
     let cands = one.0["candidates"].as_array().unwrap();
