@@ -729,14 +729,24 @@ fn orientation_name(o: Orientation) -> &'static str {
     if o == Orientation::Preserving { "preserving" } else { "reversing" }
 }
 
+/// sparse.txt's text: one "i j" line per match (vertex i of A, vertex j of B).
+fn pairs_text(pairs: &[(usize, usize)]) -> String {
+    pairs.iter().map(|(i, j)| format!("{i} {j}\n")).collect()
+}
+
+/// map.txt's text: line i holds the vertex of B matched to vertex i of A.
+fn map_text(images: &[usize]) -> String {
+    let mut s = String::with_capacity(8 * images.len());
+    for j in images {
+        s.push_str(&format!("{j}\n"));
+    }
+    s
+}
+
 /// Writes sparse.txt, candidates.json, map.txt and fmap.npy (when dense) into `dir`.
 fn write_outputs(dir: &Path, c: &Correspondence, shown: usize) -> Result<()> {
     let best = c.sparse.candidates.first().context("no correspondence found")?;
-    let mut s = String::new();
-    for (i, j) in &best.pairs {
-        s.push_str(&format!("{i} {j}\n"));
-    }
-    write_text(&dir.join("sparse.txt"), &s)?;
+    write_text(&dir.join("sparse.txt"), &pairs_text(&best.pairs))?;
     let cands: Vec<serde_json::Value> = c
         .sparse
         .candidates
@@ -768,11 +778,7 @@ fn write_outputs(dir: &Path, c: &Correspondence, shown: usize) -> Result<()> {
         .collect();
     write_text(&dir.join("candidates.json"), &serde_json::to_string_pretty(&cands)?)?;
     if let Some(d) = c.dense.as_ref() {
-        let mut s = String::with_capacity(8 * d.map.images.len());
-        for j in &d.map.images {
-            s.push_str(&format!("{j}\n"));
-        }
-        write_text(&dir.join("map.txt"), &s)?;
+        write_text(&dir.join("map.txt"), &map_text(&d.map.images))?;
         let (r, k) = (d.c_ab.nrows(), d.c_ab.ncols());
         let data: Vec<f64> = (0..r).flat_map(|i| (0..k).map(move |j| (i, j))).map(|(i, j)| d.c_ab[(i, j)]).collect();
         shapecorr::io::write_npy_f64(&dir.join("fmap.npy"), r, k, &data)?;
@@ -1370,9 +1376,9 @@ fn bench_pair(ds: &Dataset, xa: &str, xb: &str, a: &Prepared, b: &Prepared, opts
     let c = as_written(sparse, correspond(a, b, opts, &mut |_| {}).with_context(|| format!("{xa} -> {xb}"))?);
     let secs = t.elapsed().as_secs_f64();
     if let Some(dir) = maps_dir {
-        let text: String = match c.dense.as_ref() {
-            Some(d) => d.map.images.iter().map(|j| format!("{j}\n")).collect(),
-            None => c.sparse.candidates[0].pairs.iter().map(|(i, j)| format!("{i} {j}\n")).collect(),
+        let text = match c.dense.as_ref() {
+            Some(d) => map_text(&d.map.images),
+            None => pairs_text(&c.sparse.candidates[0].pairs),
         };
         write_text(&dir.join(format!("{xa}-{xb}.txt")), &text)?;
     }

@@ -35,7 +35,7 @@
 //! `DIR` defaults to `../shared/data/TOSCA_Isometric_5k` (meshes in `DIR/vtx_5k`, ground truth
 //! in `DIR/vtx_5k/corres`); `N` to 40; `T` to 0.1.
 
-use shapecorr::dense::VertexMap;
+use shapecorr::dense::{euclidean_fps, VertexMap};
 use shapecorr::eval::{evaluate_map, read_vts, GroundTruth};
 use shapecorr::geodesic::{FastMarching, Source};
 use shapecorr::Mesh;
@@ -116,7 +116,9 @@ fn run() -> Result<(), String> {
         if let Some((n, s)) = members.iter().zip(&list).find(|(_, s)| s.vts.len() != rows) {
             return Err(format!("{class}: {n}.vts has {} rows, {}.vts {rows}", s.vts.len(), members[0]));
         }
-        let picks = row_fps(&list[0].mesh, &list[0].vts, landmarks.min(rows));
+        // The landmarks: farthest point sampling in space over the first shape's row vertices.
+        let row_positions: Vec<[f64; 3]> = list[0].vts.iter().map(|&v| list[0].mesh.positions[v]).collect();
+        let picks = euclidean_fps(&row_positions, landmarks);
         for s in list.iter_mut() {
             let scale = 1.0 / s.area.sqrt();
             s.from_landmarks = picks
@@ -209,23 +211,6 @@ fn run() -> Result<(), String> {
         writeln!(out, "{c} {n} {:.3} {:.3} {rc} {bt} {:.3}", 100.0 * all / *n as f64, 100.0 * kept / *n as f64, if et > 0.0 { ec / et } else { 0.0 }).map_err(|e| e.to_string())?;
     }
     Ok(())
-}
-
-/// `count` rows spread by farthest point sampling in space over the row vertices `vts` of
-/// `mesh`, from row 0 (ties to the lower row; deterministic).
-fn row_fps(mesh: &Mesh, vts: &[usize], count: usize) -> Vec<usize> {
-    let p = |k: usize| mesh.positions[vts[k]];
-    let d2 = |x: [f64; 3], y: [f64; 3]| (0..3).map(|i| (x[i] - y[i]).powi(2)).sum::<f64>();
-    let mut picks = vec![0];
-    let mut near: Vec<f64> = (0..vts.len()).map(|k| d2(p(k), p(0))).collect();
-    while picks.len() < count {
-        let (k, _) = near.iter().enumerate().fold((0, f64::NEG_INFINITY), |best, (k, &d)| if d > best.1 { (k, d) } else { best });
-        picks.push(k);
-        for (j, n) in near.iter_mut().enumerate() {
-            *n = n.min(d2(p(j), p(k)));
-        }
-    }
-    picks
 }
 
 /// Mean edge length of `mesh` (each edge of each face counted once per face).

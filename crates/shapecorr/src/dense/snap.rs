@@ -291,7 +291,6 @@ fn unit_normals(m: &Mesh) -> Vec<[f64; 3]> {
         .collect()
 }
 
-
 /// The rotation `R` maximising `sum (y - my) . R (x - mx)` for the cross-covariance
 /// `h[r][c] = sum (x - mx)_r (y - my)_c` (Horn 1987: the unit quaternion is the eigenvector of
 /// the largest eigenvalue of a symmetric 4 x 4 matrix). Always a proper rotation; the identity
