@@ -4,6 +4,7 @@
 use anyhow::{bail, Context, Result};
 use serde_json::json;
 use shapecorr::correspond::{correspond, CorrespondOptions, Correspondence, DistanceRowsMethod, ExtensionOptions, PolishOptions, Prepared, Start, HEAT_TIME_FACTOR, SNAP_REPROJECTIONS};
+use shapecorr::dense::arap::ArapOptions;
 use shapecorr::dense::snap::SnapOptions;
 use shapecorr::dense::transport::TransportOptions;
 use shapecorr::dense::{DenseOptions, ZoomOutOptions};
@@ -407,6 +408,15 @@ pub struct PipelineArgs {
     /// README); 0: the snap alone.
     #[arg(long, default_value_t = SNAP_REPROJECTIONS)]
     pub snap_reprojections: usize,
+    /// Before each snap: rounds of an as-rigid-as-possible deformation of A onto its images,
+    /// each image then sought near its deformed vertex (see "Dense map", step 11a, in the
+    /// README); 0: off. Runs only where the snap runs.
+    #[arg(long, default_value_t = ArapOptions::default().rounds)]
+    pub arap_rounds: usize,
+    /// The ARAP step's pull towards the images against its rigidity, at 5,000 vertices (scaled
+    /// by 5,000 over A's vertex count).
+    #[arg(long, default_value_t = ArapOptions::default().data_weight)]
+    pub arap_weight: f64,
     /// Pairs whose vertex counts multiply to more than this take the maps of every vertex from
     /// a search in mesh neighbourhoods (cells of A, balls on B around the cells' images)
     /// instead of the exact search over all of B; see "Meshes of more than 100k vertices" in the
@@ -582,7 +592,7 @@ impl PipelineArgs {
             o => bail!("unknown --repair-start '{o}': embedding or fit"),
         };
         let repair = Some(shapecorr::dense::repair::RepairOptions { rounds: self.repair_rounds, outlier_factor: self.repair_factor, k_start: self.repair_k_start, start: repair_start, anchor_weight: self.repair_anchor_weight, anchor_until: self.repair_anchor_until, anchor_trigger: self.repair_anchor_trigger, residual_ratio: self.repair_residual_ratio, residual_seam: !self.repair_residual_any_seam, ..Default::default() });
-        let mut opts = CorrespondOptions { sparse, k_sparse: self.k_sparse, dense, start, landmark_ratio: self.landmark_ratio, repair, kept_repair_rounds: self.kept_repair_rounds(), final_candidates: self.final_candidates, free_final: !self.no_free_final, choice, final_orientation_power: self.final_power, final_residual_power: self.final_residual_power, final_seam_power: self.final_seam_power, final_seam_floor: self.final_seam_floor, retry_seam: self.retry_seam, retry_turned: self.retry_turned, retry_residual_ratio: self.retry_residual_ratio, retry_orientation: self.retry_orientation, retry_margin: self.retry_margin, retry_starts: self.retry_starts, retry_screen_ratio: self.retry_screen_ratio, residual_gap: self.residual_gap, residual_gap_starts: self.residual_gap_starts, finish_all_seam: self.finish_all_seam, finish_all_orientation: self.finish_all_orientation, finish_all_slack: self.finish_all_slack, finish_all_starts: self.finish_all_starts, loose_starts: self.loose_starts, loose_time: self.loose_time, loose_screen_ratio: self.loose_screen_ratio, reverse_residual: self.reverse_residual(), reverse_seam: self.reverse_seam(), rows, spectral_sparse: self.spectral_sparse, refined_sparse: !self.no_refined_sparse, polish: (self.transport_iterations() > 0).then_some(PolishOptions { transport: TransportOptions { neighbours: self.transport_neighbours, epsilon: self.transport_epsilon, iterations: self.transport_iterations(), relax: self.transport_relax }, from: self.polish_from, step: self.polish_step, bidirectional: !self.polish_one_sided, ..Default::default() }), extension: (self.extend_to > 0).then_some(ExtensionOptions { to: self.extend_to, step: self.extend_step, subsample: self.extend_subsample, exact: self.extend_exact }), snap: (self.snap_rounds() > 0).then(|| SnapOptions { rounds: self.snap_rounds(), patch_rings: self.snap_patch_rings, search_rings: self.snap_search_rings, normal_weight: self.snap_normal_weight, ..SnapOptions::default() }), snap_reprojections: self.snap_reprojections, ..Default::default() };
+        let mut opts = CorrespondOptions { sparse, k_sparse: self.k_sparse, dense, start, landmark_ratio: self.landmark_ratio, repair, kept_repair_rounds: self.kept_repair_rounds(), final_candidates: self.final_candidates, free_final: !self.no_free_final, choice, final_orientation_power: self.final_power, final_residual_power: self.final_residual_power, final_seam_power: self.final_seam_power, final_seam_floor: self.final_seam_floor, retry_seam: self.retry_seam, retry_turned: self.retry_turned, retry_residual_ratio: self.retry_residual_ratio, retry_orientation: self.retry_orientation, retry_margin: self.retry_margin, retry_starts: self.retry_starts, retry_screen_ratio: self.retry_screen_ratio, residual_gap: self.residual_gap, residual_gap_starts: self.residual_gap_starts, finish_all_seam: self.finish_all_seam, finish_all_orientation: self.finish_all_orientation, finish_all_slack: self.finish_all_slack, finish_all_starts: self.finish_all_starts, loose_starts: self.loose_starts, loose_time: self.loose_time, loose_screen_ratio: self.loose_screen_ratio, reverse_residual: self.reverse_residual(), reverse_seam: self.reverse_seam(), rows, spectral_sparse: self.spectral_sparse, refined_sparse: !self.no_refined_sparse, polish: (self.transport_iterations() > 0).then_some(PolishOptions { transport: TransportOptions { neighbours: self.transport_neighbours, epsilon: self.transport_epsilon, iterations: self.transport_iterations(), relax: self.transport_relax }, from: self.polish_from, step: self.polish_step, bidirectional: !self.polish_one_sided, ..Default::default() }), extension: (self.extend_to > 0).then_some(ExtensionOptions { to: self.extend_to, step: self.extend_step, subsample: self.extend_subsample, exact: self.extend_exact }), snap: (self.snap_rounds() > 0).then(|| SnapOptions { rounds: self.snap_rounds(), patch_rings: self.snap_patch_rings, search_rings: self.snap_search_rings, normal_weight: self.snap_normal_weight, ..SnapOptions::default() }), snap_reprojections: self.snap_reprojections, arap: (self.arap_rounds > 0).then(|| ArapOptions { rounds: self.arap_rounds, data_weight: self.arap_weight, ..ArapOptions::default() }), ..Default::default() };
         if self.light_dense() {
             // `--sparse --sparse-refine dense`: the dense map is sampled at the --fine points.
             opts.repair_samples = self.fine();
@@ -665,6 +675,8 @@ impl PipelineArgs {
         p["snap_search_rings"] = json!(self.snap_search_rings);
         p["snap_normal_weight"] = json!(self.snap_normal_weight);
         p["snap_reprojections"] = json!(self.snap_reprojections);
+        p["arap_rounds"] = json!(self.arap_rounds);
+        p["arap_weight"] = json!(self.arap_weight);
         p
     }
 }
@@ -814,7 +826,7 @@ fn reverse_json(c: &Correspondence) -> serde_json::Value {
 
 fn snap_json(c: &Correspondence) -> serde_json::Value {
     match &c.snap {
-        Some(r) => json!({"changed": r.changed, "patch_rings": r.rings.0, "search_rings": r.rings.1, "reprojected": r.reprojected, "seconds": r.seconds}),
+        Some(r) => json!({"changed": r.changed, "patch_rings": r.rings.0, "search_rings": r.rings.1, "reprojected": r.reprojected, "arap_changed": r.arap_changed, "seconds": r.seconds}),
         None => serde_json::Value::Null,
     }
 }

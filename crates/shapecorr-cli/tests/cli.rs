@@ -293,6 +293,9 @@ fn dense_match_eval_and_bench() {
     assert_eq!(s["parameters"]["snap_rounds"].as_u64(), Some(8), "{s}");
     assert_eq!(s["parameters"]["snap_reprojections"].as_u64(), Some(1), "{s}");
     assert_eq!(s["dense"]["snap"]["reprojected"].as_array().map(|r| r.len()), Some(1), "{s}");
+    // The ARAP step before each of the two snaps.
+    assert_eq!(s["parameters"]["arap_rounds"].as_u64(), Some(2), "{s}");
+    assert_eq!(s["dense"]["snap"]["arap_changed"].as_array().map(|r| r.len()), Some(2), "{s}");
     let ev = |m: &str, extra: &[&str]| -> serde_json::Value {
         let o = bin()
             .args(["eval", "--map"])

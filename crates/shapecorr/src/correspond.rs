@@ -6,6 +6,7 @@
 //! Map direction: A to B throughout (see [`crate::dense`]).
 
 use crate::dense::repair::{mean_distortion, oriented_distortion, repair, RepairOptions, RepairRound, SampleMetric};
+use crate::dense::arap::ArapOptions;
 use crate::dense::snap::SnapOptions;
 use crate::dense::transport::TransportOptions;
 use crate::dense::{orientation_agreement, DenseMap, DenseOptions, DenseShape, DenseSolver, VertexMap, ZoomOutOptions};
@@ -192,6 +193,11 @@ pub struct CorrespondOptions {
     /// ground truth's own map; see the README's "Dense map", step 12), and the second snap
     /// restores the local fit. 0: the snap alone. Default [`SNAP_REPROJECTIONS`].
     pub snap_reprojections: usize,
+    /// Before each snap (the first and the one after each re-projection): an
+    /// as-rigid-as-possible deformation of A onto its images, each image then sought near
+    /// its deformed vertex ([`crate::dense::arap::arap`]; the README's "Dense map", step 11a).
+    /// None: off. Default: [`ArapOptions::default`].
+    pub arap: Option<ArapOptions>,
     /// Loose starts: the `loose_starts` cheapest sparse candidates labelled reversing are also
     /// screened with their matches as landmarks only through heat kernel maps at
     /// `loose_time` (units of area; the fit's orientation term then decides front from back).
@@ -469,7 +475,7 @@ pub enum Start {
 
 impl Default for CorrespondOptions {
     fn default() -> Self {
-        CorrespondOptions { sparse: MatchOptions { second_look: None, ..MatchOptions::default() }, k_sparse: 50, dense: Some(DenseOptions::default()), screen_candidates: 4, screen_samples: 32, start: Start::Auto, landmark_ratio: LANDMARK_RATIO, repair: Some(RepairOptions::default()), repair_samples: 64, kept_repair_rounds: KEPT_REPAIR_ROUNDS, final_candidates: 1, free_final: true, choice: StartChoice::Ranks, final_orientation_power: 4, final_residual_power: 3.0, final_seam_power: FINAL_SEAM_POWER, final_seam_floor: FINAL_SEAM_FLOOR, retry_orientation: RETRY_ORIENTATION, retry_margin: RETRY_MARGIN, retry_seam: RETRY_SEAM, retry_turned: RETRY_TURNED, retry_residual_ratio: RETRY_RESIDUAL_RATIO, retry_starts: RETRY_STARTS, retry_screen_ratio: RETRY_SCREEN_RATIO, residual_gap: RESIDUAL_GAP, residual_gap_starts: RESIDUAL_GAP_STARTS, finish_all_seam: FINISH_ALL_SEAM, finish_all_orientation: FINISH_ALL_ORIENTATION, finish_all_slack: FINISH_ALL_SLACK, finish_all_starts: FINISH_ALL_STARTS, spectral_sparse: false, refined_sparse: true, polish: Some(PolishOptions::default()), extension: None, snap: Some(SnapOptions::default()), snap_reprojections: SNAP_REPROJECTIONS, loose_starts: LOOSE_STARTS, loose_time: LOOSE_TIME, loose_screen_ratio: LOOSE_SCREEN_RATIO, reverse_residual: REVERSE_RESIDUAL, reverse_seam: REVERSE_SEAM, rows: DistanceRowsMethod::Heat { time_factor: HEAT_TIME_FACTOR } }
+        CorrespondOptions { sparse: MatchOptions { second_look: None, ..MatchOptions::default() }, k_sparse: 50, dense: Some(DenseOptions::default()), screen_candidates: 4, screen_samples: 32, start: Start::Auto, landmark_ratio: LANDMARK_RATIO, repair: Some(RepairOptions::default()), repair_samples: 64, kept_repair_rounds: KEPT_REPAIR_ROUNDS, final_candidates: 1, free_final: true, choice: StartChoice::Ranks, final_orientation_power: 4, final_residual_power: 3.0, final_seam_power: FINAL_SEAM_POWER, final_seam_floor: FINAL_SEAM_FLOOR, retry_orientation: RETRY_ORIENTATION, retry_margin: RETRY_MARGIN, retry_seam: RETRY_SEAM, retry_turned: RETRY_TURNED, retry_residual_ratio: RETRY_RESIDUAL_RATIO, retry_starts: RETRY_STARTS, retry_screen_ratio: RETRY_SCREEN_RATIO, residual_gap: RESIDUAL_GAP, residual_gap_starts: RESIDUAL_GAP_STARTS, finish_all_seam: FINISH_ALL_SEAM, finish_all_orientation: FINISH_ALL_ORIENTATION, finish_all_slack: FINISH_ALL_SLACK, finish_all_starts: FINISH_ALL_STARTS, spectral_sparse: false, refined_sparse: true, polish: Some(PolishOptions::default()), extension: None, snap: Some(SnapOptions::default()), snap_reprojections: SNAP_REPROJECTIONS, arap: Some(ArapOptions::default()), loose_starts: LOOSE_STARTS, loose_time: LOOSE_TIME, loose_screen_ratio: LOOSE_SCREEN_RATIO, reverse_residual: REVERSE_RESIDUAL, reverse_seam: REVERSE_SEAM, rows: DistanceRowsMethod::Heat { time_factor: HEAT_TIME_FACTOR } }
     }
 }
 
@@ -545,6 +551,9 @@ pub struct SnapReport {
     /// Images changed by each re-projection ([`CorrespondOptions::snap_reprojections`]),
     /// against the map before it.
     pub reprojected: Vec<usize>,
+    /// Images changed by the ARAP step before each snap (the first snap, then one per
+    /// re-projection; empty when [`CorrespondOptions::arap`] is off), summed over its rounds.
+    pub arap_changed: Vec<usize>,
     pub seconds: f64,
 }
 
@@ -1104,17 +1113,27 @@ fn correspond_with(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progres
                 // the extension, which compare and grow the maps without it).
                 if let Some(so) = opts.snap.as_ref().filter(|so| so.rounds > 0) {
                     let t = Instant::now();
-                    progress("dense stage: local rigid snapping");
-                    let snapped = crate::dense::snap::snap(&a.mesh, &b.mesh, &dm.map.images, so)?;
+                    progress(if opts.arap.as_ref().is_some_and(|ao| ao.rounds > 0) { "dense stage: ARAP deformation and local rigid snapping" } else { "dense stage: local rigid snapping" });
+                    let mut arap_changed = Vec::new();
+                    let mut pre_snap = |images: Vec<usize>| -> Result<Vec<usize>> {
+                        let Some(ao) = opts.arap.as_ref().filter(|ao| ao.rounds > 0) else { return Ok(images) };
+                        let r = crate::dense::arap::arap(&a.mesh, &b.mesh, &images, ao)?;
+                        arap_changed.push(r.images.iter().zip(&images).filter(|(x, y)| x != y).count());
+                        Ok(r.images)
+                    };
+                    let first = pre_snap(dm.map.images.clone())?;
+                    let arap_moved = first != dm.map.images;
+                    let snapped = crate::dense::snap::snap(&a.mesh, &b.mesh, &first, so)?;
                     // Re-projections: the snapped map's pointwise map in the solver's bases,
                     // snapped again.
                     let (mut images, mut reprojected) = (snapped.images, Vec::new());
                     for _ in 0..opts.snap_reprojections {
-                        let Some(again) = solver.reproject_snapped(&images, so)? else { break };
+                        let Some(again) = solver.reproject(&images) else { break };
+                        let again = crate::dense::snap::snap(&a.mesh, &b.mesh, &pre_snap(again)?, so)?.images;
                         reprojected.push(again.iter().zip(&images).filter(|(x, y)| x != y).count());
                         images = again;
                     }
-                    if snapped.changed.first().is_some_and(|&c| c > 0) || reprojected.iter().any(|&c| c > 0) {
+                    if arap_moved || snapped.changed.first().is_some_and(|&c| c > 0) || reprojected.iter().any(|&c| c > 0) {
                         if let Some(c_ba) = solver.pullback_fmap(&images, dm.c_ba.nrows(), dm.c_ba.ncols()) {
                             dm.c_ab = c_ba.transpose().to_owned();
                             dm.c_ba = c_ba;
@@ -1129,7 +1148,7 @@ fn correspond_with(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progres
                             res = w.of(&dm.map.images);
                         }
                     }
-                    snap_report = Some(SnapReport { changed: snapped.changed, rings: snapped.rings, reprojected, seconds: t.elapsed().as_secs_f64() });
+                    snap_report = Some(SnapReport { changed: snapped.changed, rings: snapped.rings, reprojected, arap_changed, seconds: t.elapsed().as_secs_f64() });
                     timings.push(("snap".to_string(), t.elapsed().as_secs_f64()));
                 }
                 if opts.refined_sparse {

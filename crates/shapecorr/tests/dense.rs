@@ -3,6 +3,7 @@
 
 use shapecorr::correspond::{correspond, CorrespondOptions, DistanceRowsMethod, ExtensionOptions, Prepared, StartChoice, WksResidual};
 use shapecorr::dense::nn::nearest_rows;
+use shapecorr::dense::arap::{arap, ArapOptions};
 use shapecorr::dense::snap::{snap, SnapOptions};
 use shapecorr::dense::{dense_map, orientation_agreement, DenseMap, DenseOptions, DenseShape, DenseSolver, VertexMap};
 use shapecorr::eval::{self, ErrorStats, GroundTruth, MapFile};
@@ -1081,8 +1082,8 @@ fn the_snap_is_the_last_step_of_the_pipeline() {
     // A bumpy sphere and its permuted copy with every coordinate jittered: the spectral map is
     // close to the truth but not exact.
     let (pa, pb) = perturbed_sphere(3, 0.05);
-    let with = correspond(&pa, &pb, &quick_options(), &mut |_| {}).unwrap();
-    let alone = correspond(&pa, &pb, &CorrespondOptions { snap_reprojections: 0, ..quick_options() }, &mut |_| {}).unwrap();
+    let with = correspond(&pa, &pb, &CorrespondOptions { arap: None, ..quick_options() }, &mut |_| {}).unwrap();
+    let alone = correspond(&pa, &pb, &CorrespondOptions { snap_reprojections: 0, arap: None, ..quick_options() }, &mut |_| {}).unwrap();
     let without = correspond(&pa, &pb, &CorrespondOptions { snap: None, ..quick_options() }, &mut |_| {}).unwrap();
     assert!(without.snap.is_none());
     let (dw, da, d0) = (with.dense.as_ref().unwrap(), alone.dense.as_ref().unwrap(), without.dense.as_ref().unwrap());
@@ -1115,4 +1116,21 @@ fn the_snap_is_the_last_step_of_the_pipeline() {
     assert!((0..k).all(|i| (0..k).all(|j| dw.c_ab[(j, i)] == dw.c_ba[(i, j)])));
     assert!(dw.c_ba != d0.c_ba, "the functional map is refitted to the snapped map");
     assert_eq!(Some(&dw.c_ba), solver.pullback_fmap(&dw.map.images, k, k).as_ref());
+    assert!(report.arap_changed.is_empty());
+    // By default the ARAP step comes before each snap: snap(arap(map)), re-projected, then
+    // snap(arap(re-projection)).
+    let full = correspond(&pa, &pb, &quick_options(), &mut |_| {}).unwrap();
+    let ao = ArapOptions::default();
+    let first = arap(&pa.mesh, &pb.mesh, &d0.map.images, &ao).unwrap().images;
+    let snapped = snap(&pa.mesh, &pb.mesh, &first, &SnapOptions::default()).unwrap();
+    let c = solver.pullback_fmap(&snapped.images, 60, 60).unwrap();
+    let projected = solver.pointwise(&c);
+    let second = arap(&pa.mesh, &pb.mesh, &projected, &ao).unwrap().images;
+    let last = snap(&pa.mesh, &pb.mesh, &second, &SnapOptions::default()).unwrap().images;
+    let report = full.snap.as_ref().expect("the snap ran");
+    assert_eq!(full.dense.as_ref().unwrap().map.images, last);
+    assert_eq!(report.changed, snapped.changed);
+    let moved = |x: &[usize], y: &[usize]| x.iter().zip(y).filter(|(p, q)| p != q).count();
+    assert_eq!(report.arap_changed, vec![moved(&first, &d0.map.images), moved(&second, &projected)]);
+    assert!(report.arap_changed[0] > 0, "the ARAP step moved images here");
 }

@@ -1,7 +1,8 @@
 //! Dense vertex-to-vertex correspondence from sparse matches: a functional map fitted in
 //! reduced Laplace-Beltrami bases with the sparse matches as landmarks, its pointwise map,
 //! ZoomOut upsampling ([`zoomout`]), the repair of parts sent to their symmetric twins
-//! ([`repair`]) and reflection self-maps ([`symmetry`]).
+//! ([`repair`]) and reflection self-maps ([`symmetry`]); last, in space, an as-rigid-as-possible
+//! deformation ([`arap`]) and a local rigid snap ([`snap`]).
 //!
 //! Map direction: everything here maps **A to B**. A [`VertexMap`] from A to B has
 //! `images[i]` = the vertex of B (0-based) matched to vertex `i` of A. Functional maps are
@@ -20,6 +21,7 @@ pub mod operators;
 pub mod local_nn;
 pub mod repair;
 pub mod seam;
+pub mod arap;
 pub mod snap;
 pub mod symmetry;
 pub mod transport;
@@ -527,9 +529,18 @@ impl<'a> DenseSolver<'a> {
     /// pointwise map ([`DenseSolver::pointwise`]), snapped again with `opts`. None when
     /// `images` is not a map of A's vertices into B's; errors as [`snap::snap`].
     pub fn reproject_snapped(&self, images: &[usize], opts: &snap::SnapOptions) -> Result<Option<Vec<usize>>> {
+        let Some(map) = self.reproject(images) else { return Ok(None) };
+        Ok(Some(snap::snap(self.a.mesh, self.b.mesh, &map, opts)?.images))
+    }
+
+    /// The re-projection of a map `images` (A to B) without the snap: its functional map in
+    /// the solver's bases ([`DenseSolver::pullback_fmap`], `k x k` with `k` the smaller
+    /// basis) and that map's pointwise map ([`DenseSolver::pointwise`]; A to B, length `nA`).
+    /// None when `images` is not a map of A's vertices into B's.
+    pub fn reproject(&self, images: &[usize]) -> Option<Vec<usize>> {
         let k = self.pa.ncols().min(self.pb.ncols());
-        let Some(c) = self.pullback_fmap(images, k, k) else { return Ok(None) };
-        Ok(Some(snap::snap(self.a.mesh, self.b.mesh, &self.pointwise(&c), opts)?.images))
+        let c = self.pullback_fmap(images, k, k)?;
+        Some(self.pointwise(&c))
     }
 
     /// The functional map (`ka x kb`, B to A coefficients) of the pull-back by `images` (A to

@@ -131,33 +131,11 @@ pub fn snap(a: &Mesh, b: &Mesh, images: &[usize], opts: &SnapOptions) -> Result<
                 nb_normals.iter_mut().for_each(|n| *n = [-n[0], -n[1], -n[2]]);
             }
         }
-        let nb_normals = &nb_normals;
+        let search = BallSearch { yb, nbrs: &nb_nbrs, normals: &nb_normals, grid: &grid, normal_weight: wn, rings: rings.1 };
         let moved: Vec<(usize, usize)> = active
             .par_iter()
             .zip(placements.par_iter())
-            .map_init(
-                || (Ball::new(nb), Vec::new(), Vec::new()),
-                |(ball, near, scored), (&i, (x, n))| {
-                    let score = |j: usize| dist2(x, &yb[j]) + wn * dist2(n, &nb_normals[j]);
-                    // The ball's best vertex scores below the current image, so it lies within
-                    // that score of the placed point in space (a grid query). The best of
-                    // those is the answer when the ball holds it (a search from the image that
-                    // stops there); otherwise that search has covered the whole ball, and the
-                    // best of those it marked is.
-                    let here = score(prev[i]);
-                    near.clear();
-                    grid.within(yb, x, here, near);
-                    scored.clear();
-                    scored.extend(near.iter().map(|&j| (score(j), j)).filter(|&(f, _)| f < here));
-                    let Some(first) = lowest(scored.iter().copied()) else {
-                        return (i, prev[i]);
-                    };
-                    if ball.reaches(&nb_nbrs, prev[i], rings.1, first) {
-                        return (i, first);
-                    }
-                    (i, lowest(scored.iter().copied().filter(|&(_, j)| ball.holds(j))).unwrap_or(prev[i]))
-                },
-            )
+            .map_init(|| SearchScratch::new(nb), |scratch, (&i, (x, n))| (i, search.best(scratch, x, n, prev[i])))
             .filter(|&(i, j)| j != prev[i])
             .collect();
         changed.push(moved.len());
@@ -174,6 +152,57 @@ pub fn snap(a: &Mesh, b: &Mesh, images: &[usize], opts: &SnapOptions) -> Result<
         active = (0..na).filter(|&i| flag[i]).collect();
     }
     Ok(Snapped { images: current, changed, rings })
+}
+
+/// The search on B of the snap and of the ARAP step ([`super::arap`]): for a placed point `x`
+/// with normal `n`, the vertex `j` of B with the lowest score `|x - y_j|^2 + normal_weight *
+/// |n - n_j|^2` within `rings` edges of the current image, which stays unless one scores
+/// strictly lower (ties: the lower vertex).
+pub(crate) struct BallSearch<'m> {
+    pub yb: &'m [[f64; 3]],
+    pub nbrs: &'m [Vec<usize>],
+    pub normals: &'m [[f64; 3]],
+    pub grid: &'m Grid,
+    /// Already in B's squared length units.
+    pub normal_weight: f64,
+    pub rings: usize,
+}
+
+/// Per-thread buffers of [`BallSearch::best`].
+pub(crate) struct SearchScratch {
+    ball: Ball,
+    near: Vec<usize>,
+    scored: Vec<(f64, usize)>,
+}
+
+impl SearchScratch {
+    pub(crate) fn new(nb: usize) -> SearchScratch {
+        SearchScratch { ball: Ball::new(nb), near: Vec::new(), scored: Vec::new() }
+    }
+}
+
+impl BallSearch<'_> {
+    /// The new image of a vertex placed at `x` with normal `n` whose current image is `image`.
+    pub(crate) fn best(&self, s: &mut SearchScratch, x: &[f64; 3], n: &[f64; 3], image: usize) -> usize {
+        let score = |j: usize| dist2(x, &self.yb[j]) + self.normal_weight * dist2(n, &self.normals[j]);
+        // The ball's best vertex scores below the current image, so it lies within that score
+        // of the placed point in space (a grid query). The best of those is the answer when
+        // the ball holds it (a search from the image that stops there); otherwise that search
+        // has covered the whole ball, and the best of those it marked is.
+        let here = score(image);
+        s.near.clear();
+        self.grid.within(self.yb, x, here, &mut s.near);
+        s.scored.clear();
+        s.scored.extend(s.near.iter().map(|&j| (score(j), j)).filter(|&(f, _)| f < here));
+        let Some(first) = lowest(s.scored.iter().copied()) else {
+            return image;
+        };
+        if s.ball.reaches(self.nbrs, image, self.rings, first) {
+            return first;
+        }
+        let ball = &s.ball;
+        lowest(s.scored.iter().copied().filter(|&(_, j)| ball.holds(j))).unwrap_or(image)
+    }
 }
 
 /// The vertex of the lowest score among `(score, vertex)` (ties: the lower vertex).
@@ -281,7 +310,7 @@ fn placed(xa: &[[f64; 3]], na: &[[f64; 3]], yb: &[[f64; 3]], images: &[usize], p
 }
 
 /// Unit vertex normals (area-weighted face normals; zero where they vanish).
-fn unit_normals(m: &Mesh) -> Vec<[f64; 3]> {
+pub(crate) fn unit_normals(m: &Mesh) -> Vec<[f64; 3]> {
     m.vertex_normals()
         .into_iter()
         .map(|n| {
@@ -371,7 +400,7 @@ fn dist2(p: &[f64; 3], q: &[f64; 3]) -> f64 {
 
 /// A uniform grid of points in space for exact nearest-neighbour queries (about one point per
 /// cell; `O(n)` memory).
-struct Grid {
+pub(crate) struct Grid {
     origin: [f64; 3],
     cell: f64,
     dims: [usize; 3],
@@ -381,7 +410,7 @@ struct Grid {
 }
 
 impl Grid {
-    fn new(p: &[[f64; 3]]) -> Grid {
+    pub(crate) fn new(p: &[[f64; 3]]) -> Grid {
         let (mut lo, mut hi) = ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]);
         for q in p {
             for c in 0..3 {

@@ -1,0 +1,127 @@
+//! The ARAP step before the snap (`dense::arap`) on generated shapes: the true map is a fixed
+//! point, perturbed maps are mended, the map goes from A to B whatever the vertex counts, and
+//! bad input is refused.
+
+use shapecorr::dense::arap::{arap, ArapOptions};
+use shapecorr::util::Rng;
+use shapecorr::{shapes, Mesh};
+
+/// `mesh` rotated about a tilted axis, scaled by `scale` and moved.
+fn moved(mesh: &Mesh, scale: f64) -> Mesh {
+    let (c, s) = (0.6f64.cos(), 0.6f64.sin());
+    let (c2, s2) = (1.1f64.cos(), 1.1f64.sin());
+    let mut m = mesh.clone();
+    for p in &mut m.positions {
+        let q = [c * p[0] - s * p[1], s * p[0] + c * p[1], p[2]];
+        let r = [q[0], c2 * q[1] - s2 * q[2], s2 * q[1] + c2 * q[2]];
+        *p = [scale * r[0] + 3.0, scale * r[1] - 1.0, scale * r[2] + 0.5];
+    }
+    m
+}
+
+/// Options whose weight and ring count apply as given on a mesh of `n` vertices.
+fn at(n: usize, search: usize) -> ArapOptions {
+    ArapOptions { search_rings: search, reference_vertices: n, ..ArapOptions::default() }
+}
+
+/// `truth` with a share `p` of its entries moved to a random edge neighbour on `b`.
+fn perturbed(b: &Mesh, truth: &[usize], p: f64, seed: u64) -> Vec<usize> {
+    let mut nbrs = vec![Vec::new(); b.num_vertices()];
+    for t in &b.faces {
+        for k in 0..3 {
+            nbrs[t[k]].push(t[(k + 1) % 3]);
+            nbrs[t[(k + 1) % 3]].push(t[k]);
+        }
+    }
+    let mut rng = Rng::new(seed);
+    truth
+        .iter()
+        .map(|&j| if rng.uniform() < p { nbrs[j][rng.below(nbrs[j].len())] } else { j })
+        .collect()
+}
+
+fn exact_share(map: &[usize], truth: &[usize]) -> f64 {
+    map.iter().zip(truth).filter(|(x, y)| x == y).count() as f64 / truth.len() as f64
+}
+
+#[test]
+fn the_true_map_of_a_moved_scaled_permuted_copy_is_a_fixed_point() {
+    let a = shapes::bumpy_sphere(3, 0.25);
+    let perm = Rng::new(3).permutation(a.num_vertices());
+    // B: the copy with its vertices permuted, rotated, moved and twice as large.
+    let b = moved(&a.permuted(&perm), 2.0);
+    let r = arap(&a, &b, &perm, &at(a.num_vertices(), 4)).unwrap();
+    assert_eq!(r.images, perm);
+    assert_eq!(r.changed, vec![0]);
+    // B's faces turned the other way (its normals inward): the normal term follows B.
+    let mut flipped = b.clone();
+    flipped.faces.iter_mut().for_each(|f| f.swap(1, 2));
+    let r = arap(&a, &flipped, &perm, &ArapOptions { normal_weight: 0.05, ..at(a.num_vertices(), 4) }).unwrap();
+    assert_eq!(r.images, perm);
+}
+
+#[test]
+fn a_perturbed_map_of_the_bent_strip_is_mended() {
+    // The flat strip and its isometric bending onto a cylinder of radius 1, same vertex order:
+    // the true map is the identity. The deformation is far from the rigid start (the strip is
+    // bent by 229 degrees), so the rotations must follow the bending.
+    let a = shapes::grid(60, 15, 4.0, 1.0);
+    let b = moved(&shapes::bent_strip(60, 15, 4.0, 1.0, 1.0), 1.0);
+    let truth: Vec<usize> = (0..a.num_vertices()).collect();
+    let start = perturbed(&b, &truth, 0.4, 7);
+    let before = exact_share(&start, &truth);
+    assert!(before < 0.7, "{before}");
+    let r = arap(&a, &b, &start, &at(a.num_vertices(), 4)).unwrap();
+    let after = exact_share(&r.images, &truth);
+    assert!(after > 0.97, "exact images {before} -> {after}");
+    assert!(r.changed[0] > 0 && r.changed.len() <= ArapOptions::default().rounds);
+    // One round with a single alternation does less: the rotations start at the identity.
+    let one = arap(&a, &b, &start, &ArapOptions { rounds: 1, inner: 1, ..at(a.num_vertices(), 4) }).unwrap();
+    assert!(exact_share(&one.images, &truth) < after, "{} vs {after}", exact_share(&one.images, &truth));
+}
+
+#[test]
+fn the_map_goes_from_a_to_b_when_the_vertex_counts_differ() {
+    // A: a sphere of 642 vertices; B: one of 2,562, rotated. The truth of A's vertex i is the
+    // vertex of B nearest to its rotated position.
+    let a = shapes::icosphere(3, 1.0);
+    let b = moved(&shapes::icosphere(4, 1.0), 1.0);
+    let a_moved = moved(&a, 1.0);
+    let near = |p: &[f64; 3]| (0..b.num_vertices()).min_by(|&x, &y| d2(&b.positions[x], p).total_cmp(&d2(&b.positions[y], p))).unwrap();
+    let truth: Vec<usize> = a_moved.positions.iter().map(near).collect();
+    let start = perturbed(&b, &truth, 0.5, 9);
+    let r = arap(&a, &b, &start, &at(b.num_vertices(), 4)).unwrap();
+    assert_eq!(r.images.len(), a.num_vertices());
+    assert!(r.images.iter().all(|&j| j < b.num_vertices()));
+    let err = |m: &[usize]| m.iter().enumerate().map(|(i, &j)| d2(&b.positions[j], &a_moved.positions[i]).sqrt()).sum::<f64>() / m.len() as f64;
+    let (e0, e1, et) = (err(&start), err(&r.images), err(&truth));
+    assert!(e1 < 0.5 * e0 && e1 < 1.2 * et, "mean distance {e0} -> {e1} (truth {et})");
+}
+
+#[test]
+fn bad_maps_and_weights_are_refused() {
+    let a = shapes::icosphere(2, 1.0);
+    let n = a.num_vertices();
+    let id: Vec<usize> = (0..n).collect();
+    let short = arap(&a, &a, &id[..n - 1], &ArapOptions::default()).unwrap_err().to_string();
+    assert!(short.contains("images") && short.contains(&n.to_string()), "{short}");
+    let mut out = id.clone();
+    out[5] = n + 3;
+    let range = arap(&a, &a, &out, &ArapOptions::default()).unwrap_err().to_string();
+    assert!(range.contains("vertex 5") && range.contains(&(n + 3).to_string()), "{range}");
+    for w in [f64::NAN, -1.0, f64::INFINITY] {
+        let e = arap(&a, &a, &id, &ArapOptions { normal_weight: w, ..ArapOptions::default() }).unwrap_err().to_string();
+        assert!(e.contains("normal weight"), "{e}");
+    }
+    for w in [f64::NAN, 0.0, -1.0, f64::INFINITY] {
+        let e = arap(&a, &a, &id, &ArapOptions { data_weight: w, ..ArapOptions::default() }).unwrap_err().to_string();
+        assert!(e.contains("data weight"), "{e}");
+    }
+    // 0 rounds: unchanged.
+    let r = arap(&a, &a, &id, &ArapOptions { rounds: 0, ..ArapOptions::default() }).unwrap();
+    assert_eq!((r.images, r.changed.len()), (id, 0));
+}
+
+fn d2(p: &[f64; 3], q: &[f64; 3]) -> f64 {
+    (0..3).map(|c| (p[c] - q[c]) * (p[c] - q[c])).sum()
+}
