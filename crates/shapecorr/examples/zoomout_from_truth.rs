@@ -15,7 +15,11 @@
 //!   options) from the `bidirectional` map;
 //! - `reprojected`: that snapped map's functional map in the solver's 100-function bases, its
 //!   pointwise map, snapped again (`correspond`'s default, one re-projection);
-//! - `snap_truth`: the snap from the true map itself (how far the snap moves the truth).
+//! - `snap_truth`: the snap from the true map itself (how far the snap moves the truth);
+//! - `arap_snapped`, `arap_reprojected`, `arap_truth`: the same three with the ARAP step
+//!   before each snap (`dense::arap`, default options; `correspond`'s default since the
+//!   seventh sitting of the session of 2026-12-24): snap(arap(`bidirectional`)), then
+//!   snap(arap(its re-projection)), and snap(arap(the true map)).
 //!
 //! Each is scored by the standard protocol (mean direct error x100 over the ground-truth rows,
 //! geodesic on B by fast marching over sqrt(area of B)).
@@ -79,8 +83,8 @@ fn run() -> Result<(), String> {
         let stride = list.len() / limit;
         list = list.into_iter().step_by(stride).take(limit).collect();
     }
-    let names = ["proj100", "zoomout", "one_sided", "bidirectional", "snapped", "reprojected", "snap_truth"];
-    let mut sums = [0.0; 7];
+    let names = ["proj100", "zoomout", "one_sided", "bidirectional", "snapped", "reprojected", "snap_truth", "arap_snapped", "arap_reprojected", "arap_truth"];
+    let mut sums = [0.0; 10];
     let mut out = std::io::stdout().lock();
     for (an, bn) in &list {
         let errs = pair(&meshes, an, bn)?;
@@ -94,8 +98,8 @@ fn run() -> Result<(), String> {
     Ok(())
 }
 
-/// The seven errors (x100) of one pair.
-fn pair(meshes: &Path, an: &str, bn: &str) -> Result<[f64; 7], String> {
+/// The ten errors (x100) of one pair.
+fn pair(meshes: &Path, an: &str, bn: &str) -> Result<[f64; 10], String> {
     let load = |name: &str| -> Result<(Prepared, Vec<usize>), String> {
         let mesh = shapecorr::io::read_mesh(meshes.join(format!("{name}.off"))).map_err(|e| e.to_string())?;
         let p = Prepared::new(mesh, 100).map_err(|e| e.to_string())?;
@@ -128,7 +132,15 @@ fn pair(meshes: &Path, an: &str, bn: &str) -> Result<[f64; 7], String> {
     // As `correspond`: in the solver's bases (100 functions here).
     let reprojected = solver.reproject_snapped(&snapped, &Default::default()).map_err(|e| e.to_string())?.ok_or("the snapped map does not fit the solver's bases")?;
     let snap_truth = snap(&truth)?;
-    Ok([ev(&proj100)?, ev(&z.map.images)?, ev(&one_sided.map.images)?, ev(&both.map.images)?, ev(&snapped)?, ev(&reprojected)?, ev(&snap_truth)?])
+    // With the ARAP step before each snap.
+    let arap_snap = |m: &[usize]| -> Result<Vec<usize>, String> {
+        let d = shapecorr::dense::arap::arap(&a.mesh, &b.mesh, m, &Default::default()).map_err(|e| e.to_string())?;
+        snap(&d.images)
+    };
+    let arap_snapped = arap_snap(&both.map.images)?;
+    let arap_reprojected = arap_snap(&solver.reproject(&arap_snapped).ok_or("the snapped map does not fit the solver's bases")?)?;
+    let arap_truth = arap_snap(&truth)?;
+    Ok([ev(&proj100)?, ev(&z.map.images)?, ev(&one_sided.map.images)?, ev(&both.map.images)?, ev(&snapped)?, ev(&reprojected)?, ev(&snap_truth)?, ev(&arap_snapped)?, ev(&arap_reprojected)?, ev(&arap_truth)?])
 }
 
 /// The true map from A to B (length `nA`): ground-truth row `k` sends `va[k]` to `vb[k]` (the

@@ -551,8 +551,9 @@ pub struct SnapReport {
     /// Images changed by each re-projection ([`CorrespondOptions::snap_reprojections`]),
     /// against the map before it.
     pub reprojected: Vec<usize>,
-    /// Images changed by the ARAP step before each snap (the first snap, then one per
-    /// re-projection; empty when [`CorrespondOptions::arap`] is off), summed over its rounds.
+    /// Images the ARAP step changed before each snap (the first snap, then one per
+    /// re-projection; against the step's input; empty when [`CorrespondOptions::arap`] is
+    /// off).
     pub arap_changed: Vec<usize>,
     pub seconds: f64,
 }
