@@ -144,7 +144,7 @@ pub fn arap(a: &Mesh, b: &Mesh, images: &[usize], opts: &ArapOptions) -> Result<
     let llt = system
         .sp_cholesky(Side::Lower)
         .map_err(|e| Error::numerical("the ARAP refinement", format!("Cholesky factorization failed: {e:?}")))?;
-    // Each vertex's edges, as (other end, sign): the edge vector is x_u - x_v for u < v.
+    // Each vertex's edges (indices into `edges`; edge k's vector is x_u - x_v, u < v).
     let mut incident: Vec<Vec<usize>> = vec![Vec::new(); na];
     for (k, &(u, v)) in edges.iter().enumerate() {
         incident[u].push(k);
