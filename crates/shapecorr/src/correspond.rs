@@ -1123,7 +1123,6 @@ fn correspond_with(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progres
                         Ok(r.images)
                     };
                     let first = pre_snap(dm.map.images.clone())?;
-                    let arap_moved = first != dm.map.images;
                     let snapped = crate::dense::snap::snap(&a.mesh, &b.mesh, &first, so)?;
                     // Re-projections: the snapped map's pointwise map in the solver's bases,
                     // snapped again.
@@ -1134,7 +1133,7 @@ fn correspond_with(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progres
                         reprojected.push(again.iter().zip(&images).filter(|(x, y)| x != y).count());
                         images = again;
                     }
-                    if arap_moved || snapped.changed.first().is_some_and(|&c| c > 0) || reprojected.iter().any(|&c| c > 0) {
+                    if arap_changed.first().is_some_and(|&c| c > 0) || snapped.changed.first().is_some_and(|&c| c > 0) || reprojected.iter().any(|&c| c > 0) {
                         if let Some(c_ba) = solver.pullback_fmap(&images, dm.c_ba.nrows(), dm.c_ba.ncols()) {
                             dm.c_ab = c_ba.transpose().to_owned();
                             dm.c_ba = c_ba;

@@ -2,46 +2,16 @@
 //! point, perturbed maps are mended, the map goes from A to B whatever the vertex counts, and
 //! bad input is refused.
 
+mod common;
+
+use common::{d2, exact_share, moved, perturbed};
 use shapecorr::dense::arap::{arap, ArapOptions};
 use shapecorr::util::Rng;
-use shapecorr::{shapes, Mesh};
-
-/// `mesh` rotated about a tilted axis, scaled by `scale` and moved.
-fn moved(mesh: &Mesh, scale: f64) -> Mesh {
-    let (c, s) = (0.6f64.cos(), 0.6f64.sin());
-    let (c2, s2) = (1.1f64.cos(), 1.1f64.sin());
-    let mut m = mesh.clone();
-    for p in &mut m.positions {
-        let q = [c * p[0] - s * p[1], s * p[0] + c * p[1], p[2]];
-        let r = [q[0], c2 * q[1] - s2 * q[2], s2 * q[1] + c2 * q[2]];
-        *p = [scale * r[0] + 3.0, scale * r[1] - 1.0, scale * r[2] + 0.5];
-    }
-    m
-}
+use shapecorr::shapes;
 
 /// Options whose weight and ring count apply as given on a mesh of `n` vertices.
 fn at(n: usize, search: usize) -> ArapOptions {
     ArapOptions { search_rings: search, reference_vertices: n, ..ArapOptions::default() }
-}
-
-/// `truth` with a share `p` of its entries moved to a random edge neighbour on `b`.
-fn perturbed(b: &Mesh, truth: &[usize], p: f64, seed: u64) -> Vec<usize> {
-    let mut nbrs = vec![Vec::new(); b.num_vertices()];
-    for t in &b.faces {
-        for k in 0..3 {
-            nbrs[t[k]].push(t[(k + 1) % 3]);
-            nbrs[t[(k + 1) % 3]].push(t[k]);
-        }
-    }
-    let mut rng = Rng::new(seed);
-    truth
-        .iter()
-        .map(|&j| if rng.uniform() < p { nbrs[j][rng.below(nbrs[j].len())] } else { j })
-        .collect()
-}
-
-fn exact_share(map: &[usize], truth: &[usize]) -> f64 {
-    map.iter().zip(truth).filter(|(x, y)| x == y).count() as f64 / truth.len() as f64
 }
 
 #[test]
@@ -120,8 +90,4 @@ fn bad_maps_and_weights_are_refused() {
     // 0 rounds: unchanged.
     let r = arap(&a, &a, &id, &ArapOptions { rounds: 0, ..ArapOptions::default() }).unwrap();
     assert_eq!((r.images, r.changed.len()), (id, 0));
-}
-
-fn d2(p: &[f64; 3], q: &[f64; 3]) -> f64 {
-    (0..3).map(|c| (p[c] - q[c]) * (p[c] - q[c])).sum()
 }

@@ -32,10 +32,10 @@
 //! (graph hops), given for a mesh of `reference_vertices` vertices and scaled by
 //! `sqrt(nB / reference_vertices)` (rounded, at least 1).
 
-use super::snap::{best_rotation, scaled_rings, unit_normals, BallSearch, Grid, SearchScratch};
+use super::snap::{add_outer, best_rotation, orient_like, rigid_fit, scaled_rings, unit_normals, BallSearch, Grid, SearchScratch};
 use crate::error::{Error, Result};
 use crate::geodesic::vertex_neighbors;
-use crate::mesh::{dot, Mesh};
+use crate::mesh::{sub, Mesh};
 use faer::linalg::solvers::Solve;
 use faer::sparse::{SparseColMat, Triplet};
 use faer::{Mat, Side};
@@ -111,18 +111,8 @@ pub fn arap(a: &Mesh, b: &Mesh, images: &[usize], opts: &ArapOptions) -> Result<
     let scale = (b.area() / a.area()).sqrt();
     let scale = if scale.is_finite() && scale > 0.0 { scale } else { 1.0 };
     let xs: Vec<[f64; 3]> = a.positions.iter().map(|p| [p[0] * scale, p[1] * scale, p[2] * scale]).collect();
-    let (mx, my) = (mean(xs.iter()), mean(current.iter().map(|&j| &yb[j])));
-    let mut h = [[0.0; 3]; 3];
-    for (x, &j) in xs.iter().zip(&current) {
-        let (dx, dy) = (diff(x, &mx), diff(&yb[j], &my));
-        for r in 0..3 {
-            for c in 0..3 {
-                h[r][c] += dx[r] * dy[c];
-            }
-        }
-    }
-    let rot = best_rotation(&h);
-    let x0: Vec<[f64; 3]> = xs.iter().map(|x| add(&apply(&rot, &diff(x, &mx)), &my)).collect();
+    let (rot, mx, my) = rigid_fit(xs.iter().zip(&current).map(|(x, &j)| (x, &yb[j])));
+    let x0: Vec<[f64; 3]> = xs.iter().map(|x| add(&apply(&rot, &sub(*x, mx)), &my)).collect();
     let n0: Vec<[f64; 3]> = unit_normals(a).iter().map(|n| apply(&rot, n)).collect();
     let mut nb_normals = unit_normals(b);
 
@@ -150,7 +140,7 @@ pub fn arap(a: &Mesh, b: &Mesh, images: &[usize], opts: &ArapOptions) -> Result<
         incident[u].push(k);
         incident[v].push(k);
     }
-    let d0: Vec<[f64; 3]> = edges.iter().map(|&(u, v)| diff(&x0[u], &x0[v])).collect();
+    let d0: Vec<[f64; 3]> = edges.iter().map(|&(u, v)| sub(x0[u], x0[v])).collect();
     let (nb_nbrs, grid) = rayon::join(|| vertex_neighbors(nb, &b.faces), || Grid::new(yb));
 
     let mut xp = x0.clone();
@@ -158,18 +148,13 @@ pub fn arap(a: &Mesh, b: &Mesh, images: &[usize], opts: &ArapOptions) -> Result<
     for round in 0..opts.rounds {
         for _ in 0..opts.inner.max(1) {
             // Local step: each vertex's rotation taking its edges of x0 to those of xp.
-            let d1: Vec<[f64; 3]> = edges.iter().map(|&(u, v)| diff(&xp[u], &xp[v])).collect();
+            let d1: Vec<[f64; 3]> = edges.iter().map(|&(u, v)| sub(xp[u], xp[v])).collect();
             rots = (0..na)
                 .into_par_iter()
                 .map(|i| {
                     let mut h = [[0.0; 3]; 3];
                     for &k in &incident[i] {
-                        let (p, q) = (&d0[k], &d1[k]);
-                        for r in 0..3 {
-                            for c in 0..3 {
-                                h[r][c] += p[r] * q[c];
-                            }
-                        }
+                        add_outer(&mut h, &d0[k], &d1[k]);
                     }
                     best_rotation(&h)
                 })
@@ -197,12 +182,7 @@ pub fn arap(a: &Mesh, b: &Mesh, images: &[usize], opts: &ArapOptions) -> Result<
         }
         let normals: Vec<[f64; 3]> = (0..na).map(|i| apply(&rots[i], &n0[i])).collect();
         if round == 0 && wn > 0.0 {
-            // B's normals are flipped when they face away from A's turned normals where the
-            // map puts them (a mesh oriented the other way).
-            let agreement: f64 = (0..na).map(|i| dot(normals[i], nb_normals[current[i]])).sum();
-            if agreement < 0.0 {
-                nb_normals.iter_mut().for_each(|n| *n = [-n[0], -n[1], -n[2]]);
-            }
+            orient_like(&mut nb_normals, normals.iter().zip(&current).map(|(n, &j)| (n, j)));
         }
         let prev = &current;
         let search = BallSearch { yb, nbrs: &nb_nbrs, normals: &nb_normals, grid: &grid, normal_weight: wn, rings };
@@ -215,22 +195,6 @@ pub fn arap(a: &Mesh, b: &Mesh, images: &[usize], opts: &ArapOptions) -> Result<
         }
     }
     Ok(Arapped { images: current, changed })
-}
-
-fn mean<'p>(points: impl Iterator<Item = &'p [f64; 3]>) -> [f64; 3] {
-    let (mut s, mut n) = ([0.0; 3], 0usize);
-    for p in points {
-        for c in 0..3 {
-            s[c] += p[c];
-        }
-        n += 1;
-    }
-    let n = n.max(1) as f64;
-    [s[0] / n, s[1] / n, s[2] / n]
-}
-
-fn diff(p: &[f64; 3], q: &[f64; 3]) -> [f64; 3] {
-    [p[0] - q[0], p[1] - q[1], p[2] - q[2]]
 }
 
 fn add(p: &[f64; 3], q: &[f64; 3]) -> [f64; 3] {

@@ -124,12 +124,7 @@ pub fn snap(a: &Mesh, b: &Mesh, images: &[usize], opts: &SnapOptions) -> Result<
         let prev = &current;
         let placements: Vec<([f64; 3], [f64; 3])> = active.par_iter().map(|&i| placed(&xa, &na_normals, yb, prev, patches.of(i), i)).collect();
         if round == 0 && wn > 0.0 {
-            // B's normals are flipped when they face away from A's turned normals where the
-            // map puts them (a mesh oriented the other way).
-            let agreement: f64 = active.iter().zip(&placements).map(|(&i, (_, n))| dot(*n, nb_normals[prev[i]])).sum();
-            if agreement < 0.0 {
-                nb_normals.iter_mut().for_each(|n| *n = [-n[0], -n[1], -n[2]]);
-            }
+            orient_like(&mut nb_normals, active.iter().zip(&placements).map(|(&i, (_, n))| (n, prev[i])));
         }
         let search = BallSearch { yb, nbrs: &nb_nbrs, normals: &nb_normals, grid: &grid, normal_weight: wn, rings: rings.1 };
         let moved: Vec<(usize, usize)> = active
@@ -272,32 +267,7 @@ impl Patches {
 /// The position of vertex `i` of A (positions `xa`, unit normals `na`) after the best rigid
 /// motion of its patch onto the patch's images (`yb[images[v]]`), and its normal turned by it.
 fn placed(xa: &[[f64; 3]], na: &[[f64; 3]], yb: &[[f64; 3]], images: &[usize], patch: &[u32], i: usize) -> ([f64; 3], [f64; 3]) {
-    let n = patch.len() as f64;
-    let (mut mx, mut my) = ([0.0; 3], [0.0; 3]);
-    for &v in patch {
-        let (x, y) = (&xa[v as usize], &yb[images[v as usize]]);
-        for c in 0..3 {
-            mx[c] += x[c];
-            my[c] += y[c];
-        }
-    }
-    for c in 0..3 {
-        mx[c] /= n;
-        my[c] /= n;
-    }
-    // Cross-covariance H[r][c] = sum (x - mx)_r (y - my)_c.
-    let mut h = [[0.0; 3]; 3];
-    for &v in patch {
-        let (x, y) = (&xa[v as usize], &yb[images[v as usize]]);
-        let dx = [x[0] - mx[0], x[1] - mx[1], x[2] - mx[2]];
-        let dy = [y[0] - my[0], y[1] - my[1], y[2] - my[2]];
-        for r in 0..3 {
-            for c in 0..3 {
-                h[r][c] += dx[r] * dy[c];
-            }
-        }
-    }
-    let rot = best_rotation(&h);
+    let (rot, mx, my) = rigid_fit(patch.iter().map(|&v| (&xa[v as usize], &yb[images[v as usize]])));
     let d = [xa[i][0] - mx[0], xa[i][1] - mx[1], xa[i][2] - mx[2]];
     let (mut out, mut normal) = (my, [0.0; 3]);
     for r in 0..3 {
@@ -307,6 +277,51 @@ fn placed(xa: &[[f64; 3]], na: &[[f64; 3]], yb: &[[f64; 3]], images: &[usize], p
         }
     }
     (out, normal)
+}
+
+/// The best rigid motion taking the points `x` onto the points `y` (paired, in order; least
+/// squares with equal weights): the rotation `R` of [`best_rotation`] and the means `mx`, `my`,
+/// so that `x` goes to `R (x - mx) + my`. The identity rotation for fewer than 2 points.
+pub(crate) fn rigid_fit<'p>(pairs: impl Iterator<Item = (&'p [f64; 3], &'p [f64; 3])> + Clone) -> ([[f64; 3]; 3], [f64; 3], [f64; 3]) {
+    let (mut mx, mut my, mut n) = ([0.0; 3], [0.0; 3], 0usize);
+    for (x, y) in pairs.clone() {
+        for c in 0..3 {
+            mx[c] += x[c];
+            my[c] += y[c];
+        }
+        n += 1;
+    }
+    let n = n.max(1) as f64;
+    for c in 0..3 {
+        mx[c] /= n;
+        my[c] /= n;
+    }
+    // Cross-covariance H[r][c] = sum (x - mx)_r (y - my)_c.
+    let mut h = [[0.0; 3]; 3];
+    for (x, y) in pairs {
+        add_outer(&mut h, &[x[0] - mx[0], x[1] - mx[1], x[2] - mx[2]], &[y[0] - my[0], y[1] - my[1], y[2] - my[2]]);
+    }
+    (best_rotation(&h), mx, my)
+}
+
+/// `h += p q^T`.
+pub(crate) fn add_outer(h: &mut [[f64; 3]; 3], p: &[f64; 3], q: &[f64; 3]) {
+    for r in 0..3 {
+        for c in 0..3 {
+            h[r][c] += p[r] * q[c];
+        }
+    }
+}
+
+/// Flips `normals_b` (B's unit vertex normals) when they face away from A's turned normals
+/// where the map puts them: `turned` yields each (turned normal of A, its image on B), and the
+/// normals are flipped when the sum of their dot products is negative (a mesh oriented the
+/// other way).
+pub(crate) fn orient_like<'n>(normals_b: &mut [[f64; 3]], turned: impl Iterator<Item = (&'n [f64; 3], usize)>) {
+    let agreement: f64 = turned.map(|(n, j)| dot(*n, normals_b[j])).sum();
+    if agreement < 0.0 {
+        normals_b.iter_mut().for_each(|n| *n = [-n[0], -n[1], -n[2]]);
+    }
 }
 
 /// Unit vertex normals (area-weighted face normals; zero where they vanish).
