@@ -29,8 +29,8 @@ Prints per class (the name without its digits), over its pairs whose error is be
 start is another matter; the error is that of RUN/pairs/A-B.json, `shapecorr bench`'s geodesic
 one, when that file is there, else this straight-line one): the median stretch, the mean error,
 the mean error on the rows whose vertex of A has stretch above `--high` and below `--low`, and
-the shares of rows above `--high` and below `--low`. Then the correlation over those pairs
-between a pair's median stretch and its mean error. With `--colors A-B --colors-out DIR`:
+the shares of rows above `--high` and below `--low`, and the correlation over those pairs
+between a pair's median stretch and its mean error; then that correlation over all classes. With `--colors A-B --colors-out DIR`:
 DIR/A-B.error.txt and DIR/A-B.stretch.txt, one "r g b" line per vertex of A (blue 0 to red:
 error 6, stretch 0.3), for
 `shapecorr render DATASET/vtx_5k/A.off --colors FILE --out IMG.png`. Needs numpy and scipy (the
@@ -181,21 +181,27 @@ def main():
         xs = [x for x in xs if x is not None]
         return sum(xs) / len(xs) if xs else float("nan")
 
+    def corr_of(g):
+        """Correlation over the pairs `g` (at least 5) between a pair's median stretch and its error."""
+        if len(g) < 5:
+            return float("nan")
+        x, y = np.array([r["stretch_median"] for r in g]), np.array([r["error"] for r in g])
+        return float(np.corrcoef(x, y)[0, 1])
+
     print(f"{len(rows)} pairs ({skipped} without a saved map); errors x100, straight line on B over sqrt(area of B)")
-    print(f"| class | pairs (below 5) | median stretch | error | error where stretch > {args.high} | error where stretch < {args.low} | rows with stretch > {args.high} | rows with stretch < {args.low} |")
-    print("|---|---|---|---|---|---|---|---|")
+    print(f"| class | pairs (below 5) | median stretch | error | error where stretch > {args.high} | error where stretch < {args.low} | rows with stretch > {args.high} | rows with stretch < {args.low} | correlation |")
+    print("|---|---|---|---|---|---|---|---|---|")
     classes = sorted({r["class"] for r in rows})
     for c in classes + ["all"]:
         g = [r for r in rows if c in ("all", r["class"])]
         ok = [r for r in g if below5(r)]
         if not ok:
-            print(f"| {c} | {len(g)} (0) | | | | | | |")
+            print(f"| {c} | {len(g)} (0) | | | | | | | |")
             continue
         print(f"| {c} | {len(g)} ({len(ok)}) | {np.median([r['stretch_median'] for r in ok]):.3f} | {mean([r['error'] for r in ok]):.2f} | "
-              f"{mean([r['error_high'] for r in ok]):.2f} | {mean([r['error_low'] for r in ok]):.2f} | {mean([r['share_high'] for r in ok]):.3f} | {mean([r['share_low'] for r in ok]):.3f} |")
+              f"{mean([r['error_high'] for r in ok]):.2f} | {mean([r['error_low'] for r in ok]):.2f} | {mean([r['share_high'] for r in ok]):.3f} | {mean([r['share_low'] for r in ok]):.3f} | {corr_of(ok):.3f} |")
     ok = [r for r in rows if below5(r)]
-    x, y = np.array([r["stretch_median"] for r in ok]), np.array([r["error"] for r in ok])
-    corr = float(np.corrcoef(x, y)[0, 1]) if len(ok) > 2 else float("nan")
+    corr = corr_of(ok)
     print(f"correlation over the {len(ok)} pairs with error below 5, pair median stretch against pair error: {corr:.3f}")
     if args.json:
         with open(args.json, "w") as fh:
