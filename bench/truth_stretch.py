@@ -72,6 +72,8 @@ def main():
     import scipy.sparse as sp
 
     vdir, pairs = common.pairs_of(args.dataset)
+    if args.colors and args.colors not in {f"{a}-{b}" for a, b in pairs}:
+        sys.exit(f"--colors {args.colors}: not a pair of {args.dataset} (names as A-B, e.g. {pairs[0][0]}-{pairs[0][1]})")
     cdir = os.path.join(vdir, "corres")
 
     def read_off(path):
@@ -176,6 +178,8 @@ def main():
         print(f"{row['pair']}: stretch {row['stretch_median']:.3f}, error {row['error']:.2f}", file=sys.stderr, flush=True)
     if not rows:
         sys.exit(f"no saved map of any pair of {args.dataset} in {args.maps}")
+    if args.colors and all(r["pair"] != args.colors for r in rows):
+        sys.exit(f"--colors {args.colors}: no saved map of that pair in {args.maps}")
 
     def mean(xs):
         xs = [x for x in xs if x is not None]
