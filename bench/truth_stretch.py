@@ -72,24 +72,40 @@ def main():
     import scipy.sparse as sp
 
     vdir, pairs = common.pairs_of(args.dataset)
+    if not pairs:
+        sys.exit(f"{args.dataset}: no meshes (expected DATASET/vtx_5k/*.off)")
     if args.colors and args.colors not in {f"{a}-{b}" for a, b in pairs}:
         sys.exit(f"--colors {args.colors}: not a pair of {args.dataset} (names as A-B, e.g. {pairs[0][0]}-{pairs[0][1]})")
     cdir = os.path.join(vdir, "corres")
 
-    def read_off(path):
+    def loaded(path, what, read):
+        """`read(path)`, or a clear exit naming the file when it is missing or malformed."""
+        try:
+            return read(path)
+        except (OSError, ValueError, IndexError) as e:
+            sys.exit(f"{path}: cannot read {what} ({e})")
+
+    def parse_off(path):
         t = open(path).read().split()
         if not t or t[0] != "OFF":
-            sys.exit(f"{path}: not an OFF file")
+            raise ValueError("not an OFF file")
         nv, nf = int(t[1]), int(t[2])
         v = np.array(t[4:4 + 3 * nv], float).reshape(nv, 3)
         f = np.array(t[4 + 3 * nv:4 + 3 * nv + 4 * nf], int).reshape(nf, 4)[:, 1:]
+        if f.size and (f.min() < 0 or f.max() >= nv):
+            raise ValueError(f"a face index outside 0..{nv - 1}")
         return v, f
+
+    def read_off(path):
+        return loaded(path, "the mesh", parse_off)
 
     def area(v, f):
         return 0.5 * np.linalg.norm(np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]]), axis=1).sum()
 
     def read_vts(name, n):
-        t = np.loadtxt(os.path.join(cdir, name + ".vts"), int).ravel() - 1
+        t = loaded(os.path.join(cdir, name + ".vts"), "the ground truth", lambda p: np.loadtxt(p, int).ravel() - 1)
+        if t.size == 0:
+            sys.exit(f"{name}.vts: no rows")
         if t.min() < 0 or t.max() >= n:
             sys.exit(f"{name}.vts: index out of range (1..{n})")
         return t
@@ -135,7 +151,7 @@ def main():
         ta, tb = read_vts(a, len(va)), read_vts(b, len(vb))
         if len(ta) != len(tb):
             sys.exit(f"{a}.vts and {b}.vts: {len(ta)} and {len(tb)} rows")
-        m = np.loadtxt(mp, int).ravel()
+        m = loaded(mp, "the map", lambda p: np.loadtxt(p, int).ravel())
         if len(m) != len(va) or m.min() < 0 or m.max() >= len(vb):
             sys.exit(f"{mp}: expected {len(va)} lines of vertices of {b} (0..{len(vb) - 1})")
         s = np.sqrt(area(vb, fb))
@@ -192,6 +208,9 @@ def main():
         x, y = np.array([r["stretch_median"] for r in g]), np.array([r["error"] for r in g])
         return float(np.corrcoef(x, y)[0, 1])
 
+    def fmt(x):
+        return f"{x:.3f}" if x == x else ""
+
     print(f"{len(rows)} pairs ({skipped} without a saved map); errors x100, straight line on B over sqrt(area of B)")
     print(f"| class | pairs (below 5) | median stretch | error | error where stretch > {args.high} | error where stretch < {args.low} | rows with stretch > {args.high} | rows with stretch < {args.low} | correlation |")
     print("|---|---|---|---|---|---|---|---|---|")
@@ -203,7 +222,7 @@ def main():
             print(f"| {c} | {len(g)} (0) | | | | | | | |")
             continue
         print(f"| {c} | {len(g)} ({len(ok)}) | {np.median([r['stretch_median'] for r in ok]):.3f} | {mean([r['error'] for r in ok]):.2f} | "
-              f"{mean([r['error_high'] for r in ok]):.2f} | {mean([r['error_low'] for r in ok]):.2f} | {mean([r['share_high'] for r in ok]):.3f} | {mean([r['share_low'] for r in ok]):.3f} | {corr_of(ok):.3f} |")
+              f"{mean([r['error_high'] for r in ok]):.2f} | {mean([r['error_low'] for r in ok]):.2f} | {mean([r['share_high'] for r in ok]):.3f} | {mean([r['share_low'] for r in ok]):.3f} | {fmt(corr_of(ok))} |")
     ok = [r for r in rows if below5(r)]
     corr = corr_of(ok)
     print(f"correlation over the {len(ok)} pairs with error below 5, pair median stretch against pair error: {corr:.3f}")
