@@ -25,6 +25,21 @@ def numpy_or_reexec(py, script):
         os.execv(py, [py, os.path.abspath(script), "--python", py] + sys.argv[1:])
 
 
+def read_off_arrays(np, path):
+    """Vertices (`V x 3` floats) and triangles (`F x 3`, 0-based) of the OFF file `path`, as numpy
+    arrays (`np` is the numpy module); ValueError (or OSError) when the file is not a readable
+    triangle OFF whose faces index its vertices."""
+    t = open(path).read().split()
+    if not t or t[0] != "OFF":
+        raise ValueError("not an OFF file")
+    nv, nf = int(t[1]), int(t[2])
+    v = np.array(t[4:4 + 3 * nv], float).reshape(nv, 3)
+    f = np.array(t[4 + 3 * nv:4 + 3 * nv + 4 * nf], int).reshape(nf, 4)[:, 1:]
+    if f.size and (f.min() < 0 or f.max() >= nv):
+        raise ValueError(f"a face index outside 0..{nv - 1}")
+    return v, f
+
+
 def build():
     """Builds the release binary and returns its path; with SHAPECORR_EXE set, that binary
     instead (e.g. a copy, so that rebuilding during a long benchmark does not change it)."""

@@ -60,13 +60,10 @@ def main():
     exe = common.build()
 
     def read_off(path):
-        t = open(path).read().split()
-        if not t or t[0] != "OFF":
-            sys.exit(f"{path}: not an OFF file")
-        nv, nf = int(t[1]), int(t[2])
-        v = np.array(t[4:4 + 3 * nv], float).reshape(nv, 3)
-        f = np.array(t[4 + 3 * nv:4 + 3 * nv + 4 * nf], int).reshape(nf, 4)[:, 1:]
-        return v, f
+        try:
+            return common.read_off_arrays(np, path)
+        except ValueError as e:
+            sys.exit(f"{path}: {e}")
 
     def laplacian(v, f):
         """Cotangent stiffness L (positive semi-definite) and lumped masses (one third of the

@@ -85,19 +85,8 @@ def main():
         except (OSError, ValueError, IndexError) as e:
             sys.exit(f"{path}: cannot read {what} ({e})")
 
-    def parse_off(path):
-        t = open(path).read().split()
-        if not t or t[0] != "OFF":
-            raise ValueError("not an OFF file")
-        nv, nf = int(t[1]), int(t[2])
-        v = np.array(t[4:4 + 3 * nv], float).reshape(nv, 3)
-        f = np.array(t[4 + 3 * nv:4 + 3 * nv + 4 * nf], int).reshape(nf, 4)[:, 1:]
-        if f.size and (f.min() < 0 or f.max() >= nv):
-            raise ValueError(f"a face index outside 0..{nv - 1}")
-        return v, f
-
     def read_off(path):
-        return loaded(path, "the mesh", parse_off)
+        return loaded(path, "the mesh", lambda p: common.read_off_arrays(np, p))
 
     def area(v, f):
         return 0.5 * np.linalg.norm(np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]]), axis=1).sum()

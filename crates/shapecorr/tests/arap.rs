@@ -4,7 +4,7 @@
 
 mod common;
 
-use common::{d2, exact_share, moved, perturbed};
+use common::{exact_share, moved, perturbed, refuses_bad_maps, SpheresOfTwoSizes};
 use shapecorr::dense::arap::{arap, ArapOptions};
 use shapecorr::util::Rng;
 use shapecorr::shapes;
@@ -54,31 +54,17 @@ fn a_perturbed_map_of_the_bent_strip_is_mended() {
 fn the_map_goes_from_a_to_b_when_the_vertex_counts_differ() {
     // A: a sphere of 642 vertices; B: one of 2,562, rotated. The truth of A's vertex i is the
     // vertex of B nearest to its rotated position.
-    let a = shapes::icosphere(3, 1.0);
-    let b = moved(&shapes::icosphere(4, 1.0), 1.0);
-    let a_moved = moved(&a, 1.0);
-    let near = |p: &[f64; 3]| (0..b.num_vertices()).min_by(|&x, &y| d2(&b.positions[x], p).total_cmp(&d2(&b.positions[y], p))).unwrap();
-    let truth: Vec<usize> = a_moved.positions.iter().map(near).collect();
-    let start = perturbed(&b, &truth, 0.5, 9);
-    let r = arap(&a, &b, &start, &at(b.num_vertices(), 4)).unwrap();
-    assert_eq!(r.images.len(), a.num_vertices());
-    assert!(r.images.iter().all(|&j| j < b.num_vertices()));
-    let err = |m: &[usize]| m.iter().enumerate().map(|(i, &j)| d2(&b.positions[j], &a_moved.positions[i]).sqrt()).sum::<f64>() / m.len() as f64;
-    let (e0, e1, et) = (err(&start), err(&r.images), err(&truth));
-    assert!(e1 < 0.5 * e0 && e1 < 1.2 * et, "mean distance {e0} -> {e1} (truth {et})");
+    let t = SpheresOfTwoSizes::new();
+    let r = arap(&t.a, &t.b, &t.start, &at(t.b.num_vertices(), 4)).unwrap();
+    t.check(&r.images);
 }
 
 #[test]
 fn bad_maps_and_weights_are_refused() {
     let a = shapes::icosphere(2, 1.0);
     let n = a.num_vertices();
+    refuses_bad_maps(n, |m| arap(&a, &a, m, &ArapOptions::default()));
     let id: Vec<usize> = (0..n).collect();
-    let short = arap(&a, &a, &id[..n - 1], &ArapOptions::default()).unwrap_err().to_string();
-    assert!(short.contains("images") && short.contains(&n.to_string()), "{short}");
-    let mut out = id.clone();
-    out[5] = n + 3;
-    let range = arap(&a, &a, &out, &ArapOptions::default()).unwrap_err().to_string();
-    assert!(range.contains("vertex 5") && range.contains(&(n + 3).to_string()), "{range}");
     for w in [f64::NAN, -1.0, f64::INFINITY] {
         let e = arap(&a, &a, &id, &ArapOptions { normal_weight: w, ..ArapOptions::default() }).unwrap_err().to_string();
         assert!(e.contains("normal weight"), "{e}");

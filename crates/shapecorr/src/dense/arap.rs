@@ -32,7 +32,7 @@
 //! (graph hops), given for a mesh of `reference_vertices` vertices and scaled by
 //! `sqrt(nB / reference_vertices)` (rounded, at least 1).
 
-use super::snap::{add_outer, best_rotation, orient_like, rigid_fit, scaled_rings, unit_normals, BallSearch, Grid, SearchScratch};
+use super::snap::{add_outer, best_rotation, check_map, check_normal_weight, orient_like, rigid_fit, scaled_rings, scaled_to_area_of, unit_normals, BallSearch, Grid, SearchScratch};
 use crate::error::{Error, Result};
 use crate::geodesic::vertex_neighbors;
 use crate::mesh::{sub, Mesh};
@@ -85,12 +85,7 @@ pub struct Arapped {
 /// (A's edge graph with no edges).
 pub fn arap(a: &Mesh, b: &Mesh, images: &[usize], opts: &ArapOptions) -> Result<Arapped> {
     let (na, nb) = (a.num_vertices(), b.num_vertices());
-    if images.len() != na {
-        return Err(Error::InvalidArgument(format!("arap: the map has {} images but A has {na} vertices", images.len())));
-    }
-    if let Some((i, &j)) = images.iter().enumerate().find(|(_, &j)| j >= nb) {
-        return Err(Error::InvalidArgument(format!("arap: vertex {i} of A is mapped to {j}, but B has {nb} vertices")));
-    }
+    check_map("arap", images, na, nb)?;
     let mut current = images.to_vec();
     let mut changed = Vec::new();
     if opts.rounds == 0 || na == 0 {
@@ -99,18 +94,14 @@ pub fn arap(a: &Mesh, b: &Mesh, images: &[usize], opts: &ArapOptions) -> Result<
     if !(opts.data_weight > 0.0 && opts.data_weight.is_finite()) {
         return Err(Error::InvalidArgument(format!("arap: data weight {} (must be a finite number > 0)", opts.data_weight)));
     }
-    if !(opts.normal_weight >= 0.0 && opts.normal_weight.is_finite()) {
-        return Err(Error::InvalidArgument(format!("arap: normal weight {} (must be a finite number >= 0)", opts.normal_weight)));
-    }
+    check_normal_weight("arap", opts.normal_weight)?;
     let lambda = opts.data_weight * opts.reference_vertices.max(1) as f64 / na as f64;
     let rings = scaled_rings(opts.search_rings, nb, opts.reference_vertices);
     let yb = &b.positions;
     let wn = opts.normal_weight * b.area();
 
     // A scaled to B's area and moved onto the images (the best rigid motion).
-    let scale = (b.area() / a.area()).sqrt();
-    let scale = if scale.is_finite() && scale > 0.0 { scale } else { 1.0 };
-    let xs: Vec<[f64; 3]> = a.positions.iter().map(|p| [p[0] * scale, p[1] * scale, p[2] * scale]).collect();
+    let xs = scaled_to_area_of(a, b);
     let (rot, mx, my) = rigid_fit(xs.iter().zip(&current).map(|(x, &j)| (x, &yb[j])));
     let x0: Vec<[f64; 3]> = xs.iter().map(|x| add(&apply(&rot, &sub(*x, mx)), &my)).collect();
     let n0: Vec<[f64; 3]> = unit_normals(a).iter().map(|n| apply(&rot, n)).collect();

@@ -93,24 +93,15 @@ pub fn scaled_rings(rings: usize, n: usize, reference: usize) -> usize {
 /// negative, infinite or NaN.
 pub fn snap(a: &Mesh, b: &Mesh, images: &[usize], opts: &SnapOptions) -> Result<Snapped> {
     let (na, nb) = (a.num_vertices(), b.num_vertices());
-    if images.len() != na {
-        return Err(Error::InvalidArgument(format!("snap: the map has {} images but A has {na} vertices", images.len())));
-    }
-    if let Some((i, &j)) = images.iter().enumerate().find(|(_, &j)| j >= nb) {
-        return Err(Error::InvalidArgument(format!("snap: vertex {i} of A is mapped to {j}, but B has {nb} vertices")));
-    }
+    check_map("snap", images, na, nb)?;
     let rings = (scaled_rings(opts.patch_rings, na, opts.reference_vertices), scaled_rings(opts.search_rings, nb, opts.reference_vertices));
     let mut current = images.to_vec();
     let mut changed = Vec::new();
     if opts.rounds == 0 || na == 0 {
         return Ok(Snapped { images: current, changed, rings });
     }
-    if !(opts.normal_weight >= 0.0 && opts.normal_weight.is_finite()) {
-        return Err(Error::InvalidArgument(format!("snap: normal weight {} (must be a finite number >= 0)", opts.normal_weight)));
-    }
-    let scale = (b.area() / a.area()).sqrt();
-    let scale = if scale.is_finite() && scale > 0.0 { scale } else { 1.0 };
-    let xa: Vec<[f64; 3]> = a.positions.iter().map(|p| [p[0] * scale, p[1] * scale, p[2] * scale]).collect();
+    check_normal_weight("snap", opts.normal_weight)?;
+    let xa = scaled_to_area_of(a, b);
     let yb = &b.positions;
     let (na_normals, mut nb_normals) = (unit_normals(a), unit_normals(b));
     let wn = opts.normal_weight * b.area();
@@ -266,6 +257,34 @@ impl Patches {
 
 /// The position of vertex `i` of A (positions `xa`, unit normals `na`) after the best rigid
 /// motion of its patch onto the patch's images (`yb[images[v]]`), and its normal turned by it.
+/// Checks that `images` is a map from A (`na` vertices) to B (`nb`): one image per vertex of A,
+/// each a vertex of B. `step` names the caller in the error.
+pub(crate) fn check_map(step: &str, images: &[usize], na: usize, nb: usize) -> Result<()> {
+    if images.len() != na {
+        return Err(Error::InvalidArgument(format!("{step}: the map has {} images but A has {na} vertices", images.len())));
+    }
+    if let Some((i, &j)) = images.iter().enumerate().find(|(_, &j)| j >= nb) {
+        return Err(Error::InvalidArgument(format!("{step}: vertex {i} of A is mapped to {j}, but B has {nb} vertices")));
+    }
+    Ok(())
+}
+
+/// Checks a weight of the normals in the search (finite, at least 0).
+pub(crate) fn check_normal_weight(step: &str, w: f64) -> Result<()> {
+    if !(w >= 0.0 && w.is_finite()) {
+        return Err(Error::InvalidArgument(format!("{step}: normal weight {w} (must be a finite number >= 0)")));
+    }
+    Ok(())
+}
+
+/// A's positions scaled by sqrt(area of B / area of A) (unscaled when that is not a finite
+/// positive number), so that distances on A compare with those on B.
+pub(crate) fn scaled_to_area_of(a: &Mesh, b: &Mesh) -> Vec<[f64; 3]> {
+    let scale = (b.area() / a.area()).sqrt();
+    let scale = if scale.is_finite() && scale > 0.0 { scale } else { 1.0 };
+    a.positions.iter().map(|p| [p[0] * scale, p[1] * scale, p[2] * scale]).collect()
+}
+
 fn placed(xa: &[[f64; 3]], na: &[[f64; 3]], yb: &[[f64; 3]], images: &[usize], patch: &[u32], i: usize) -> ([f64; 3], [f64; 3]) {
     let (rot, mx, my) = rigid_fit(patch.iter().map(|&v| (&xa[v as usize], &yb[images[v as usize]])));
     let d = [xa[i][0] - mx[0], xa[i][1] - mx[1], xa[i][2] - mx[2]];

@@ -1,7 +1,7 @@
 //! Helpers shared by the tests of the extrinsic refinements (`tests/snap.rs`, `tests/arap.rs`).
 
 use shapecorr::util::Rng;
-use shapecorr::Mesh;
+use shapecorr::{shapes, Mesh};
 
 /// `mesh` rotated about a tilted axis, scaled by `scale` and moved.
 pub fn moved(mesh: &Mesh, scale: f64) -> Mesh {
@@ -38,4 +38,53 @@ pub fn exact_share(map: &[usize], truth: &[usize]) -> f64 {
 
 pub fn d2(p: &[f64; 3], q: &[f64; 3]) -> f64 {
     (0..3).map(|c| (p[c] - q[c]) * (p[c] - q[c])).sum()
+}
+
+/// Two spheres of different vertex counts: A of 642 vertices, B of 2,562, moved. The truth of
+/// A's vertex i is the vertex of B nearest to i's moved position; `start` has half of those
+/// images moved to an edge neighbour.
+pub struct SpheresOfTwoSizes {
+    pub a: Mesh,
+    pub b: Mesh,
+    pub a_moved: Mesh,
+    pub truth: Vec<usize>,
+    pub start: Vec<usize>,
+}
+
+impl SpheresOfTwoSizes {
+    pub fn new() -> Self {
+        let a = shapes::icosphere(3, 1.0);
+        let b = moved(&shapes::icosphere(4, 1.0), 1.0);
+        let a_moved = moved(&a, 1.0);
+        let near = |p: &[f64; 3]| (0..b.num_vertices()).min_by(|&x, &y| d2(&b.positions[x], p).total_cmp(&d2(&b.positions[y], p))).unwrap();
+        let truth: Vec<usize> = a_moved.positions.iter().map(near).collect();
+        let start = perturbed(&b, &truth, 0.5, 9);
+        SpheresOfTwoSizes { a, b, a_moved, truth, start }
+    }
+
+    /// The mean distance in space between the images of `map` (A to B) and A's moved vertices.
+    pub fn mean_distance(&self, map: &[usize]) -> f64 {
+        map.iter().enumerate().map(|(i, &j)| d2(&self.b.positions[j], &self.a_moved.positions[i]).sqrt()).sum::<f64>() / map.len() as f64
+    }
+
+    /// Checks a refined `map`: a vertex of B for each vertex of A, much nearer A's moved
+    /// vertices than the start and about as near as the truth.
+    pub fn check(&self, map: &[usize]) {
+        assert_eq!(map.len(), self.a.num_vertices());
+        assert!(map.iter().all(|&j| j < self.b.num_vertices()));
+        let (e0, e1, et) = (self.mean_distance(&self.start), self.mean_distance(map), self.mean_distance(&self.truth));
+        assert!(e1 < 0.5 * e0 && e1 < 1.2 * et, "mean distance {e0} -> {e1} (truth {et})");
+    }
+}
+
+/// Checks that `run` (a refinement of a map from a mesh of `n` vertices onto itself) refuses a
+/// map one image short and one with an image out of range, saying what is wrong.
+pub fn refuses_bad_maps<T: std::fmt::Debug>(n: usize, run: impl Fn(&[usize]) -> shapecorr::Result<T>) {
+    let id: Vec<usize> = (0..n).collect();
+    let short = run(&id[..n - 1]).unwrap_err().to_string();
+    assert!(short.contains("images") && short.contains(&n.to_string()), "{short}");
+    let mut out = id.clone();
+    out[5] = n + 3;
+    let range = run(&out).unwrap_err().to_string();
+    assert!(range.contains("vertex 5") && range.contains(&(n + 3).to_string()), "{range}");
 }
