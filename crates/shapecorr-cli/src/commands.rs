@@ -162,6 +162,12 @@ pub enum Command {
         b: PathBuf,
         #[arg(long)]
         out: PathBuf,
+        /// Start the dense map from these matches instead of the sparse stage's: a text file of
+        /// "i j" lines, vertex i of A matched to vertex j of B (0-based; '#' starts a comment),
+        /// as in sparse.txt. The rest of the pipeline runs as usual (see the README, "Given
+        /// matches").
+        #[arg(long)]
+        landmarks: Option<PathBuf>,
         #[command(flatten)]
         pipeline: crate::pipeline_cmds::PipelineArgs,
         #[command(flatten)]
@@ -257,6 +263,11 @@ pub enum Command {
         /// timed.
         #[arg(long)]
         save_maps: bool,
+        /// Start each pair's dense map from given matches: DIR/A-B.txt, "i j" lines as for
+        /// `match --landmarks` (every listed pair needs its file; see the README, "Given
+        /// matches").
+        #[arg(long)]
+        landmarks_dir: Option<PathBuf>,
         #[command(flatten)]
         pipeline: crate::pipeline_cmds::PipelineArgs,
         #[command(flatten)]
@@ -294,13 +305,13 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Demo { out, force, quiet } => demo(out, force, quiet),
         Command::Generate { shape, resolution, out } => generate(&shape, resolution, out),
         Command::Info { mesh, json } => info(mesh, json),
-        Command::Match { a, b, out, pipeline, truth, flags } => crate::pipeline_cmds::match_cmd(a, b, out, pipeline, truth, flags),
+        Command::Match { a, b, out, landmarks, pipeline, truth, flags } => crate::pipeline_cmds::match_cmd(a, b, out, landmarks, pipeline, truth, flags),
         Command::Symmetry { mesh, out, k } => crate::pipeline_cmds::symmetry_cmd(mesh, out, k),
         Command::Render { mesh, colors, out, size } => crate::pipeline_cmds::render_cmd(mesh, colors, out, size),
         Command::Eval { map, target, source, source_vts, target_vts, target_sym, json, plot } => {
             crate::pipeline_cmds::eval_cmd(map, target, source, source_vts, target_vts, target_sym, json, plot)
         }
-        Command::Bench { dataset, pairs, out, limit, jobs, spectra_per_pair, save_maps, pipeline, flags } => crate::pipeline_cmds::bench_cmd(dataset, pairs, out, limit, jobs, spectra_per_pair, save_maps, pipeline, flags),
+        Command::Bench { dataset, pairs, out, limit, jobs, spectra_per_pair, save_maps, landmarks_dir, pipeline, flags } => crate::pipeline_cmds::bench_cmd(dataset, pairs, out, limit, jobs, spectra_per_pair, save_maps, landmarks_dir, pipeline, flags),
         Command::Descriptors { mesh, kind, k, times, count, no_scale, sources, samples, bins, dmax, diffusion_time, out } => {
             descriptors(DescriptorArgs { mesh, kind, k, times, count, scaled: !no_scale, sources, samples, bins, dmax, diffusion_time, out })
         }
@@ -461,7 +472,7 @@ fn demo(out: PathBuf, force: bool, quiet: bool) -> Result<()> {
     let ids: Vec<usize> = (0..n).collect();
     let truth = crate::pipeline_cmds::Truth { source_vts: ids.clone(), target_vts: ids, target_sym: None };
     let t_spectra = t0.elapsed().as_secs_f64();
-    let s = crate::pipeline_cmds::run_match(&x, &y, ("pose A", "pose B"), &out, &p, Some(&truth), t0, t_spectra, &mut progress)?;
+    let s = crate::pipeline_cmds::run_match(&x, &y, ("pose A", "pose B"), &out, &p, None, Some(&truth), t0, t_spectra, &mut progress)?;
     let mean = s["evaluation"]["dense"]["direct"]["mean"].as_f64().context("no dense evaluation")?;
     let within = s["evaluation"]["dense"]["direct"]["within_0.05"].as_f64().unwrap_or(0.0);
     println!(

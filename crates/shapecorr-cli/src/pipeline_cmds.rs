@@ -601,6 +601,19 @@ impl PipelineArgs {
         Ok(opts)
     }
 
+    /// Given matches start the dense stage: refused with the sparse stage alone (`--sparse
+    /// --sparse-refine spectral`, no dense stage) and with a `--start` other than auto (they
+    /// are the start).
+    fn check_landmarks_allowed(&self) -> Result<()> {
+        if self.sparse_alone() {
+            bail!("--landmarks and --landmarks-dir start the dense stage: not with --sparse --sparse-refine spectral");
+        }
+        if self.start != "auto" {
+            bail!("--landmarks and --landmarks-dir are the start of the dense map: leave out --start {}", self.start);
+        }
+        Ok(())
+    }
+
     /// `--sparse --sparse-refine spectral`: the sparse stage alone, with its spectral polish
     /// (otherwise a dense stage runs; clap admits `dense` and `spectral` only).
     fn sparse_alone(&self) -> bool {
@@ -908,11 +921,32 @@ impl TruthArgs {
     }
 }
 
+/// Matches given to `match --landmarks` or `bench --landmarks-dir` (A to B, 0-based).
+pub struct Landmarks {
+    pub file: PathBuf,
+    pub pairs: Vec<(usize, usize)>,
+}
+
+impl Landmarks {
+    /// Reads "i j" lines (vertex i of A, vertex j of B, 0-based; `#` comments), each checked
+    /// against the meshes' vertex counts; errors name the file and the line.
+    pub fn read(file: &Path, na: usize, nb: usize) -> Result<Landmarks> {
+        let pairs = match eval::read_map(file, Some(na), nb).context("given matches (--landmarks)")? {
+            MapFile::Sparse(p) if !p.is_empty() => p,
+            MapFile::Sparse(_) => bail!("{}: no matches (expected lines 'i j': vertex i of A, vertex j of B, 0-based)", file.display()),
+            MapFile::Dense(m) if m.images.is_empty() => bail!("{}: no matches (expected lines 'i j': vertex i of A, vertex j of B, 0-based)", file.display()),
+            MapFile::Dense(_) => bail!("{}: one number per line: landmarks are 'i j' lines (vertex i of A, vertex j of B, 0-based), not a dense map", file.display()),
+        };
+        Ok(Landmarks { file: file.to_path_buf(), pairs })
+    }
+}
+
 /// Everything `match` and `demo` write into `out`; returns the summary JSON.
 #[allow(clippy::too_many_arguments)]
-pub fn run_match(x: &Prepared, y: &Prepared, names: (&str, &str), out: &Path, p: &PipelineArgs, truth: Option<&Truth>, t0: Instant, t_spectra: f64, progress: &mut dyn FnMut(&str)) -> Result<serde_json::Value> {
+pub fn run_match(x: &Prepared, y: &Prepared, names: (&str, &str), out: &Path, p: &PipelineArgs, landmarks: Option<&Landmarks>, truth: Option<&Truth>, t0: Instant, t_spectra: f64, progress: &mut dyn FnMut(&str)) -> Result<serde_json::Value> {
     use shapecorr::render::{colors, figures, html};
-    let opts = p.options()?;
+    let mut opts = p.options()?;
+    opts.landmarks = landmarks.map(|l| l.pairs.clone());
     let c = as_written(p.sparse, correspond(x, y, &opts, progress)?);
     write_outputs(out, &c, p.candidates)?;
     let t_match = t0.elapsed().as_secs_f64();
@@ -983,6 +1017,7 @@ pub fn run_match(x: &Prepared, y: &Prepared, names: (&str, &str), out: &Path, p:
         "b": names.1,
         "map_direction": "A to B: sparse.txt lines 'i j' match vertex i of A to vertex j of B; map.txt line i holds the vertex of B matched to vertex i of A; fmap.npy is the k_B x k_A functional map from A to B (0-based indices)",
         "parameters": p.parameters(),
+        "landmarks": landmarks.map(|l| json!({"file": l.file.display().to_string(), "matches": l.pairs.len()})),
         "seconds": timings,
         "branch_and_bound": { "nodes": c.sparse.bnb_nodes, "proven_optimal": c.sparse.bnb_proven_optimal, "node_limit": opts.sparse.bnb.node_limit },
         "second_look": c.sparse.second_look,
@@ -1005,9 +1040,12 @@ pub fn run_match(x: &Prepared, y: &Prepared, names: (&str, &str), out: &Path, p:
 }
 
 /// `shapecorr match`.
-pub fn match_cmd(a: PathBuf, b: PathBuf, out: PathBuf, p: PipelineArgs, truth: TruthArgs, flags: RunFlags) -> Result<()> {
+pub fn match_cmd(a: PathBuf, b: PathBuf, out: PathBuf, landmarks: Option<PathBuf>, p: PipelineArgs, truth: TruthArgs, flags: RunFlags) -> Result<()> {
     let RunFlags { force, quiet, json: as_json } = flags;
     p.options()?;
+    if landmarks.is_some() {
+        p.check_landmarks_allowed()?;
+    }
     prepare_output_dir(&out, force)?;
     let t0 = Instant::now();
     let mut progress = |s: &str| {
@@ -1022,8 +1060,9 @@ pub fn match_cmd(a: PathBuf, b: PathBuf, out: PathBuf, p: PipelineArgs, truth: T
     let (x, y) = (x?, y?);
     let t_spectra = t0.elapsed().as_secs_f64();
     let gt = truth.load(x.mesh.num_vertices(), y.mesh.num_vertices())?;
+    let given = landmarks.map(|f| Landmarks::read(&f, x.mesh.num_vertices(), y.mesh.num_vertices())).transpose()?;
     let (na, nb) = (a.display().to_string(), b.display().to_string());
-    let summary = run_match(&x, &y, (&na, &nb), &out, &p, gt.as_ref(), t0, t_spectra, &mut progress)?;
+    let summary = run_match(&x, &y, (&na, &nb), &out, &p, given.as_ref(), gt.as_ref(), t0, t_spectra, &mut progress)?;
     progress("done");
     if as_json {
         println!("{}", serde_json::to_string_pretty(&summary)?);
@@ -1148,12 +1187,15 @@ pub fn progress_bar(done: usize, total: usize, width: usize) -> String {
 
 /// `shapecorr bench`.
 #[allow(clippy::too_many_arguments)]
-pub fn bench_cmd(dataset: PathBuf, pairs: Option<String>, out: PathBuf, limit: usize, jobs: usize, spectra_per_pair: bool, save_maps: bool, p: PipelineArgs, flags: RunFlags) -> Result<()> {
+pub fn bench_cmd(dataset: PathBuf, pairs: Option<String>, out: PathBuf, limit: usize, jobs: usize, spectra_per_pair: bool, save_maps: bool, landmarks_dir: Option<PathBuf>, p: PipelineArgs, flags: RunFlags) -> Result<()> {
     let RunFlags { force, quiet, json: as_json } = flags;
     if jobs == 0 {
         bail!("--jobs must be at least 1");
     }
     let opts = p.options()?;
+    if landmarks_dir.is_some() {
+        p.check_landmarks_allowed()?;
+    }
     let ds = Dataset::open(&dataset)?;
     let present = |n: &str| ds.mesh(n).is_file();
     let mut list: Vec<(String, String)> = Vec::new();
@@ -1213,6 +1255,13 @@ pub fn bench_cmd(dataset: PathBuf, pairs: Option<String>, out: PathBuf, limit: u
         let stride = list.len() as f64 / limit as f64;
         list = (0..limit).map(|i| list[(i as f64 * stride) as usize].clone()).collect();
     }
+    // Every pair's given matches are there before any work (their contents are checked when
+    // the pair's meshes are read).
+    if let Some(d) = &landmarks_dir {
+        if let Some((xa, xb)) = list.iter().find(|(xa, xb)| !d.join(format!("{xa}-{xb}.txt")).is_file()) {
+            bail!("{}: no file of given matches for the pair {xa} -> {xb} (--landmarks-dir needs one per listed pair)", d.join(format!("{xa}-{xb}.txt")).display());
+        }
+    }
     prepare_output_dir(&out, force)?;
     std::fs::create_dir_all(out.join("pairs")).with_context(|| out.display().to_string())?;
     let maps_dir = save_maps.then(|| out.join("maps"));
@@ -1256,14 +1305,14 @@ pub fn bench_cmd(dataset: PathBuf, pairs: Option<String>, out: PathBuf, limit: u
             let (xa, xb) = (&list[n].0, &list[n].1);
             if !spectra_per_pair {
                 let (a, b) = (cache[xa.as_str()], cache[xb.as_str()]);
-                return bench_pair(&ds, xa, xb, a, b, &opts, p.sparse, first_use[n], a.seconds + b.seconds, &out.join("pairs"), maps_dir.as_deref());
+                return bench_pair(&ds, xa, xb, a, b, &opts, p.sparse, first_use[n], a.seconds + b.seconds, &out.join("pairs"), maps_dir.as_deref(), landmarks_dir.as_deref());
             }
             // Both spectra, at the same time, as `shapecorr match` computes them.
             let t = Instant::now();
             let (x, y) = rayon::join(|| prepare(&ds.mesh(xa), p.eigenpairs()), || prepare(&ds.mesh(xb), p.eigenpairs()));
             let (x, y) = (x?, y?);
             let both = t.elapsed().as_secs_f64();
-            bench_pair(&ds, xa, xb, &x, &y, &opts, p.sparse, both, both, &out.join("pairs"), maps_dir.as_deref())
+            bench_pair(&ds, xa, xb, &x, &y, &opts, p.sparse, both, both, &out.join("pairs"), maps_dir.as_deref(), landmarks_dir.as_deref())
         },
         |n, r: &BenchPair| -> Result<()> {
             let (xa, xb) = &list[n];
@@ -1391,7 +1440,16 @@ struct BenchPair {
 /// With `maps_dir`, the pair's map is written there too (`xa-xb.txt`, see `--save-maps`), after
 /// the timed match.
 #[allow(clippy::too_many_arguments)]
-fn bench_pair(ds: &Dataset, xa: &str, xb: &str, a: &Prepared, b: &Prepared, opts: &CorrespondOptions, sparse: bool, spectra: f64, spectra_end_to_end: f64, pairs_dir: &Path, maps_dir: Option<&Path>) -> Result<BenchPair> {
+fn bench_pair(ds: &Dataset, xa: &str, xb: &str, a: &Prepared, b: &Prepared, opts: &CorrespondOptions, sparse: bool, spectra: f64, spectra_end_to_end: f64, pairs_dir: &Path, maps_dir: Option<&Path>, landmarks_dir: Option<&Path>) -> Result<BenchPair> {
+    let given = landmarks_dir.map(|d| Landmarks::read(&d.join(format!("{xa}-{xb}.txt")), a.mesh.num_vertices(), b.mesh.num_vertices())).transpose()?;
+    let with_landmarks;
+    let opts = match &given {
+        Some(l) => {
+            with_landmarks = CorrespondOptions { landmarks: Some(l.pairs.clone()), ..opts.clone() };
+            &with_landmarks
+        }
+        None => opts,
+    };
     let t = Instant::now();
     let c = as_written(sparse, correspond(a, b, opts, &mut |_| {}).with_context(|| format!("{xa} -> {xb}"))?);
     let secs = t.elapsed().as_secs_f64();

@@ -549,3 +549,76 @@ fn symmetry_writes_a_reflection_of_the_strip() {
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("absent.off"));
 }
+
+/// `match --landmarks`: the given matches (the strip's half turn, the rectangle's other direct
+/// isometry) are the start, so the map is the half turn; the summary records them. Bad files
+/// and conflicting options exit 2 naming the problem. `bench --landmarks-dir` needs a file per
+/// pair.
+#[test]
+fn match_starts_from_given_landmarks() {
+    let d = tmpdir("landmarks");
+    let data = d.join("data");
+    std::fs::create_dir_all(data.join("corres")).unwrap();
+    let (a, b) = (data.join("flat.off"), data.join("bent.off"));
+    assert!(bin().args(["generate", "strip", "-r", "40", "--out"]).arg(&a).status().unwrap().success());
+    assert!(bin().args(["generate", "bent-strip", "-r", "40", "--out"]).arg(&b).status().unwrap().success());
+    let n = shapecorr::io::read_mesh(&a).unwrap().num_vertices();
+    let given = d.join("half.txt");
+    let lines: String = (0..n).step_by(n / 12).map(|v| format!("{v} {}\n", n - 1 - v)).collect();
+    std::fs::write(&given, format!("# the half turn\n{lines}")).unwrap();
+    let out = d.join("out");
+    let r = bin().arg("match").arg(&a).arg(&b).arg("--out").arg(&out).arg("--landmarks").arg(&given).arg("--quiet").output().unwrap();
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let images: Vec<usize> = std::fs::read_to_string(out.join("map.txt")).unwrap().lines().map(|l| l.parse().unwrap()).collect();
+    let m = shapecorr::io::read_mesh(&b).unwrap();
+    let off = |want: &dyn Fn(usize) -> usize| -> f64 {
+        (0..n).map(|v| { let (p, q) = (m.positions[images[v]], m.positions[want(v)]); (0..3).map(|c| (p[c] - q[c]).powi(2)).sum::<f64>().sqrt() }).sum::<f64>() / n as f64
+    };
+    let (to_half, to_id) = (off(&|v| n - 1 - v), off(&|v| v));
+    assert!(to_half < 0.02 && to_id > 0.2, "mean distance to the half turn {to_half}, to the identity {to_id}");
+    let s: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(s["landmarks"]["matches"].as_u64(), Some(lines.lines().count() as u64), "{s}");
+    assert_eq!(s["dense"]["screening"].as_array().map(|x| x.len()), Some(1), "{s}");
+    // Bad files and options.
+    let bad = |name: &str, text: &str| -> PathBuf {
+        let p = d.join(name);
+        std::fs::write(&p, text).unwrap();
+        p
+    };
+    let cases = [
+        (bad("range.txt", &format!("0 0\n{n} 1\n")), "out of range"),
+        (bad("dense.txt", "1\n2\n"), "dense.txt"),
+        (bad("empty.txt", "# nothing\n"), "empty.txt"),
+        (bad("word.txt", "0 x\n"), "not a non-negative integer"),
+        (d.join("absent.txt"), "absent.txt"),
+    ];
+    for (file, says) in &cases {
+        let r = bin().arg("match").arg(&a).arg(&b).arg("--out").arg(d.join("x")).arg("--force").arg("--landmarks").arg(file).arg("--quiet").output().unwrap();
+        let err = String::from_utf8_lossy(&r.stderr);
+        assert_eq!(r.status.code(), Some(2), "{file:?}: {err}");
+        assert!(err.contains(says) && err.contains(file.file_name().unwrap().to_str().unwrap()), "{file:?}: {err}");
+    }
+    let r = bin().arg("match").arg(&a).arg(&b).arg("--out").arg(d.join("y")).arg("--landmarks").arg(&given).args(["--start", "free", "--quiet"]).output().unwrap();
+    assert_eq!(r.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&r.stderr).contains("--start"));
+    // bench: one file per pair, checked before any work.
+    let ids: String = (1..=n).map(|i| format!("{i}\n")).collect();
+    for name in ["flat", "bent"] {
+        std::fs::write(data.join("corres").join(format!("{name}.vts")), &ids).unwrap();
+    }
+    let pairs = d.join("pairs.txt");
+    std::fs::write(&pairs, "flat bent\n").unwrap();
+    let lmdir = d.join("lm");
+    std::fs::create_dir_all(&lmdir).unwrap();
+    let run = |out: &str| bin().arg("bench").arg("--dataset").arg(&data).arg("--pairs").arg(&pairs).arg("--landmarks-dir").arg(&lmdir).arg("--out").arg(d.join(out)).arg("--quiet").output().unwrap();
+    let r = run("b1");
+    assert_eq!(r.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&r.stderr).contains("flat-bent.txt"), "{}", String::from_utf8_lossy(&r.stderr));
+    assert!(!d.join("b1").exists(), "nothing written before the check");
+    std::fs::copy(&given, lmdir.join("flat-bent.txt")).unwrap();
+    let r = run("b2");
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let p: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(d.join("b2").join("pairs").join("flat-bent.json")).unwrap()).unwrap();
+    // Against the identity truth, the half turn's map is far off.
+    assert!(p["dense"]["direct"]["mean"].as_f64().unwrap() > 0.2, "{p}");
+}

@@ -245,6 +245,14 @@ pub struct CorrespondOptions {
     /// faster than fast marching for the whole pipeline; with `dense: None` (the sparse stage
     /// alone) fast marching measured more accurate, and the CLI's `--sparse` uses it.
     pub rows: DistanceRowsMethod,
+    /// Matches given by the caller, `(vertex of A, vertex of B)`, 0-based, A to B: when set,
+    /// the sparse stage does not run and the dense map starts from these matches alone, as
+    /// with [`Start::Sparse`] (`start` is then not read; no landmark-free start is screened).
+    /// The rest of the pipeline is unchanged: the repair may drop matches that disagree with
+    /// the others, and the reverse check, when it runs, starts B to A from the same matches
+    /// swapped. The single sparse candidate reported has cost 0 and the orientation
+    /// "preserving". None (the default): the sparse stage finds the starts.
+    pub landmarks: Option<Vec<(usize, usize)>>,
 }
 
 /// What the reverse check did ([`CorrespondOptions::reverse_residual`],
@@ -475,7 +483,7 @@ pub enum Start {
 
 impl Default for CorrespondOptions {
     fn default() -> Self {
-        CorrespondOptions { sparse: MatchOptions { second_look: None, ..MatchOptions::default() }, k_sparse: 50, dense: Some(DenseOptions::default()), screen_candidates: 4, screen_samples: 32, start: Start::Auto, landmark_ratio: LANDMARK_RATIO, repair: Some(RepairOptions::default()), repair_samples: 64, kept_repair_rounds: KEPT_REPAIR_ROUNDS, final_candidates: 1, free_final: true, choice: StartChoice::Ranks, final_orientation_power: 4, final_residual_power: 3.0, final_seam_power: FINAL_SEAM_POWER, final_seam_floor: FINAL_SEAM_FLOOR, retry_orientation: RETRY_ORIENTATION, retry_margin: RETRY_MARGIN, retry_seam: RETRY_SEAM, retry_turned: RETRY_TURNED, retry_residual_ratio: RETRY_RESIDUAL_RATIO, retry_starts: RETRY_STARTS, retry_screen_ratio: RETRY_SCREEN_RATIO, residual_gap: RESIDUAL_GAP, residual_gap_starts: RESIDUAL_GAP_STARTS, finish_all_seam: FINISH_ALL_SEAM, finish_all_orientation: FINISH_ALL_ORIENTATION, finish_all_slack: FINISH_ALL_SLACK, finish_all_starts: FINISH_ALL_STARTS, spectral_sparse: false, refined_sparse: true, polish: Some(PolishOptions::default()), extension: None, snap: Some(SnapOptions::default()), snap_reprojections: SNAP_REPROJECTIONS, arap: Some(ArapOptions::default()), loose_starts: LOOSE_STARTS, loose_time: LOOSE_TIME, loose_screen_ratio: LOOSE_SCREEN_RATIO, reverse_residual: REVERSE_RESIDUAL, reverse_seam: REVERSE_SEAM, rows: DistanceRowsMethod::Heat { time_factor: HEAT_TIME_FACTOR } }
+        CorrespondOptions { sparse: MatchOptions { second_look: None, ..MatchOptions::default() }, k_sparse: 50, dense: Some(DenseOptions::default()), screen_candidates: 4, screen_samples: 32, start: Start::Auto, landmark_ratio: LANDMARK_RATIO, repair: Some(RepairOptions::default()), repair_samples: 64, kept_repair_rounds: KEPT_REPAIR_ROUNDS, final_candidates: 1, free_final: true, choice: StartChoice::Ranks, final_orientation_power: 4, final_residual_power: 3.0, final_seam_power: FINAL_SEAM_POWER, final_seam_floor: FINAL_SEAM_FLOOR, retry_orientation: RETRY_ORIENTATION, retry_margin: RETRY_MARGIN, retry_seam: RETRY_SEAM, retry_turned: RETRY_TURNED, retry_residual_ratio: RETRY_RESIDUAL_RATIO, retry_starts: RETRY_STARTS, retry_screen_ratio: RETRY_SCREEN_RATIO, residual_gap: RESIDUAL_GAP, residual_gap_starts: RESIDUAL_GAP_STARTS, finish_all_seam: FINISH_ALL_SEAM, finish_all_orientation: FINISH_ALL_ORIENTATION, finish_all_slack: FINISH_ALL_SLACK, finish_all_starts: FINISH_ALL_STARTS, spectral_sparse: false, refined_sparse: true, polish: Some(PolishOptions::default()), extension: None, snap: Some(SnapOptions::default()), snap_reprojections: SNAP_REPROJECTIONS, arap: Some(ArapOptions::default()), loose_starts: LOOSE_STARTS, loose_time: LOOSE_TIME, loose_screen_ratio: LOOSE_SCREEN_RATIO, reverse_residual: REVERSE_RESIDUAL, reverse_seam: REVERSE_SEAM, rows: DistanceRowsMethod::Heat { time_factor: HEAT_TIME_FACTOR }, landmarks: None }
     }
 }
 
@@ -663,6 +671,11 @@ fn correspond_with(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progres
         return Err(Error::InvalidArgument("k_sparse must be at least 2".into()));
     }
     let (pa, pb) = (leading(&a.pairs, opts.k_sparse), leading(&b.pairs, opts.k_sparse));
+    if let Some(l) = &opts.landmarks {
+        check_landmarks(l, a.mesh.num_vertices(), b.mesh.num_vertices())?;
+    }
+    // Given matches are the only start.
+    let start = if opts.landmarks.is_some() { Start::Sparse } else { opts.start };
     let mut sopts = opts.sparse.clone();
     if opts.dense.is_some() {
         sopts.candidates = sopts.candidates.max(opts.screen_candidates);
@@ -708,19 +721,22 @@ fn correspond_with(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progres
                 let seconds = t.elapsed().as_secs_f64();
                 let wks = if opts.final_residual_power != 0.0 { Some(WksResidual::new(a, pairs_a, b, pairs_b)?) } else { None };
                 let quick = solver.quick_zoomout();
-                let free = match opts.start {
+                let free = match start {
                     Start::Auto | Start::LandmarkFree => Some(screen_start(&solver, a, b, rows_b, &all, ns, &quick, &[], None, None)?),
                     Start::Sparse => None,
                 };
                 Ok(Setup { solver, all, seconds, wks, free })
             })
         });
-        let sparse = match_shapes(
-            &MatchShape { mesh: &a.mesh, fm: &a.fm, rows: Some(rows_a), lb: &a.lb, pairs: &pa },
-            &MatchShape { mesh: &b.mesh, fm: &b.fm, rows: Some(rows_b), lb: &b.lb, pairs: &pb },
-            &sopts,
-            progress,
-        );
+        let sparse = match &opts.landmarks {
+            Some(l) => Ok(given_matches(l)),
+            None => match_shapes(
+                &MatchShape { mesh: &a.mesh, fm: &a.fm, rows: Some(rows_a), lb: &a.lb, pairs: &pa },
+                &MatchShape { mesh: &b.mesh, fm: &b.fm, rows: Some(rows_b), lb: &b.lb, pairs: &pb },
+                &sopts,
+                progress,
+            ),
+        };
         let setup = setup.map(|h| h.join().unwrap_or_else(|e| std::panic::resume_unwind(e)));
         (sparse, setup)
     });
@@ -740,7 +756,7 @@ fn correspond_with(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progres
         // The landmark-free start is taken to the full map beside the rest of the stage when it
         // is sure to be finished: it is the only start, or (with `free_final`) a direct one. With
         // no repair rounds the metric depends on how many starts are finished: no guess.
-        let certain = repair_opts.rounds > 0 && free.as_ref().is_some_and(|q| opts.start == Start::LandmarkFree || (opts.free_final && q.screening.orientation_agreement >= 0.5));
+        let certain = repair_opts.rounds > 0 && free.as_ref().is_some_and(|q| start == Start::LandmarkFree || (opts.free_final && q.screening.orientation_agreement >= 0.5));
         let free_c0 = free.as_ref().filter(|_| certain).map(|q| q.c_ba.clone());
         // The repair's samples: the first `nr` of `all`.
         let repair_metric = SampleMetric { samples: all.samples[..nr].to_vec(), rows: all.rows[..nr].to_vec() };
@@ -755,14 +771,14 @@ fn correspond_with(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progres
             let mut sample_rows: Vec<Vec<Vec<f64>>> = Vec::new();
             // Screened: the landmark-free fit (already, during the sparse stage), then each sparse
             // candidate's.
-            let mut sources: Vec<Option<usize>> = match opts.start {
+            let mut sources: Vec<Option<usize>> = match start {
                 Start::Auto => std::iter::once(None).chain((0..sparse.candidates.len()).map(Some)).collect(),
                 Start::LandmarkFree => vec![None],
                 Start::Sparse => vec![Some(0)],
             };
             // Then the loose starts (marked by their index in `sources`).
             let plain = sources.len();
-            if opts.start == Start::Auto && opts.loose_starts > 0 {
+            if start == Start::Auto && opts.loose_starts > 0 {
                 let mut rev: Vec<usize> = (0..sparse.candidates.len()).filter(|&i| sparse.candidates[i].orientation == Orientation::Reversing).collect();
                 rev.sort_by(|&x, &y| sparse.candidates[x].cost.total_cmp(&sparse.candidates[y].cost).then(x.cmp(&y)));
                 sources.extend(rev.into_iter().take(opts.loose_starts).map(Some));
@@ -836,7 +852,7 @@ fn correspond_with(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progres
                     let mut c = dominant.or_else(|| best_by_ranks(&pool, &screening));
                     // The landmark-free start (index 0) is kept unless the chosen landmark start
                     // is much less distorted.
-                    if opts.start == Start::Auto {
+                    if start == Start::Auto {
                         if let Some(ci) = c {
                             if ci != 0 && screening[0].orientation_agreement >= 0.5 && screening[ci].distortion >= opts.landmark_ratio * screening[0].distortion {
                                 c = Some(0);
@@ -848,7 +864,7 @@ fn correspond_with(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progres
             };
             timings.push(("dense_screening".to_string(), t.elapsed().as_secs_f64()));
             let mut starts: Vec<usize> = chosen.into_iter().collect();
-            if opts.free_final && opts.start == Start::Auto && chosen.is_some_and(|c| c != 0) && screening[0].orientation_agreement >= 0.5 {
+            if opts.free_final && start == Start::Auto && chosen.is_some_and(|c| c != 0) && screening[0].orientation_agreement >= 0.5 {
                 starts.push(0);
             }
             // The best loose start that keeps the orientation, when its screened score is below
@@ -857,7 +873,7 @@ fn correspond_with(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progres
             // A screened start's score: distortion at the screening samples over orientation
             // agreement to the final score's power (before the repair, without the residual).
             let screened = |i: usize| oriented_distortion(screening[i].distortion, screening[i].orientation_agreement, opts.final_orientation_power);
-            if let (Start::Auto, Some(c)) = (opts.start, chosen) {
+            if let (Start::Auto, Some(c)) = (start, chosen) {
                 let best_loose = (plain..m).filter(|&i| screening[i].orientation_agreement >= 0.5).min_by(|&x, &y| screened(x).total_cmp(&screened(y)).then(x.cmp(&y)));
                 if let Some(l) = best_loose.filter(|&l| screened(l) < opts.loose_screen_ratio * screened(c) && starts.iter().all(|&s| l != s && dis[l][s] >= 0.02)) {
                     starts.push(l);
@@ -1058,7 +1074,7 @@ fn correspond_with(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progres
                     if by_residual || by_seam {
                         let t = Instant::now();
                         progress(&format!("dense stage: WKS residual {kept_residual:.3}, seam {kept_seam:.2}: matching B to A too"));
-                        let ropts = CorrespondOptions { reverse_residual: f64::INFINITY, reverse_seam: f64::INFINITY, refined_sparse: false, extension: None, snap: None, ..opts.clone() };
+                        let ropts = CorrespondOptions { reverse_residual: f64::INFINITY, reverse_seam: f64::INFINITY, refined_sparse: false, extension: None, snap: None, landmarks: opts.landmarks.as_ref().map(|l| l.iter().map(|&(i, j)| (j, i)).collect()), ..opts.clone() };
                         let rc = correspond_with(b, a, &ropts, &mut |m: &str| progress(&format!("reverse (B to A): {m}")), rows_b, rows_a)?;
                         if let Some(rd) = rc.dense {
                             let map = VertexMap { images: invert_map(&a.pairs, &rd.map.images, REVERSE_BASIS) };
@@ -1171,6 +1187,36 @@ fn correspond_with(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progres
 /// Of the maps `(score, seam)`, the one with the shortest seam among those that score below
 /// `bound` (ties: the first); None when none does. The choice of
 /// [`CorrespondOptions::finish_all_seam`].
+/// Checks given matches ([`CorrespondOptions::landmarks`]): at least one, each vertex in range.
+fn check_landmarks(l: &[(usize, usize)], na: usize, nb: usize) -> Result<()> {
+    if l.is_empty() {
+        return Err(Error::InvalidArgument("landmarks: no matches given".into()));
+    }
+    if let Some((k, &(i, j))) = l.iter().enumerate().find(|(_, &(i, j))| i >= na || j >= nb) {
+        return Err(Error::InvalidArgument(format!("landmarks: match {} ({i}, {j}) is out of range: A has {na} vertices, B has {nb} (0-based)", k + 1)));
+    }
+    Ok(())
+}
+
+/// The sparse stage's result when the matches are given: one candidate, labelled
+/// orientation-preserving, cost 0.
+fn given_matches(l: &[(usize, usize)]) -> MatchResult {
+    let candidate = MatchCandidate {
+        cost: 0.0,
+        orientation: Orientation::Preserving,
+        orientation_agreement: 1.0,
+        spectral_start: false,
+        oriented_start: false,
+        descriptor_residual: None,
+        dense_refined: false,
+        loose_landmarks: false,
+        repair_rounds: 0,
+        sign_sequence: None,
+        pairs: l.to_vec(),
+    };
+    MatchResult { candidates: vec![candidate], timings: Vec::new(), bnb_nodes: 0, bnb_proven_optimal: false, second_look: false }
+}
+
 fn least_torn_below(bound: f64, maps: &[(f64, f64)]) -> Option<usize> {
     (0..maps.len()).filter(|&i| maps[i].0 < bound).min_by(|&x, &y| maps[x].1.total_cmp(&maps[y].1).then(x.cmp(&y)))
 }

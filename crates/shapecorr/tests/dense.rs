@@ -1134,3 +1134,42 @@ fn the_snap_is_the_last_step_of_the_pipeline() {
     assert_eq!(report.arap_changed, vec![moved(&first, &d0.map.images), moved(&second, &projected)]);
     assert!(report.arap_changed[0] > 0, "the ARAP step moved images here");
 }
+
+/// Given matches ([`CorrespondOptions::landmarks`]) are the only start and decide between the
+/// bent strip's two orientation-preserving isometries: matches from the half turn give the
+/// half-turn map, matches from the identity the identity; the sparse stage does not run.
+#[test]
+fn given_matches_choose_between_the_bent_strips_two_isometries() {
+    let n = 49 * 13; // the (48 + 1) x (12 + 1) vertices of bent_strip_map_with's grid
+    for half_turn in [true, false] {
+        let image = |v: usize| if half_turn { n - 1 - v } else { v };
+        let given: Vec<(usize, usize)> = (0..n).step_by(n / 16).map(|v| (v, image(v))).collect();
+        let o = CorrespondOptions { landmarks: Some(given.clone()), ..quick_options() };
+        let (_, d, e_id, e_half) = bent_strip_map_with(&o);
+        let (e_wanted, e_other) = if half_turn { (e_half, e_id) } else { (e_id, e_half) };
+        assert!(e_wanted < 0.02 && e_other > 0.2, "half turn {half_turn}: wanted {e_wanted}, other {e_other}");
+        assert!(d.orientation_agreement > 0.9, "orientation {}", d.orientation_agreement);
+    }
+}
+
+/// The given start is reported as the one sparse candidate of cost 0 (after the refined one),
+/// with a single screened start; bad matches are refused with an error, not a panic.
+#[test]
+fn given_matches_are_the_single_start_and_are_checked() {
+    let (b, truth, pa, pb) = permuted_fine_sphere(5, 60);
+    let given: Vec<(usize, usize)> = (0..truth.len()).step_by(97).map(|v| (v, truth[v])).collect();
+    let o = CorrespondOptions { landmarks: Some(given.clone()), ..quick_options() };
+    let c = correspond(&pa, &pb, &o, &mut |_| {}).unwrap();
+    assert_eq!(c.screening.len(), 1, "only the given start is screened");
+    assert!(c.sparse.candidates.iter().any(|k| k.cost == 0.0 && k.pairs == given && k.orientation == Orientation::Preserving));
+    assert_eq!(c.sparse.bnb_nodes, 0, "no branch and bound ran");
+    assert_recovered(&b, &c.dense.expect("dense map").map.images, &truth, " from given matches");
+    let (na, nb) = (pa.mesh.num_vertices(), pb.mesh.num_vertices());
+    for bad in [vec![], vec![(0, 0), (na, 0)], vec![(0, nb)]] {
+        let o = CorrespondOptions { landmarks: Some(bad.clone()), ..quick_options() };
+        match correspond(&pa, &pb, &o, &mut |_| {}) {
+            Err(shapecorr::Error::InvalidArgument(m)) => assert!(m.contains("landmarks"), "{m}"),
+            other => panic!("{bad:?}: expected an invalid-argument error, got {:?}", other.map(|_| ())),
+        }
+    }
+}
