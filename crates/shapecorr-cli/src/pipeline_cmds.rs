@@ -931,10 +931,9 @@ impl Landmarks {
     /// Reads "i j" lines (vertex i of A, vertex j of B, 0-based; `#` comments), each checked
     /// against the meshes' vertex counts; errors name the file and the line.
     pub fn read(file: &Path, na: usize, nb: usize) -> Result<Landmarks> {
+        // (An empty file, or one without any match line, is refused by `read_map`.)
         let pairs = match eval::read_map(file, Some(na), nb).context("given matches (--landmarks)")? {
-            MapFile::Sparse(p) if !p.is_empty() => p,
-            MapFile::Sparse(_) => bail!("{}: no matches (expected lines 'i j': vertex i of A, vertex j of B, 0-based)", file.display()),
-            MapFile::Dense(m) if m.images.is_empty() => bail!("{}: no matches (expected lines 'i j': vertex i of A, vertex j of B, 0-based)", file.display()),
+            MapFile::Sparse(p) => p,
             MapFile::Dense(_) => bail!("{}: one number per line: landmarks are 'i j' lines (vertex i of A, vertex j of B, 0-based), not a dense map", file.display()),
         };
         Ok(Landmarks { file: file.to_path_buf(), pairs })

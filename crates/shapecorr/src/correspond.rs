@@ -251,7 +251,9 @@ pub struct CorrespondOptions {
     /// The rest of the pipeline is unchanged: the repair may drop matches that disagree with
     /// the others, and the reverse check, when it runs, starts B to A from the same matches
     /// swapped. The single sparse candidate reported has cost 0 and the orientation
-    /// "preserving". None (the default): the sparse stage finds the starts.
+    /// "preserving" (with `dense: None` it is the whole result). Checked: at least one match,
+    /// each vertex in range ([`Error::InvalidArgument`] otherwise). None (the default): the
+    /// sparse stage finds the starts.
     pub landmarks: Option<Vec<(usize, usize)>>,
 }
 
