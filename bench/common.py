@@ -40,6 +40,31 @@ def read_off_arrays(np, path):
     return v, f
 
 
+def read_off(path):
+    """Vertices (a list of `(x, y, z)` tuples) and triangles (a list of 0-based `(i, j, k)`
+    tuples) of the triangle OFF file `path`, in plain Python; exits with a message naming the file
+    when it cannot be read, is not an OFF file, holds fewer vertices or faces than it announces,
+    or has a face index outside its vertices."""
+    try:
+        t = open(path).read().split()
+        if not t or t[0] != "OFF":
+            raise ValueError("not an OFF file")
+        nv, nf = int(t[1]), int(t[2])
+        xs = [float(x) for x in t[4:4 + 3 * nv]]
+        if len(xs) != 3 * nv:
+            raise ValueError(f"{nv} vertices announced, {len(xs) // 3} given")
+        v = [tuple(xs[3 * i:3 * i + 3]) for i in range(nv)]
+        o = 4 + 3 * nv
+        f = [tuple(int(x) for x in t[o + 4 * i + 1:o + 4 * i + 4]) for i in range(nf)]
+        if any(len(q) != 3 for q in f):
+            raise ValueError(f"{nf} faces announced, fewer given")
+        if any(not 0 <= x < nv for q in f for x in q):
+            raise ValueError(f"a face index outside 0..{nv - 1}")
+        return v, f
+    except (OSError, ValueError, IndexError) as e:
+        sys.exit(f"{path}: {e}")
+
+
 def build():
     """Builds the release binary and returns its path; with SHAPECORR_EXE set, that binary
     instead (e.g. a copy, so that rebuilding during a long benchmark does not change it)."""

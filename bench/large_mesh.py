@@ -25,18 +25,7 @@ import sys
 import tempfile
 import time
 
-from common import ROOT, build
-
-
-def read_off(path):
-    t = open(path).read().split()
-    if not t or t[0] != "OFF":
-        sys.exit(f"{path}: not an OFF file")
-    nv, nf = int(t[1]), int(t[2])
-    v = [tuple(float(x) for x in t[4 + 3 * i:7 + 3 * i]) for i in range(nv)]
-    o = 4 + 3 * nv
-    f = [tuple(int(x) for x in t[o + 4 * i + 1:o + 4 * i + 4]) for i in range(nf)]
-    return v, f
+from common import ROOT, build, read_off
 
 
 def subdivide(v, f):

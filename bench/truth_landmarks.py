@@ -22,23 +22,7 @@ import sys
 import tempfile
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from common import build, pairs_of  # noqa: E402
-
-
-def read_vertices(path):
-    """Vertex positions of an OFF file (a list of 3-tuples); exits with a message naming the
-    file when it is not a readable OFF."""
-    try:
-        t = open(path).read().split()
-        if not t or t[0] != "OFF":
-            raise ValueError("not an OFF file")
-        nv = int(t[1])
-        xs = [float(x) for x in t[4:4 + 3 * nv]]
-        if len(xs) != 3 * nv:
-            raise ValueError(f"{nv} vertices announced, {len(xs) // 3} given")
-        return [tuple(xs[3 * i:3 * i + 3]) for i in range(nv)]
-    except (OSError, ValueError, IndexError) as e:
-        sys.exit(f"{path}: {e}")
+from common import build, pairs_of, read_off  # noqa: E402
 
 
 def read_vts(path, nv):
@@ -95,7 +79,7 @@ def main():
     for x, y in pairs:
         for n in (x, y):
             if n not in verts:
-                verts[n] = read_vertices(os.path.join(vdir, n + ".off"))
+                verts[n] = read_off(os.path.join(vdir, n + ".off"))[0]
                 vts[n] = read_vts(os.path.join(cdir, n + ".vts"), len(verts[n]))
         ra, rb = vts[x], vts[y]
         if len(ra) != len(rb):

@@ -258,23 +258,30 @@ fn match_writes_its_files_and_protects_existing_output() {
     assert_eq!(s["second_look"], false);
 }
 
-#[test]
-fn dense_match_eval_and_bench() {
-    let d = tmpdir("dense");
+/// A two-shape dataset in `d/data`: the strip `flat` and its bending `bent` (meshes in the
+/// folder, ground truth in `corres`). Same vertex order, so the truth is the identity; the half
+/// turn, the rectangle's other direct isometry, is given as the "symmetric" ground truth.
+/// Returns the folder, the two meshes and their vertex count.
+fn strip_dataset(d: &std::path::Path) -> (PathBuf, PathBuf, PathBuf, usize) {
     let data = d.join("data");
     std::fs::create_dir_all(data.join("corres")).unwrap();
     let (a, b) = (data.join("flat.off"), data.join("bent.off"));
     assert!(bin().args(["generate", "strip", "-r", "40", "--out"]).arg(&a).status().unwrap().success());
     assert!(bin().args(["generate", "bent-strip", "-r", "40", "--out"]).arg(&b).status().unwrap().success());
     let n = shapecorr::io::read_mesh(&a).unwrap().num_vertices();
-    // Same vertex order: the truth is the identity; the half turn is the other direct isometry
-    // of the rectangle, given as the "symmetric" ground truth.
     let ids: String = (1..=n).map(|i| format!("{i}\n")).collect();
     let half: String = (1..=n).map(|i| format!("{}\n", n + 1 - i)).collect();
     for name in ["flat", "bent"] {
         std::fs::write(data.join("corres").join(format!("{name}.vts")), &ids).unwrap();
         std::fs::write(data.join("corres").join(format!("{name}.sym.vts")), &half).unwrap();
     }
+    (data, a, b, n)
+}
+
+#[test]
+fn dense_match_eval_and_bench() {
+    let d = tmpdir("dense");
+    let (data, a, b, n) = strip_dataset(&d);
     let out = d.join("out");
     let r = bin().arg("match").arg(&a).arg(&b).arg("--out").arg(&out).args(["--fine", "20", "--quiet"]).output().unwrap();
     assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
@@ -557,12 +564,7 @@ fn symmetry_writes_a_reflection_of_the_strip() {
 #[test]
 fn match_starts_from_given_landmarks() {
     let d = tmpdir("landmarks");
-    let data = d.join("data");
-    std::fs::create_dir_all(data.join("corres")).unwrap();
-    let (a, b) = (data.join("flat.off"), data.join("bent.off"));
-    assert!(bin().args(["generate", "strip", "-r", "40", "--out"]).arg(&a).status().unwrap().success());
-    assert!(bin().args(["generate", "bent-strip", "-r", "40", "--out"]).arg(&b).status().unwrap().success());
-    let n = shapecorr::io::read_mesh(&a).unwrap().num_vertices();
+    let (data, a, b, n) = strip_dataset(&d);
     let given = d.join("half.txt");
     let lines: String = (0..n).step_by(n / 12).map(|v| format!("{v} {}\n", n - 1 - v)).collect();
     std::fs::write(&given, format!("# the half turn\n{lines}")).unwrap();
@@ -602,10 +604,6 @@ fn match_starts_from_given_landmarks() {
     assert_eq!(r.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&r.stderr).contains("--start"));
     // bench: one file per pair, checked before any work.
-    let ids: String = (1..=n).map(|i| format!("{i}\n")).collect();
-    for name in ["flat", "bent"] {
-        std::fs::write(data.join("corres").join(format!("{name}.vts")), &ids).unwrap();
-    }
     let pairs = d.join("pairs.txt");
     std::fs::write(&pairs, "flat bent\n").unwrap();
     let lmdir = d.join("lm");

@@ -4,9 +4,8 @@
 
 mod common;
 
-use common::{exact_share, moved, perturbed, refuses_bad_maps, SpheresOfTwoSizes};
+use common::{exact_share, refuses_bad_maps, MovedCopy, PerturbedBentStrip, SpheresOfTwoSizes};
 use shapecorr::dense::arap::{arap, ArapOptions};
-use shapecorr::util::Rng;
 use shapecorr::shapes;
 
 /// Options whose weight and ring count apply as given on a mesh of `n` vertices.
@@ -16,16 +15,12 @@ fn at(n: usize, search: usize) -> ArapOptions {
 
 #[test]
 fn the_true_map_of_a_moved_scaled_permuted_copy_is_a_fixed_point() {
-    let a = shapes::bumpy_sphere(3, 0.25);
-    let perm = Rng::new(3).permutation(a.num_vertices());
-    // B: the copy with its vertices permuted, rotated, moved and twice as large.
-    let b = moved(&a.permuted(&perm), 2.0);
+    // B: A's copy with its vertices permuted, rotated, moved and twice as large.
+    let MovedCopy { a, perm, b, flipped } = MovedCopy::new();
     let r = arap(&a, &b, &perm, &at(a.num_vertices(), 4)).unwrap();
     assert_eq!(r.images, perm);
     assert_eq!(r.changed, vec![0]);
     // B's faces turned the other way (its normals inward): the normal term follows B.
-    let mut flipped = b.clone();
-    flipped.faces.iter_mut().for_each(|f| f.swap(1, 2));
     let r = arap(&a, &flipped, &perm, &ArapOptions { normal_weight: 0.05, ..at(a.num_vertices(), 4) }).unwrap();
     assert_eq!(r.images, perm);
 }
@@ -35,12 +30,7 @@ fn a_perturbed_map_of_the_bent_strip_is_mended() {
     // The flat strip and its isometric bending onto a cylinder of radius 1, same vertex order:
     // the true map is the identity. The deformation is far from the rigid start (the strip is
     // bent by 229 degrees), so the rotations must follow the bending.
-    let a = shapes::grid(60, 15, 4.0, 1.0);
-    let b = moved(&shapes::bent_strip(60, 15, 4.0, 1.0, 1.0), 1.0);
-    let truth: Vec<usize> = (0..a.num_vertices()).collect();
-    let start = perturbed(&b, &truth, 0.4, 7);
-    let before = exact_share(&start, &truth);
-    assert!(before < 0.7, "{before}");
+    let PerturbedBentStrip { a, b, truth, start, before } = PerturbedBentStrip::new();
     let r = arap(&a, &b, &start, &at(a.num_vertices(), 4)).unwrap();
     let after = exact_share(&r.images, &truth);
     assert!(after > 0.97, "exact images {before} -> {after}");

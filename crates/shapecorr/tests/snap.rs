@@ -4,9 +4,8 @@
 
 mod common;
 
-use common::{exact_share, moved, perturbed, refuses_bad_maps, SpheresOfTwoSizes};
+use common::{exact_share, refuses_bad_maps, MovedCopy, PerturbedBentStrip, SpheresOfTwoSizes};
 use shapecorr::dense::snap::{snap, SnapOptions};
-use shapecorr::util::Rng;
 use shapecorr::shapes;
 
 /// Options whose ring counts apply as given on a mesh of `n` vertices.
@@ -16,17 +15,13 @@ fn rings_at(n: usize, patch: usize, search: usize) -> SnapOptions {
 
 #[test]
 fn the_true_map_of_a_moved_scaled_permuted_copy_is_a_fixed_point() {
-    let a = shapes::bumpy_sphere(3, 0.25);
-    let perm = Rng::new(3).permutation(a.num_vertices());
-    // B: the copy with its vertices permuted, rotated, moved and twice as large.
-    let b = moved(&a.permuted(&perm), 2.0);
+    // B: A's copy with its vertices permuted, rotated, moved and twice as large.
+    let MovedCopy { a, perm, b, flipped } = MovedCopy::new();
     let s = snap(&a, &b, &perm, &rings_at(a.num_vertices(), 3, 4)).unwrap();
     assert_eq!(s.images, perm);
     assert_eq!(s.changed, vec![0]);
     // The same with B's faces turned the other way (its normals inward): the normal term
     // follows B's orientation.
-    let mut flipped = b.clone();
-    flipped.faces.iter_mut().for_each(|f| f.swap(1, 2));
     let s = snap(&a, &flipped, &perm, &SnapOptions { normal_weight: 0.05, ..rings_at(a.num_vertices(), 3, 4) }).unwrap();
     assert_eq!(s.images, perm);
 }
@@ -35,12 +30,7 @@ fn the_true_map_of_a_moved_scaled_permuted_copy_is_a_fixed_point() {
 fn a_perturbed_map_of_the_bent_strip_is_mended() {
     // The flat strip and its isometric bending onto a cylinder of radius 1, same vertex order:
     // the true map is the identity.
-    let a = shapes::grid(60, 15, 4.0, 1.0);
-    let b = moved(&shapes::bent_strip(60, 15, 4.0, 1.0, 1.0), 1.0);
-    let truth: Vec<usize> = (0..a.num_vertices()).collect();
-    let start = perturbed(&b, &truth, 0.4, 7);
-    let before = exact_share(&start, &truth);
-    assert!(before < 0.7, "{before}");
+    let PerturbedBentStrip { a, b, truth, start, before } = PerturbedBentStrip::new();
     let s = snap(&a, &b, &start, &rings_at(a.num_vertices(), 2, 4)).unwrap();
     let after = exact_share(&s.images, &truth);
     assert!(after > 0.97, "exact images {before} -> {after}");

@@ -40,6 +40,51 @@ pub fn d2(p: &[f64; 3], q: &[f64; 3]) -> f64 {
     (0..3).map(|c| (p[c] - q[c]) * (p[c] - q[c])).sum()
 }
 
+/// A bumpy sphere and B, its copy with the vertices permuted (the truth: vertex i of A is vertex
+/// `perm[i]` of B), rotated, moved and twice as large; `flipped` is B with its faces turned the
+/// other way (normals inward).
+pub struct MovedCopy {
+    pub a: Mesh,
+    pub perm: Vec<usize>,
+    pub b: Mesh,
+    pub flipped: Mesh,
+}
+
+impl MovedCopy {
+    pub fn new() -> Self {
+        let a = shapes::bumpy_sphere(3, 0.25);
+        let perm = Rng::new(3).permutation(a.num_vertices());
+        let b = moved(&a.permuted(&perm), 2.0);
+        let mut flipped = b.clone();
+        flipped.faces.iter_mut().for_each(|f| f.swap(1, 2));
+        MovedCopy { a, perm, b, flipped }
+    }
+}
+
+/// The flat 4 x 1 strip (A) and its isometric bending onto a cylinder of radius 1, moved (B),
+/// same vertex order, so the truth is the identity; `start` has 40% of the true images moved
+/// to an edge neighbour, and `before` is its share of exact images (checked below 0.7). The
+/// bending (229 degrees) is far from any rigid motion.
+pub struct PerturbedBentStrip {
+    pub a: Mesh,
+    pub b: Mesh,
+    pub truth: Vec<usize>,
+    pub start: Vec<usize>,
+    pub before: f64,
+}
+
+impl PerturbedBentStrip {
+    pub fn new() -> Self {
+        let a = shapes::grid(60, 15, 4.0, 1.0);
+        let b = moved(&shapes::bent_strip(60, 15, 4.0, 1.0, 1.0), 1.0);
+        let truth: Vec<usize> = (0..a.num_vertices()).collect();
+        let start = perturbed(&b, &truth, 0.4, 7);
+        let before = exact_share(&start, &truth);
+        assert!(before < 0.7, "{before}");
+        PerturbedBentStrip { a, b, truth, start, before }
+    }
+}
+
 /// Two spheres of different vertex counts: A of 642 vertices, B of 2,562, moved. The truth of
 /// A's vertex i is the vertex of B nearest to i's moved position; `start` has half of those
 /// images moved to an edge neighbour.
