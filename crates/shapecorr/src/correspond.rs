@@ -148,7 +148,8 @@ pub struct CorrespondOptions {
     /// A limb sent to its twin by a translation (a left leg onto the right one, front onto
     /// front) keeps the orientation and the geodesics about as well as the right map, but its
     /// map tears where the limb joins the body; the right map is often among the screened
-    /// starts. Default [`FINISH_ALL_SEAM`].
+    /// starts. Default [`FINISH_ALL_SEAM`] (`shapecorr match --sparse` uses
+    /// [`SPARSE_FINISH_ALL_SEAM`]).
     pub finish_all_seam: f64,
     /// See [`CorrespondOptions::finish_all_seam`] (a share of the area, like the agreement).
     /// Default [`FINISH_ALL_ORIENTATION`]: without it, on FAUST_r, maps with the upper body
@@ -455,7 +456,16 @@ pub const KEPT_REPAIR_ROUNDS: usize = 1;
 pub const RETRY_SCREEN_RATIO: f64 = 1.0;
 /// Defaults of [`CorrespondOptions::finish_all_seam`], [`CorrespondOptions::finish_all_orientation`]
 /// and [`CorrespondOptions::finish_all_slack`] (see the README for the measurements).
-pub const FINISH_ALL_SEAM: f64 = 0.5;
+/// [`FINISH_ALL_SEAM`] was 0.5 until the third sitting of 2026-12-25. At 0.25, on the pairs
+/// where it can change anything (the 94 TOSCA_r and 69 FAUST_r pairs with a finished map of
+/// seam above 0.25 and agreement below 0.92, or a reverse check), TOSCA_r 1.942 -> 1.922
+/// (horse10 -> horse5, a pair of legs sent to their twins, 6.73 -> 1.48; horse15 -> horse17
+/// 1.46 -> 1.69) and FAUST_r 1.607 -> 1.607; 0.15 and below sent right maps of other pairs
+/// to their twins in a replay of all finished starts (see the README).
+pub const FINISH_ALL_SEAM: f64 = 0.25;
+/// [`CorrespondOptions::finish_all_seam`] of `shapecorr match --sparse` (its light dense map;
+/// not measured at 0.25 there).
+pub const SPARSE_FINISH_ALL_SEAM: f64 = 0.5;
 pub const FINISH_ALL_ORIENTATION: f64 = 0.92;
 pub const FINISH_ALL_SLACK: f64 = 1.05;
 
