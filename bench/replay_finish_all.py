@@ -61,7 +61,8 @@ def kept_final(name, pair, run):
 def replay(base, every, seam, orientation, starts, slack):
     """(errors x100 by pair, changed [(pair, before, after)], pairs where the rule runs, maps it finishes)."""
     errors, changed, runs, finished = {}, [], 0, 0
-    for name, (b, a) in sorted(zip(base, zip(base.values(), (every[n] for n in base)))):
+    for name in sorted(base):
+        b, a = base[name], every[name]
         kept = kept_final(name, b, "BASE")
         out = kept
         if kept["seam"] > seam and kept["orientation_agreement"] < orientation:
