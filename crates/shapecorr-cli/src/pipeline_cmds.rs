@@ -250,6 +250,13 @@ pub struct PipelineArgs {
     /// At most this many more starts for --finish-all-seam, by their screened score (0: all).
     #[arg(long, default_value_t = CorrespondOptions::default().finish_all_starts)]
     pub finish_all_starts: usize,
+    /// With --finish-all-seam, keep the least torn of the new maps that score within
+    /// --finish-all-slack, however torn, instead of the least torn of every finished map that
+    /// does (the kept one included, so that a replacing map is less torn, and those finished
+    /// before if their WKS residual is at most --retry-residual-ratio times the kept map's).
+    /// Always so with --sparse.
+    #[arg(long)]
+    pub no_finish_all_earlier: bool,
     /// Dense stage: the cheapest sparse candidates labelled reversing that are screened again
     /// with loose landmarks (heat kernel maps at `--loose-time` only; the orientation term
     /// then turns a front/back flip into the direct map); the best of them that keeps the
@@ -593,7 +600,7 @@ impl PipelineArgs {
             o => bail!("unknown --repair-start '{o}': embedding or fit"),
         };
         let repair = Some(shapecorr::dense::repair::RepairOptions { rounds: self.repair_rounds, outlier_factor: self.repair_factor, k_start: self.repair_k_start, start: repair_start, anchor_weight: self.repair_anchor_weight, anchor_until: self.repair_anchor_until, anchor_trigger: self.repair_anchor_trigger, residual_ratio: self.repair_residual_ratio, residual_seam: !self.repair_residual_any_seam, ..Default::default() });
-        let mut opts = CorrespondOptions { sparse, k_sparse: self.k_sparse, dense, start, landmark_ratio: self.landmark_ratio, repair, kept_repair_rounds: self.kept_repair_rounds(), final_candidates: self.final_candidates, free_final: !self.no_free_final, choice, final_orientation_power: self.final_power, final_residual_power: self.final_residual_power, final_seam_power: self.final_seam_power, final_seam_floor: self.final_seam_floor, retry_seam: self.retry_seam, retry_turned: self.retry_turned, retry_residual_ratio: self.retry_residual_ratio, retry_orientation: self.retry_orientation, retry_margin: self.retry_margin, retry_starts: self.retry_starts, retry_screen_ratio: self.retry_screen_ratio, residual_gap: self.residual_gap, residual_gap_starts: self.residual_gap_starts, finish_all_seam: self.finish_all_seam(), finish_all_orientation: self.finish_all_orientation, finish_all_slack: self.finish_all_slack, finish_all_starts: self.finish_all_starts, loose_starts: self.loose_starts, loose_time: self.loose_time, loose_screen_ratio: self.loose_screen_ratio, reverse_residual: self.reverse_residual(), reverse_seam: self.reverse_seam(), rows, spectral_sparse: self.spectral_sparse, refined_sparse: !self.no_refined_sparse, polish: (self.transport_iterations() > 0).then_some(PolishOptions { transport: TransportOptions { neighbours: self.transport_neighbours, epsilon: self.transport_epsilon, iterations: self.transport_iterations(), relax: self.transport_relax }, from: self.polish_from, step: self.polish_step, bidirectional: !self.polish_one_sided, ..Default::default() }), extension: (self.extend_to > 0).then_some(ExtensionOptions { to: self.extend_to, step: self.extend_step, subsample: self.extend_subsample, exact: self.extend_exact }), snap: (self.snap_rounds() > 0).then(|| SnapOptions { rounds: self.snap_rounds(), patch_rings: self.snap_patch_rings, search_rings: self.snap_search_rings, normal_weight: self.snap_normal_weight, ..SnapOptions::default() }), snap_reprojections: self.snap_reprojections, arap: (self.arap_rounds > 0).then(|| ArapOptions { rounds: self.arap_rounds, data_weight: self.arap_weight, ..ArapOptions::default() }), ..Default::default() };
+        let mut opts = CorrespondOptions { sparse, k_sparse: self.k_sparse, dense, start, landmark_ratio: self.landmark_ratio, repair, kept_repair_rounds: self.kept_repair_rounds(), final_candidates: self.final_candidates, free_final: !self.no_free_final, choice, final_orientation_power: self.final_power, final_residual_power: self.final_residual_power, final_seam_power: self.final_seam_power, final_seam_floor: self.final_seam_floor, retry_seam: self.retry_seam, retry_turned: self.retry_turned, retry_residual_ratio: self.retry_residual_ratio, retry_orientation: self.retry_orientation, retry_margin: self.retry_margin, retry_starts: self.retry_starts, retry_screen_ratio: self.retry_screen_ratio, residual_gap: self.residual_gap, residual_gap_starts: self.residual_gap_starts, finish_all_seam: self.finish_all_seam(), finish_all_orientation: self.finish_all_orientation, finish_all_slack: self.finish_all_slack, finish_all_starts: self.finish_all_starts, finish_all_earlier: self.finish_all_earlier(), loose_starts: self.loose_starts, loose_time: self.loose_time, loose_screen_ratio: self.loose_screen_ratio, reverse_residual: self.reverse_residual(), reverse_seam: self.reverse_seam(), rows, spectral_sparse: self.spectral_sparse, refined_sparse: !self.no_refined_sparse, polish: (self.transport_iterations() > 0).then_some(PolishOptions { transport: TransportOptions { neighbours: self.transport_neighbours, epsilon: self.transport_epsilon, iterations: self.transport_iterations(), relax: self.transport_relax }, from: self.polish_from, step: self.polish_step, bidirectional: !self.polish_one_sided, ..Default::default() }), extension: (self.extend_to > 0).then_some(ExtensionOptions { to: self.extend_to, step: self.extend_step, subsample: self.extend_subsample, exact: self.extend_exact }), snap: (self.snap_rounds() > 0).then(|| SnapOptions { rounds: self.snap_rounds(), patch_rings: self.snap_patch_rings, search_rings: self.snap_search_rings, normal_weight: self.snap_normal_weight, ..SnapOptions::default() }), snap_reprojections: self.snap_reprojections, arap: (self.arap_rounds > 0).then(|| ArapOptions { rounds: self.arap_rounds, data_weight: self.arap_weight, ..ArapOptions::default() }), ..Default::default() };
         if self.light_dense() {
             // `--sparse --sparse-refine dense`: the dense map is sampled at the --fine points.
             opts.repair_samples = self.fine();
@@ -649,6 +656,10 @@ impl PipelineArgs {
         self.sparse && !self.sparse_alone()
     }
 
+    fn finish_all_earlier(&self) -> bool {
+        !self.no_finish_all_earlier && !self.light_dense() && shapecorr::correspond::FINISH_ALL_EARLIER
+    }
+
     fn finish_all_seam(&self) -> f64 {
         self.finish_all_seam.unwrap_or(if self.light_dense() { shapecorr::correspond::SPARSE_FINISH_ALL_SEAM } else { shapecorr::correspond::FINISH_ALL_SEAM })
     }
@@ -689,6 +700,7 @@ impl PipelineArgs {
         });
         // (Apart: one more key would pass `json!`'s recursion limit.)
         p["snap_rounds"] = json!(self.snap_rounds());
+        p["finish_all_earlier"] = json!(self.finish_all_earlier());
         p["snap_patch_rings"] = json!(self.snap_patch_rings);
         p["snap_search_rings"] = json!(self.snap_search_rings);
         p["snap_normal_weight"] = json!(self.snap_normal_weight);

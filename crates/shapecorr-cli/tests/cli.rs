@@ -224,6 +224,7 @@ fn match_writes_its_files_and_protects_existing_output() {
     assert_eq!((s["parameters"]["transport_iterations"].as_u64(), s["parameters"]["kept_repair_rounds"].as_u64()), (Some(0), Some(0)), "{s}");
     assert_eq!(s["parameters"]["finish_all_starts"].as_u64(), Some(2), "{s}");
     assert_eq!(s["parameters"]["finish_all_seam"].as_f64(), Some(0.5), "{s}");
+    assert_eq!(s["parameters"]["finish_all_earlier"].as_bool(), Some(false), "{s}");
     assert!(s["parameters"]["reverse_residual"].is_null() && s["parameters"]["reverse_seam"].is_null(), "{s}");
     let given = d.join("given");
     let st = bin().arg("match").arg(&a).arg(&b).arg("--out").arg(&given).args(["--sparse", "--fine", "20", "--quiet", "--transport-iterations", "5", "--kept-repair-rounds", "1", "--reverse-seam", "0.5", "--finish-all-starts", "0", "--finish-all-seam", "0.25"]).status().unwrap();
@@ -296,9 +297,11 @@ fn dense_match_eval_and_bench() {
     let s: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
     assert!(s["dense"]["orientation_agreement"].as_f64().unwrap() > 0.9, "{s}");
     // The whole pipeline keeps its last steps on and, like --sparse, finishes at most 2 more
-    // starts for a torn map by default, from a seam of 0.25 (0.5 with --sparse).
+    // starts for a torn map by default, from a seam of 0.25 (0.5 with --sparse), and keeps
+    // the least torn of all its finished maps (not with --sparse).
     assert_eq!(s["parameters"]["finish_all_starts"].as_u64(), Some(2), "{s}");
     assert_eq!(s["parameters"]["finish_all_seam"].as_f64(), Some(0.25), "{s}");
+    assert_eq!(s["parameters"]["finish_all_earlier"].as_bool(), Some(true), "{s}");
     assert!(s["parameters"]["transport_iterations"].as_u64().unwrap() > 0, "{s}");
     // The snap and its one re-projection by default.
     assert_eq!(s["parameters"]["snap_rounds"].as_u64(), Some(8), "{s}");

@@ -164,6 +164,13 @@ pub struct CorrespondOptions {
     /// finished yet, the lowest by their screened score (0: all of them). Default
     /// [`FINISH_ALL_STARTS`].
     pub finish_all_starts: usize,
+    /// See [`CorrespondOptions::finish_all_seam`]: the last resort keeps the least torn of
+    /// every finished map that scores below `finish_all_slack` times the kept map's score: the
+    /// kept map itself (so a replacing map is always less torn), the new maps, and the maps
+    /// finished before whose WKS residual is at most `retry_residual_ratio` times the kept
+    /// one's. Otherwise the least torn of the new maps that score so replaces the kept one,
+    /// however torn. Default [`FINISH_ALL_EARLIER`].
+    pub finish_all_earlier: bool,
     /// Let the sparse stage use its spectral start, spectral polish, repair and residual
     /// ranking (`sparse` as given); otherwise its candidates are the seed's (metric polish).
     pub spectral_sparse: bool,
@@ -480,6 +487,14 @@ pub const FINISH_ALL_SLACK: f64 = 1.05;
 /// 2.36 -> 30.68). See the README.
 pub const FINISH_ALL_STARTS: usize = 2;
 
+/// Default of [`CorrespondOptions::finish_all_earlier`] (new in the third sitting of
+/// 2026-12-25). On the 94 TOSCA_r and 69 FAUST_r pairs where the last resort can run: TOSCA_r
+/// 1.922 -> 1.920, pairs above 5 6 -> 5 (cat2 -> cat9 5.08 -> 4.88, whose kept map had been
+/// replaced by a more torn one; cat3 -> cat8 3.38 -> 2.88; worse: cat4 -> cat5 1.97 -> 2.11),
+/// FAUST_r 1.607 -> 1.607, with the same maps finished (see the README). Off with
+/// `shapecorr match --sparse` (not measured there).
+pub const FINISH_ALL_EARLIER: bool = true;
+
 /// The start of the dense map.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
 pub enum Start {
@@ -495,7 +510,7 @@ pub enum Start {
 
 impl Default for CorrespondOptions {
     fn default() -> Self {
-        CorrespondOptions { sparse: MatchOptions { second_look: None, ..MatchOptions::default() }, k_sparse: 50, dense: Some(DenseOptions::default()), screen_candidates: 4, screen_samples: 32, start: Start::Auto, landmark_ratio: LANDMARK_RATIO, repair: Some(RepairOptions::default()), repair_samples: 64, kept_repair_rounds: KEPT_REPAIR_ROUNDS, final_candidates: 1, free_final: true, choice: StartChoice::Ranks, final_orientation_power: 4, final_residual_power: 3.0, final_seam_power: FINAL_SEAM_POWER, final_seam_floor: FINAL_SEAM_FLOOR, retry_orientation: RETRY_ORIENTATION, retry_margin: RETRY_MARGIN, retry_seam: RETRY_SEAM, retry_turned: RETRY_TURNED, retry_residual_ratio: RETRY_RESIDUAL_RATIO, retry_starts: RETRY_STARTS, retry_screen_ratio: RETRY_SCREEN_RATIO, residual_gap: RESIDUAL_GAP, residual_gap_starts: RESIDUAL_GAP_STARTS, finish_all_seam: FINISH_ALL_SEAM, finish_all_orientation: FINISH_ALL_ORIENTATION, finish_all_slack: FINISH_ALL_SLACK, finish_all_starts: FINISH_ALL_STARTS, spectral_sparse: false, refined_sparse: true, polish: Some(PolishOptions::default()), extension: None, snap: Some(SnapOptions::default()), snap_reprojections: SNAP_REPROJECTIONS, arap: Some(ArapOptions::default()), loose_starts: LOOSE_STARTS, loose_time: LOOSE_TIME, loose_screen_ratio: LOOSE_SCREEN_RATIO, reverse_residual: REVERSE_RESIDUAL, reverse_seam: REVERSE_SEAM, rows: DistanceRowsMethod::Heat { time_factor: HEAT_TIME_FACTOR }, landmarks: None }
+        CorrespondOptions { sparse: MatchOptions { second_look: None, ..MatchOptions::default() }, k_sparse: 50, dense: Some(DenseOptions::default()), screen_candidates: 4, screen_samples: 32, start: Start::Auto, landmark_ratio: LANDMARK_RATIO, repair: Some(RepairOptions::default()), repair_samples: 64, kept_repair_rounds: KEPT_REPAIR_ROUNDS, final_candidates: 1, free_final: true, choice: StartChoice::Ranks, final_orientation_power: 4, final_residual_power: 3.0, final_seam_power: FINAL_SEAM_POWER, final_seam_floor: FINAL_SEAM_FLOOR, retry_orientation: RETRY_ORIENTATION, retry_margin: RETRY_MARGIN, retry_seam: RETRY_SEAM, retry_turned: RETRY_TURNED, retry_residual_ratio: RETRY_RESIDUAL_RATIO, retry_starts: RETRY_STARTS, retry_screen_ratio: RETRY_SCREEN_RATIO, residual_gap: RESIDUAL_GAP, residual_gap_starts: RESIDUAL_GAP_STARTS, finish_all_seam: FINISH_ALL_SEAM, finish_all_orientation: FINISH_ALL_ORIENTATION, finish_all_slack: FINISH_ALL_SLACK, finish_all_starts: FINISH_ALL_STARTS, finish_all_earlier: FINISH_ALL_EARLIER, spectral_sparse: false, refined_sparse: true, polish: Some(PolishOptions::default()), extension: None, snap: Some(SnapOptions::default()), snap_reprojections: SNAP_REPROJECTIONS, arap: Some(ArapOptions::default()), loose_starts: LOOSE_STARTS, loose_time: LOOSE_TIME, loose_screen_ratio: LOOSE_SCREEN_RATIO, reverse_residual: REVERSE_RESIDUAL, reverse_seam: REVERSE_SEAM, rows: DistanceRowsMethod::Heat { time_factor: HEAT_TIME_FACTOR }, landmarks: None }
     }
 }
 
@@ -903,8 +918,16 @@ fn correspond_with(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progres
             }
             // Without repair rounds, a single final map needs no distortion.
             let metric = (repair_opts.rounds > 0 || starts.len() > 1).then_some(repair_metric);
-            // The kept start and its finished map.
+            // The kept start and its finished map, and the other finished maps (for the last
+            // resort's `finish_all_earlier`).
             let mut best: Option<(usize, Finished)> = None;
+            let mut others: Vec<(usize, Finished)> = Vec::new();
+            // `best` becomes `(ci, f)`; the map it held joins `others`.
+            let keep = |best: &mut Option<(usize, Finished)>, others: &mut Vec<(usize, Finished)>, ci: usize, f: Finished| {
+                if let Some(old) = best.replace((ci, f)) {
+                    others.push(old);
+                }
+            };
             // One start to the full map: ZoomOut, the repair, and the score (the landmark-free
             // start's may be done already).
             let mut finish = |ci: usize, label: String| -> Result<Finished> {
@@ -923,7 +946,9 @@ fn correspond_with(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progres
                 // half turn of a body can be less distorted than the right map.)
                 let residual_ok = ci < plain || best.as_ref().is_none_or(|(_, b)| !(f.residual > opts.retry_residual_ratio * b.residual));
                 if residual_ok && best.as_ref().is_none_or(|(_, b)| f.score < b.score) {
-                    best = Some((ci, f));
+                    keep(&mut best, &mut others, ci, f);
+                } else {
+                    others.push((ci, f));
                 }
             }
             // A kept map that turns many faces over is often a partial flip (an arm or the upper
@@ -980,7 +1005,9 @@ fn correspond_with(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progres
                     // distorted; its WKS residual gives it away.
                     let residual_ok = !(f.residual > opts.retry_residual_ratio * kept_r);
                     if f.dm.orientation_agreement > kept_o + opts.retry_margin && residual_ok && best.as_ref().is_none_or(|(_, b)| f.score < b.score) {
-                        best = Some((ci, f));
+                        keep(&mut best, &mut others, ci, f);
+                    } else {
+                        others.push((ci, f));
                     }
                 }
             }
@@ -1009,14 +1036,16 @@ fn correspond_with(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progres
                 }
                 for (ci, f) in finish_more(&more, &mut timings, &mut finals)? {
                     if f.residual < kept_r && best.as_ref().is_none_or(|(_, b)| f.score < b.score) {
-                        best = Some((ci, f));
+                        keep(&mut best, &mut others, ci, f);
+                    } else {
+                        others.push((ci, f));
                     }
                 }
             }
             // A kept map that is still torn (a long seam) and turns some of the area over:
             // every distinct screened start not finished yet is finished too; of those that
             // score lower (within the slack), the least torn replaces it.
-            if let Some(kept_score) = best.as_ref().filter(|(_, b)| b.seam > opts.finish_all_seam && b.dm.orientation_agreement < opts.finish_all_orientation).map(|(_, b)| b.score) {
+            if let Some((kept_score, kept_residual)) = best.as_ref().filter(|(_, b)| b.seam > opts.finish_all_seam && b.dm.orientation_agreement < opts.finish_all_orientation).map(|(_, b)| (b.score, b.residual)) {
                 let mut more = untaken(finals.iter().map(|f| f.start).collect());
                 if opts.finish_all_starts > 0 {
                     more.sort_by(|&x, &y| screened(x).total_cmp(&screened(y)).then(x.cmp(&y)));
@@ -1026,9 +1055,31 @@ fn correspond_with(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progres
                     progress(&format!("dense stage: the kept map has a long seam; full maps from {} more starts", more.len()));
                 }
                 let mut done = finish_more(&more, &mut timings, &mut finals)?;
-                let scored: Vec<(f64, f64)> = done.iter().map(|(_, f)| (f.score, f.seam)).collect();
-                if let Some(i) = least_torn_below(opts.finish_all_slack * kept_score, &scored) {
-                    best = Some(done.swap_remove(i));
+                if opts.finish_all_earlier {
+                    // The least torn of every finished map that scores within the slack, the
+                    // kept one included (see `least_torn_of_all`).
+                    let new: Vec<(f64, f64)> = done.iter().map(|(_, f)| (f.score, f.seam)).collect();
+                    let earlier: Vec<(f64, f64, f64)> = others.iter().map(|(_, f)| (f.score, f.seam, f.residual)).collect();
+                    let kept_seam = best.as_ref().map_or(f64::INFINITY, |(_, b)| b.seam);
+                    match least_torn_of_all((kept_score, kept_seam, kept_residual), &new, &earlier, opts.finish_all_slack, opts.retry_residual_ratio) {
+                        Torn::Kept => others.extend(done),
+                        Torn::New(i) => {
+                            let (ci, f) = done.swap_remove(i);
+                            keep(&mut best, &mut others, ci, f);
+                            others.extend(done);
+                        }
+                        Torn::Earlier(i) => {
+                            let (ci, f) = others.swap_remove(i);
+                            keep(&mut best, &mut others, ci, f);
+                            others.extend(done);
+                        }
+                    }
+                } else {
+                    let scored: Vec<(f64, f64)> = done.iter().map(|(_, f)| (f.score, f.seam)).collect();
+                    if let Some(i) = least_torn_below(opts.finish_all_slack * kept_score, &scored) {
+                        let (ci, f) = done.swap_remove(i);
+                        keep(&mut best, &mut others, ci, f);
+                    }
                 }
             }
             if let Some((ci, Finished { mut dm, mut rounds, residual: mut res, distortion: mut measured, seam: mut kept_seam, .. })) = best {
@@ -1233,6 +1284,34 @@ fn least_torn_below(bound: f64, maps: &[(f64, f64)]) -> Option<usize> {
     (0..maps.len()).filter(|&i| maps[i].0 < bound).min_by(|&x, &y| maps[x].1.total_cmp(&maps[y].1).then(x.cmp(&y)))
 }
 
+/// Which map the last resort keeps with [`CorrespondOptions::finish_all_earlier`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Torn {
+    Kept,
+    /// Index into the maps it finished.
+    New(usize),
+    /// Index into the maps finished before it and not kept.
+    Earlier(usize),
+}
+
+/// The least torn (shortest seam) of the kept map (`kept`: score, seam, WKS residual), the
+/// `new` maps (score, seam) and the `earlier` maps (score, seam, residual) whose residual is
+/// at most `residual_ratio` times the kept one's, among those that score below `slack` times
+/// the kept map's score. The kept map always takes part, and wins ties; then the new maps in
+/// order, then the earlier ones.
+fn least_torn_of_all(kept: (f64, f64, f64), new: &[(f64, f64)], earlier: &[(f64, f64, f64)], slack: f64, residual_ratio: f64) -> Torn {
+    let bound = slack * kept.0;
+    let mut all = vec![(f64::NEG_INFINITY, kept.1)];
+    all.extend_from_slice(new);
+    // Earlier maps that raise the residual too much cannot score below any bound.
+    all.extend(earlier.iter().map(|&(score, seam, residual)| (if residual > residual_ratio * kept.2 { f64::INFINITY } else { score }, seam)));
+    match least_torn_below(bound, &all) {
+        Some(i) if i > new.len() => Torn::Earlier(i - 1 - new.len()),
+        Some(i) if i > 0 => Torn::New(i - 1),
+        _ => Torn::Kept,
+    }
+}
+
 /// The terms of one map that the reverse check compares (all A to B): WKS residual,
 /// orientation agreement, seam and final score.
 #[derive(Clone, Copy, Debug)]
@@ -1254,7 +1333,7 @@ fn reverse_accepts((by_residual, by_seam): (bool, bool), kept: ReverseTerms, rev
 
 #[cfg(test)]
 mod tests {
-    use super::{least_torn_below, reverse_accepts, ReverseTerms};
+    use super::{least_torn_below, least_torn_of_all, reverse_accepts, ReverseTerms, Torn};
 
     #[test]
     fn the_reverse_check_takes_the_inverted_map_by_its_triggers_rules() {
@@ -1273,6 +1352,23 @@ mod tests {
         assert!(reverse_accepts((true, true), kept, t(0.4, 0.9, 3.0, 9.0)));
         assert!(reverse_accepts((true, true), kept, t(0.6, 0.5, 0.4, 1.9)));
         assert!(!reverse_accepts((false, false), kept, t(0.1, 1.0, 0.0, 0.1)));
+    }
+
+    #[test]
+    fn the_last_resort_keeps_the_least_torn_of_all_finished_maps() {
+        // Kept: score 1, seam 0.5, residual 0.3; slack 1.05, residual ratio 1.05.
+        let kept = (1.0, 0.5, 0.3);
+        let f = |new: &[(f64, f64)], earlier: &[(f64, f64, f64)]| least_torn_of_all(kept, new, earlier, 1.05, 1.05);
+        // A new map that scores lower but is more torn does not replace it.
+        assert_eq!(f(&[(0.5, 0.9)], &[]), Torn::Kept);
+        assert_eq!(f(&[(0.5, 0.9), (1.04, 0.2)], &[]), Torn::New(1), "within the slack");
+        assert_eq!(f(&[(1.06, 0.2)], &[]), Torn::Kept, "beyond the slack");
+        assert_eq!(f(&[(0.9, 0.5)], &[]), Torn::Kept, "an equal seam: the kept map wins the tie");
+        // An earlier map competes the same way, unless it raises the residual too much.
+        assert_eq!(f(&[(0.9, 0.3)], &[(1.02, 0.1, 0.31)]), Torn::Earlier(0));
+        assert_eq!(f(&[(0.9, 0.3)], &[(1.02, 0.1, 0.32)]), Torn::New(0), "residual 0.32 > 1.05 x 0.3");
+        assert_eq!(f(&[], &[(1.2, 0.1, 0.3), (1.0, 0.4, 0.2)]), Torn::Earlier(1));
+        assert_eq!(f(&[], &[]), Torn::Kept);
     }
 
     #[test]

@@ -324,7 +324,8 @@ fn the_retry_finishes_only_starts_screened_below_the_kept_one() {
 /// `finish_all_seam`: when the kept map's seam is longer than it (and its orientation
 /// agreement below `finish_all_orientation`), every distinct screened start is finished, and
 /// of those that score below `finish_all_slack` times the kept map's score the one with the
-/// shortest seam replaces it.
+/// shortest seam replaces it (`finish_all_earlier` off); with `finish_all_earlier`, the least
+/// torn of those and the kept map is kept.
 #[test]
 fn a_torn_map_finishes_every_start_and_keeps_the_least_torn_lower_score() {
     let (pa, pb) = perturbed_sphere(7, 0.01);
@@ -334,6 +335,7 @@ fn a_torn_map_finishes_every_start_and_keeps_the_least_torn_lower_score() {
     o.retry_seam = f64::INFINITY;
     o.retry_turned = f64::INFINITY;
     o.finish_all_seam = f64::INFINITY;
+    o.finish_all_earlier = false;
     let plain = correspond(&pa, &pb, &o, &mut |_| {}).unwrap();
     assert_eq!(plain.finals.len(), 1);
     // Always (every seam is above -1, every agreement below 2).
@@ -355,6 +357,18 @@ fn a_torn_map_finishes_every_start_and_keeps_the_least_torn_lower_score() {
         None => assert_eq!(kept.start, c.finals[0].start),
         Some(least) => assert!(kept.start != c.finals[0].start && kept.score < bound && kept.seam == least),
     }
+    // With `finish_all_earlier` (only the first map was finished before): the same maps, and
+    // the least torn of the first and those that score lower, the first on a tie.
+    o.finish_all_earlier = true;
+    let e = correspond(&pa, &pb, &o, &mut |_| {}).unwrap();
+    assert_eq!(e.finals.iter().map(|f| (f.start, &f.map.images)).collect::<Vec<_>>(), c.finals.iter().map(|f| (f.start, &f.map.images)).collect::<Vec<_>>());
+    let kept = e.finals.iter().find(|f| f.kept).unwrap();
+    let least = lower.iter().map(|f| f.seam).fold(e.finals[0].seam, f64::min);
+    assert_eq!(kept.seam, least);
+    if least == e.finals[0].seam {
+        assert_eq!(kept.start, e.finals[0].start);
+    }
+    o.finish_all_earlier = false;
     // Not for a seam at the threshold (strictly longer only), nor for an agreement at it.
     o.finish_all_seam = plain.finals[0].seam;
     assert_eq!(correspond(&pa, &pb, &o, &mut |_| {}).unwrap().finals.len(), 1);
