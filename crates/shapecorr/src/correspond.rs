@@ -1044,7 +1044,9 @@ fn correspond_with(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progres
             }
             // A kept map that is still torn (a long seam) and turns some of the area over:
             // every distinct screened start not finished yet is finished too; of those that
-            // score lower (within the slack), the least torn replaces it.
+            // score lower (within the slack), the least torn replaces it (with
+            // `finish_all_earlier`, only if it is less torn than the kept map, and the maps
+            // finished before compete too).
             if let Some((kept_score, kept_residual)) = best.as_ref().filter(|(_, b)| b.seam > opts.finish_all_seam && b.dm.orientation_agreement < opts.finish_all_orientation).map(|(_, b)| (b.score, b.residual)) {
                 let mut more = untaken(finals.iter().map(|f| f.start).collect());
                 if opts.finish_all_starts > 0 {
