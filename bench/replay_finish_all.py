@@ -14,7 +14,9 @@ the rule looks at. When its seam is above the threshold and its orientation agre
 `--orientation`, the starts that BASE did not finish are taken from ALL's finals, at most
 `--starts` of them (0: all) by their screened score (distortion over orientation agreement to
 the fourth power); of those that score below `--slack` times the kept map's score, the one with
-the shortest seam replaces it.
+the shortest seam replaces it. That is the rule with `--no-finish-all-earlier` (the default
+before the third sitting of 2026-12-25); the default now also lets the kept map and the maps
+finished before compete, which this script does not replay.
 
 The error of a pair is its kept final's `direct_mean`, before the polish, the reverse check
 and the snap (x100). The replay is approximate: it does not know which starts the pipeline
