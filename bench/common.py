@@ -1,5 +1,7 @@
 """Set-up shared by the benchmark scripts: the peers' interpreter, numpy, the release build."""
+import glob
 import itertools
+import json
 import os
 import subprocess
 import sys
@@ -107,3 +109,20 @@ def spread(pairs, limit):
         stride = len(pairs) / limit
         return [pairs[int(i * stride)] for i in range(limit)]
     return pairs
+
+
+def bench_pairs(run):
+    """The per-pair records of a `shapecorr bench` output folder (RUN/pairs/*.json, in name
+    order). Exits with a message naming the folder when it has none, or the file that cannot be
+    read as JSON."""
+    paths = sorted(glob.glob(os.path.join(run, "pairs", "*.json")))
+    if not paths:
+        raise SystemExit(f"{run}: no per-pair JSON in {run}/pairs (a `shapecorr bench` output directory?)")
+    out = []
+    for p in paths:
+        try:
+            with open(p) as f:
+                out.append(json.load(f))
+        except (OSError, ValueError) as e:
+            raise SystemExit(f"{p}: cannot read it as JSON ({e})")
+    return out

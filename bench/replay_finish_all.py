@@ -26,24 +26,14 @@ map. So a threshold it suggests must be checked with real runs (the README's run
 maps it finishes and the pairs whose map it changes by more than 0.5.
 """
 import argparse
-import glob
-import json
-import os
 import statistics
+
+from common import bench_pairs
 
 
 def load(run):
-    paths = sorted(glob.glob(os.path.join(run, "pairs", "*.json")))
-    if not paths:
-        raise SystemExit(f"{run}: no per-pair JSON in {run}/pairs (a `shapecorr bench` output directory?)")
-    out = {}
-    for p in paths:
-        try:
-            with open(p) as f:
-                out[os.path.basename(p)[:-5]] = json.load(f)
-        except (OSError, ValueError) as e:
-            raise SystemExit(f"{p}: cannot read it as JSON ({e})")
-    return out
+    """RUN's per-pair records by pair name (A-B)."""
+    return {f"{d['a']}-{d['b']}": d for d in bench_pairs(run)}
 
 
 def screened_score(pair, start):

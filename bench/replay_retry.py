@@ -31,18 +31,10 @@ the finished starts per pair and the pairs retried.
 """
 import argparse
 import collections
-import glob
-import json
-import os
 import re
 import statistics
 
-
-def load(run):
-    paths = sorted(glob.glob(os.path.join(run, "pairs", "*.json")))
-    if not paths:
-        raise SystemExit(f"{run}: no per-pair JSON in {run}/pairs (a `shapecorr bench` output directory?)")
-    return [json.load(open(p)) for p in paths]
+from common import bench_pairs
 
 
 def screened_score(pair, final):
@@ -89,7 +81,7 @@ def main():
     a = ap.parse_args()
     rules = a.rule or ["0.85,0,2,score", "0.85,0,2,score,1", "0.88,0,2,score,1"]
     for run in a.runs:
-        pairs = load(run)
+        pairs = bench_pairs(run)
         missing = [p["a"] + "-" + p["b"] for p in pairs if any("direct_mean" not in f for f in p["finals"])]
         if missing:
             raise SystemExit(f"{run}: finals without ground-truth errors ({missing[0]}, ...): run `shapecorr bench`")

@@ -28,21 +28,14 @@ where the check would run and the pairs whose map changes. Pairs of BASE that ar
 from RUN but whose kept seam is above SEAM are named: the replay cannot decide them.
 """
 import argparse
-import glob
-import json
-import os
 import statistics
+
+from common import bench_pairs
 
 
 def load(run):
-    paths = sorted(glob.glob(os.path.join(run, "pairs", "*.json")))
-    if not paths:
-        raise SystemExit(f"{run}: no per-pair JSON in {run}/pairs (a `shapecorr bench` output directory?)")
-    out = {}
-    for p in paths:
-        d = json.load(open(p))
-        out[(d["a"], d["b"])] = d
-    return out
+    """RUN's per-pair records by pair (A, B)."""
+    return {(d["a"], d["b"]): d for d in bench_pairs(run)}
 
 
 def kept_seam(pair):

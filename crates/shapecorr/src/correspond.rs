@@ -1047,7 +1047,7 @@ fn correspond_with(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progres
             // score lower (within the slack), the least torn replaces it (with
             // `finish_all_earlier`, only if it is less torn than the kept map, and the maps
             // finished before compete too).
-            if let Some((kept_score, kept_residual)) = best.as_ref().filter(|(_, b)| b.seam > opts.finish_all_seam && b.dm.orientation_agreement < opts.finish_all_orientation).map(|(_, b)| (b.score, b.residual)) {
+            if let Some(kept) = best.as_ref().filter(|(_, b)| b.seam > opts.finish_all_seam && b.dm.orientation_agreement < opts.finish_all_orientation).map(|(_, b)| (b.score, b.seam, b.residual)) {
                 let mut more = untaken(finals.iter().map(|f| f.start).collect());
                 if opts.finish_all_starts > 0 {
                     more.sort_by(|&x, &y| screened(x).total_cmp(&screened(y)).then(x.cmp(&y)));
@@ -1062,23 +1062,17 @@ fn correspond_with(a: &Prepared, b: &Prepared, opts: &CorrespondOptions, progres
                     // kept one included (see `least_torn_of_all`).
                     let new: Vec<(f64, f64)> = done.iter().map(|(_, f)| (f.score, f.seam)).collect();
                     let earlier: Vec<(f64, f64, f64)> = others.iter().map(|(_, f)| (f.score, f.seam, f.residual)).collect();
-                    let kept_seam = best.as_ref().map_or(f64::INFINITY, |(_, b)| b.seam);
-                    match least_torn_of_all((kept_score, kept_seam, kept_residual), &new, &earlier, opts.finish_all_slack, opts.retry_residual_ratio) {
-                        Torn::Kept => others.extend(done),
-                        Torn::New(i) => {
-                            let (ci, f) = done.swap_remove(i);
-                            keep(&mut best, &mut others, ci, f);
-                            others.extend(done);
-                        }
-                        Torn::Earlier(i) => {
-                            let (ci, f) = others.swap_remove(i);
-                            keep(&mut best, &mut others, ci, f);
-                            others.extend(done);
-                        }
+                    let replacing = match least_torn_of_all(kept, &new, &earlier, opts.finish_all_slack, opts.retry_residual_ratio) {
+                        Torn::Kept => None,
+                        Torn::New(i) => Some(done.swap_remove(i)),
+                        Torn::Earlier(i) => Some(others.swap_remove(i)),
+                    };
+                    if let Some((ci, f)) = replacing {
+                        keep(&mut best, &mut others, ci, f);
                     }
                 } else {
                     let scored: Vec<(f64, f64)> = done.iter().map(|(_, f)| (f.score, f.seam)).collect();
-                    if let Some(i) = least_torn_below(opts.finish_all_slack * kept_score, &scored) {
+                    if let Some(i) = least_torn_below(opts.finish_all_slack * kept.0, &scored) {
                         let (ci, f) = done.swap_remove(i);
                         keep(&mut best, &mut others, ci, f);
                     }
